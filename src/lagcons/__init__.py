@@ -1,0 +1,30 @@
+"""lagcons: consensus of networked, uncertain Lagrangian systems.
+
+Implements H. Wang, "Dynamic Feedback for Consensus of Networked Lagrangian
+Systems": robot fleets loaded from any URDF (Pinocchio dynamics and an exact
+Slotine-Li regressor), directed switching and delayed communication graphs,
+the dynamic-feedback adaptive controller, an RK4 network simulator, figures
+and MeshCat 3D playback.
+
+Conventions used everywhere:
+
+* robots are indexed from 0 (the paper's robot 1 is index 0);
+* an edge (i, j) means robot i *receives* from robot j (j is in N_i);
+* arrays are time first, then robot, then joint: ``q.shape == (T, n, m)``;
+* SI units: rad, m, s, N m (N for prismatic joints).
+
+``import lagcons`` does not import meshcat or matplotlib.
+"""
+
+from __future__ import annotations
+
+from .errors import *  # noqa: F403
+from .errors import __all__ as _errors_all
+
+__version__ = "0.1.0"
+
+__all__ = ["__version__", *_errors_all]
+
+# --- robot layer (issue 2) ---
+# --- graph layer (issue 3) ---
+# --- controller and simulator (issue 4) ---
