@@ -26,7 +26,9 @@ def test_import_is_light():
     code = "import sys, lagcons; print('meshcat' in sys.modules, 'matplotlib' in sys.modules)"
     out = subprocess.run(
         [sys.executable, "-c", code],
-        capture_output=True, text=True, check=True,
+        capture_output=True,
+        text=True,
+        check=True,
         env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
     )
     assert out.stdout.split() == ["False", "False"]

@@ -108,7 +108,7 @@ class ConnectivityError(LagconsError, ValueError):
 
 
 class ControllerError(LagconsError, ValueError):
-    """Controller gains are not valid (not positive, not symmetric positive definite, wrong size)."""
+    """Controller gains are not valid (not positive, not SPD, or of the wrong size)."""
 
 
 class StepSizeError(LagconsError, ValueError):
