@@ -27,4 +27,29 @@ __all__ = ["__version__", *_errors_all]
 
 # --- robot layer (issue 2) ---
 # --- graph layer (issue 3) ---
+from .connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
+from .delays import max_delay, validate_delays  # noqa: E402
+from .graph import Digraph, paper_graphs, union  # noqa: E402
+from .topology import (  # noqa: E402
+    FixedTopology,
+    RandomSwitching,
+    SwitchingTopology,
+    Topology,
+    topology_from_dict,
+)
+
+__all__ += [
+    "Digraph",
+    "union",
+    "paper_graphs",
+    "Topology",
+    "FixedTopology",
+    "SwitchingTopology",
+    "RandomSwitching",
+    "topology_from_dict",
+    "validate_delays",
+    "max_delay",
+    "ConnectivityReport",
+    "check_joint_connectivity",
+]
 # --- controller and simulator (issue 4) ---
