@@ -11,7 +11,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import DelayError
-from .graph import Digraph
+from .graph import Digraph, first_index
 from .topology import Topology
 
 __all__ = ["validate_delays", "max_delay"]
@@ -86,9 +86,9 @@ def validate_delays(
                 valid=(n, n),
             )
         else:
-            bad = np.argwhere(~(np.isfinite(arr) & (arr >= 0)))
-            if bad.size:
-                i, j = (int(x) for x in bad[0])
+            bad = first_index(~(np.isfinite(arr) & (arr >= 0)))
+            if bad is not None:
+                i, j = bad
                 raise DelayError(
                     f"delay T[{i}, {j}] = {arr[i, j]} s is not finite and >= 0",
                     value=(i, j),

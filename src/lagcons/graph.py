@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import ConnectivityError, GraphError
+from .errors import ConnectivityError, GraphError, LagconsError
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx
@@ -97,17 +97,17 @@ class Digraph:
                 value=w.shape,
                 valid="(n, n) with n >= 1",
             )
-        bad = np.argwhere(~np.isfinite(w))
-        if bad.size:
-            i, j = (int(x) for x in bad[0])
+        bad = first_index(~np.isfinite(w))
+        if bad is not None:
+            i, j = bad
             raise GraphError(
                 f"adjacency[{i}, {j}] = {w[i, j]} is not finite",
                 value=(i, j),
                 valid="finite weights >= 0",
             )
-        bad = np.argwhere(w < 0)
-        if bad.size:
-            i, j = (int(x) for x in bad[0])
+        bad = first_index(w < 0)
+        if bad is not None:
+            i, j = bad
             raise GraphError(
                 f"adjacency[{i}, {j}] = {w[i, j]} is negative",
                 value=(i, j),
@@ -398,6 +398,42 @@ def _import_networkx(caller: str) -> Any:
     return networkx
 
 
+def same_size_graphs(graphs: Iterable[Digraph], error: type[LagconsError]) -> tuple[Digraph, ...]:
+    """Check a non-empty collection of Digraphs of one size; raise ``error`` otherwise."""
+    if isinstance(graphs, Digraph):
+        graphs = [graphs]
+    try:
+        gs = tuple(graphs)
+    except TypeError:
+        raise error(
+            f"graphs must be a sequence of Digraph, got {type(graphs).__name__}",
+            value=graphs,
+            valid="a non-empty sequence of Digraph",
+        ) from None
+    if not gs:
+        raise error("the list of graphs is empty", value=gs, valid="at least one Digraph")
+    for k, g in enumerate(gs):
+        if not isinstance(g, Digraph):
+            raise error(
+                f"graphs[{k}] is a {type(g).__name__}, not a lagcons.Digraph",
+                value=type(g).__name__,
+                valid="Digraph",
+            )
+        if g.n != gs[0].n:
+            raise error(
+                f"graphs[{k}] has {g.n} vertices but graphs[0] has {gs[0].n}",
+                value=g.n,
+                valid=gs[0].n,
+            )
+    return gs
+
+
+def first_index(mask: np.ndarray) -> tuple[int, ...] | None:
+    """Index of the first True entry of ``mask`` (row-major), or None."""
+    bad = np.argwhere(mask)
+    return tuple(int(x) for x in bad[0]) if bad.size else None
+
+
 def union(graphs: Iterable[Digraph]) -> Digraph:
     """The union of graphs on the same vertices: the union of their edge sets.
 
@@ -410,22 +446,7 @@ def union(graphs: Iterable[Digraph]) -> Digraph:
     GraphError
         On an empty list, a non-Digraph or graphs of different sizes.
     """
-    gs = list(graphs)
-    if not gs:
-        raise GraphError("union of no graphs", value=gs, valid="at least one Digraph")
-    for k, g in enumerate(gs):
-        if not isinstance(g, Digraph):
-            raise GraphError(
-                f"graphs[{k}] is a {type(g).__name__}, not a Digraph",
-                value=type(g).__name__,
-                valid="Digraph",
-            )
-        if g.n != gs[0].n:
-            raise GraphError(
-                f"graphs[{k}] has {g.n} vertices, graphs[0] has {gs[0].n}",
-                value=g.n,
-                valid=gs[0].n,
-            )
+    gs = same_size_graphs(graphs, GraphError)
     if len(gs) == 1:
         return gs[0]
     return Digraph(np.maximum.reduce([g.adjacency for g in gs]))

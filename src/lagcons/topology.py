@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .errors import TopologyError
-from .graph import Digraph, union
+from .graph import Digraph, same_size_graphs, union
 
 __all__ = [
     "Topology",
@@ -41,35 +41,6 @@ __all__ = [
 def _readonly(a: np.ndarray) -> np.ndarray:
     a.setflags(write=False)
     return a
-
-
-def _check_graphs(graphs: Sequence[Digraph]) -> tuple[Digraph, ...]:
-    if isinstance(graphs, Digraph):
-        graphs = [graphs]
-    try:
-        gs = tuple(graphs)
-    except TypeError:
-        raise TopologyError(
-            f"graphs must be a sequence of Digraph, got {type(graphs).__name__}",
-            value=graphs,
-            valid="a non-empty sequence of Digraph",
-        ) from None
-    if not gs:
-        raise TopologyError("the list of graphs is empty", value=gs, valid="at least one Digraph")
-    for k, g in enumerate(gs):
-        if not isinstance(g, Digraph):
-            raise TopologyError(
-                f"graphs[{k}] is a {type(g).__name__}, not a lagcons.Digraph",
-                value=type(g).__name__,
-                valid="Digraph",
-            )
-        if g.n != gs[0].n:
-            raise TopologyError(
-                f"graphs[{k}] has {g.n} vertices but graphs[0] has {gs[0].n}",
-                value=g.n,
-                valid=gs[0].n,
-            )
-    return gs
 
 
 def _check_t_end(t_end: float) -> float:
@@ -99,7 +70,7 @@ class Topology(ABC):
     """
 
     def __init__(self, graphs: Sequence[Digraph]) -> None:
-        self._graphs = _check_graphs(graphs)
+        self._graphs = same_size_graphs(graphs, TopologyError)
 
     @property
     def graphs(self) -> tuple[Digraph, ...]:
