@@ -180,7 +180,7 @@ class SwitchingTopology(Topology):
         super().__init__(graphs)
         try:
             times = np.array(switch_times, dtype=np.float64).reshape(-1)
-            seq = np.array(sequence).reshape(-1)
+            seq = np.array(sequence, dtype=object).reshape(-1)
         except (TypeError, ValueError) as exc:
             raise TopologyError(
                 f"switch_times and sequence must be 1-D numeric: {exc}",
@@ -214,7 +214,7 @@ class SwitchingTopology(Topology):
             )
         count = len(self._graphs)
         for k, s in enumerate(seq.tolist()):
-            if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < count:
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or not 0 <= s < count:
                 raise TopologyError(
                     f"sequence[{k}] = {s!r} is not a graph index 0..{count - 1}",
                     value=s,
