@@ -6,8 +6,9 @@ t_{i_{p+1}})`` (``t_{i_1} = t_0``) on each of which the union of the graphs
 holding there has a directed spanning tree. :func:`check_joint_connectivity`
 builds that partition greedily on ``[0, t_end)``: from the start of each
 interval it adds switching intervals until the union has a directed spanning
-tree, closes it there and starts the next one. Greedy closing gives the
-shortest possible intervals, so if this partition fails, none succeeds.
+tree, closes it there and starts the next one. Unions only grow with the
+interval, so greedy closing ends the k-th interval no later than any valid
+partition does: no partition covers more of ``[0, t_end)`` than this one.
 
 Direction convention (see :mod:`lagcons.graph`): edge ``(i, j)`` means robot
 ``i`` receives from ``j``; a root is reached from every vertex along edges.
