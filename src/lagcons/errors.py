@@ -34,6 +34,7 @@ __all__ = [
     "SimulationDiverged",
     "ScenarioError",
     "TrajectoryFileError",
+    "PlaybackError",
 ]
 
 
@@ -151,3 +152,7 @@ class ScenarioError(LagconsError, ValueError):
 
 class TrajectoryFileError(LagconsError, ValueError):
     """A saved trajectory file cannot be read."""
+
+
+class PlaybackError(LagconsError, RuntimeError):
+    """3D playback failed at run time: no browser found, or a viewer server that did not start."""
