@@ -28,3 +28,9 @@ __all__ = ["__version__", *_errors_all]
 # --- robot layer (issue 2) ---
 # --- graph layer (issue 3) ---
 # --- controller and simulator (issue 4) ---
+# --- 3D playback (issue 6) ---
+# playback.py and browser.py import meshcat, trimesh and zmq only inside their functions.
+from .browser import page_state, render_screenshot  # noqa: E402
+from .playback import LiveViewer, export_html, play  # noqa: E402
+
+__all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]

@@ -23,7 +23,9 @@ trajectory at time t[0] + k / fps, using the last sample at or before it.
 
 The page honours a URL fragment ``#t=<seconds>``: it seeks the animation to that
 time, pauses it, and writes the page state as JSON into the hidden element
-``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``)::
+``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
+Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
+those groups (for comparing a screenshot with an empty scene). The state::
 
     {"time": 3.2, "frame": 160, "graph": 1,
      "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
@@ -406,17 +408,19 @@ def _primitive_parts(model: Any) -> list[_Part]:
         "widthSegments": 20,
         "heightSegments": 12,
     }
+    links: dict[tuple, tuple[int, np.ndarray]] = {}
     for k in range(1, model.njoints):
         parts.append(_Part(k, np.eye(4), dict(sphere), np.eye(4), None))
         vec = np.asarray(model.jointPlacements[k].translation, dtype=float)
-        length = float(np.linalg.norm(vec))
-        if length > 1e-9:
-            parts.append(_link_cylinder(model.parents[k], np.zeros(3), vec, radius))
-    # the last link: from the last joint to its furthest frame
+        links[(model.parents[k], *np.round(vec, 9))] = (model.parents[k], vec)
+    # links to frames (tips, tools) too; a frame at a joint origin adds nothing new
     for frame in model.frames:
         vec = np.asarray(frame.placement.translation, dtype=float)
-        if frame.parentJoint > 0 and np.linalg.norm(vec) > 1e-9:
-            parts.append(_link_cylinder(frame.parentJoint, np.zeros(3), vec, radius))
+        if frame.parentJoint > 0:
+            links[(frame.parentJoint, *np.round(vec, 9))] = (frame.parentJoint, vec)
+    for joint, vec in links.values():
+        if np.linalg.norm(vec) > 1e-9:
+            parts.append(_link_cylinder(joint, np.zeros(3), vec, radius))
     return parts
 
 
@@ -786,9 +790,13 @@ def _camera_commands(bases: np.ndarray, centre: np.ndarray, reach: float) -> lis
 
 
 def _viewer_js() -> str:
-    import meshcat
+    """The MeshCat viewer's bundled JavaScript (found without importing meshcat)."""
+    import importlib.util
 
-    path = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    spec = importlib.util.find_spec("meshcat")
+    if spec is None or not spec.submodule_search_locations:
+        raise PlaybackError("meshcat is not installed", value=None, valid="pip install meshcat")
+    path = Path(list(spec.submodule_search_locations)[0]) / "viewer" / "dist" / "main.min.js"
     return path.read_text(encoding="utf-8")
 
 
@@ -891,6 +899,11 @@ _PAGE_JS = r"""
       const resize = Object.getPrototypeOf(viewer).set_3d_pane_size;
       viewer.set_3d_pane_size = (ww, hh) => resize.call(viewer, ww || w, hh || h);
       viewer.set_3d_pane_size(w, h);
+    }
+    for (const part of (args.get("hide") || "").split(",")) {
+      if (part === "robots" || part === "edges") {
+        viewer.scene_tree.find(["lagcons", part]).object.visible = false;
+      }
     }
     const t = parseFloat(args.get("t"));
     if (!isFinite(t)) return false;
@@ -1065,7 +1078,6 @@ class LiveViewer:
     """
 
     def __init__(self, *, startup_timeout: float = 20.0) -> None:
-        import meshcat  # noqa: F401  (fail early if missing)
         import zmq
 
         env = dict(os.environ)

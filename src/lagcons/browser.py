@@ -1,0 +1,173 @@
+"""Headless Chromium for playback pages: screenshots and the page state at a fixed time.
+
+Pages written by :func:`lagcons.playback.export_html` honour the URL fragment
+``#t=<seconds>&w=<px>&h=<px>``: they seek to that time, pause, draw at w x h
+pixels and write their state (robots drawn, edges visible, robots' screen
+boxes) as JSON into ``<pre id="lagcons-state">``. :func:`page_state` reads it
+back from Chromium's ``--dump-dom``; :func:`render_screenshot` saves a PNG of
+the same view.
+
+The browser is the first of ``$LAGCONS_CHROMIUM``, ``chromium``,
+``chromium-browser``, ``google-chrome`` found on PATH. WebGL runs on
+SwiftShader (ANGLE); ``--virtual-time-budget`` lets the page finish loading.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from .errors import InvalidArgumentError, PlaybackError
+
+__all__ = ["find_chromium", "render_screenshot", "page_state"]
+
+_CANDIDATES = ("chromium", "chromium-browser", "google-chrome")
+_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-dev-shm-usage",
+    "--enable-unsafe-swiftshader",
+    "--use-angle=swiftshader",
+    "--hide-scrollbars",
+)
+
+
+def find_chromium() -> str | None:
+    """Path of a Chromium executable, or None when there is none."""
+    env = os.environ.get("LAGCONS_CHROMIUM")
+    if env:
+        return env if os.access(env, os.X_OK) else None
+    for name in _CANDIDATES:
+        found = shutil.which(name)
+        if found:
+            return found
+    return None
+
+
+def _url(
+    html_path: str | os.PathLike[str], time: float | None, size: tuple[int, int], hide: str = ""
+) -> str:
+    page = Path(html_path).absolute()
+    if not page.is_file():
+        raise InvalidArgumentError(
+            f"page {str(page)!r} does not exist", value=str(page), valid="an existing HTML file"
+        )
+    w, h = _check_size(size)
+    frag = f"w={w}&h={h}" + (f"&hide={hide}" if hide else "")
+    if time is not None:
+        if not (isinstance(time, (int, float)) and time >= 0):
+            raise InvalidArgumentError(
+                f"time = {time!r}", value=time, valid="time >= 0 [s] or None"
+            )
+        frag = f"t={float(time)!r}&" + frag
+    return page.as_uri() + "#" + frag
+
+
+def _check_size(size: tuple[int, int]) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in size)
+    except (TypeError, ValueError):
+        raise InvalidArgumentError(
+            f"size = {size!r}", value=size, valid="(width, height) in pixels"
+        ) from None
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise InvalidArgumentError(f"size = {size!r}", value=size, valid="16..8192 pixels each")
+    return w, h
+
+
+def _run(args: list[str], size: tuple[int, int], budget_ms: int, timeout: float) -> str:
+    exe = find_chromium()
+    if exe is None:
+        raise PlaybackError(
+            "no Chromium found",
+            value=None,
+            valid=f"$LAGCONS_CHROMIUM or one of {_CANDIDATES} on PATH",
+        )
+    w, h = _check_size(size)
+    with tempfile.TemporaryDirectory(prefix="lagcons-chromium-") as profile:
+        cmd = [
+            exe,
+            *_FLAGS,
+            f"--user-data-dir={profile}",
+            f"--window-size={w},{h}",
+            f"--virtual-time-budget={int(budget_ms)}",
+            *args,
+        ]
+        try:
+            out = subprocess.run(
+                cmd, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+            )
+        except subprocess.TimeoutExpired:
+            raise PlaybackError(
+                f"Chromium did not finish in {timeout} s", value=timeout, valid="a faster page"
+            ) from None
+    if out.returncode != 0:
+        raise PlaybackError(
+            f"Chromium exited with {out.returncode}: {out.stderr[-500:]}",
+            value=out.returncode,
+            valid=0,
+        )
+    return out.stdout
+
+
+def render_screenshot(
+    html_path: str | os.PathLike[str],
+    png_path: str | os.PathLike[str],
+    *,
+    time: float | None = None,
+    size: tuple[int, int] = (1200, 800),
+    hide: str = "",
+    budget_ms: int = 15000,
+    timeout: float = 120.0,
+) -> Path:
+    """Save a PNG of a playback page at page time ``time`` [s] (None: wherever playing got).
+
+    ``size`` is (width, height) in pixels; ``hide`` is "", "robots", "edges"
+    or "robots,edges" (groups not drawn). Returns the PNG's absolute path.
+    """
+    if hide and not set(hide.split(",")) <= {"robots", "edges"}:
+        raise InvalidArgumentError(
+            f"hide = {hide!r}", value=hide, valid="'', 'robots', 'edges' or 'robots,edges'"
+        )
+    url = _url(html_path, time, size, hide)
+    png = Path(png_path).absolute()
+    _run([f"--screenshot={png}", url], size, budget_ms, timeout)
+    if not png.is_file():
+        raise PlaybackError("Chromium wrote no screenshot", value=str(png), valid="a PNG file")
+    return png
+
+
+def page_state(
+    html_path: str | os.PathLike[str],
+    *,
+    time: float,
+    size: tuple[int, int] = (1200, 800),
+    budget_ms: int = 15000,
+    timeout: float = 120.0,
+) -> dict[str, Any]:
+    """The state a playback page reports at page time ``time`` [s] (see module docstring)."""
+    dom = _run(["--dump-dom", _url(html_path, time, size)], size, budget_ms, timeout)
+    match = re.search(r'<pre id="lagcons-state"[^>]*>(.*?)</pre>', dom, re.S)
+    if match is None or not match.group(1).strip():
+        raise PlaybackError(
+            "the page reported no state (not a lagcons page, or it did not finish loading)",
+            value=str(html_path),
+            valid="a page written by lagcons.playback.export_html",
+        )
+    state = json.loads(html.unescape(match.group(1)))
+    if "error" in state:
+        raise PlaybackError(f"the page failed: {state['error']}", value=state, valid="no error")
+    return state
