@@ -53,3 +53,9 @@ __all__ += [
     "check_joint_connectivity",
 ]
 # --- controller and simulator (issue 4) ---
+# --- 3D playback (issue 6) ---
+# playback.py and browser.py import meshcat, trimesh and zmq only inside their functions.
+from .browser import page_state, render_screenshot  # noqa: E402
+from .playback import LiveViewer, export_html, play  # noqa: E402
+
+__all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]
