@@ -53,6 +53,18 @@ __all__ += [
     "check_joint_connectivity",
 ]
 # --- controller and simulator (issue 4) ---
+from .controller import DynamicFeedbackConsensus  # noqa: E402
+from .simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
+from .trajectory import Trajectory  # noqa: E402
+
+__all__ += [
+    "DynamicFeedbackConsensus",
+    "NetworkDynamics",
+    "rk4_step",
+    "simulate",
+    "stability_step_limit",
+    "Trajectory",
+]
 # --- 3D playback (issue 6) ---
 # playback.py and browser.py import meshcat, trimesh and zmq only inside their functions.
 from .browser import page_state, render_screenshot  # noqa: E402
