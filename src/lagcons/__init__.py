@@ -26,5 +26,21 @@ __version__ = "0.1.0"
 __all__ = ["__version__", *_errors_all]
 
 # --- robot layer (issue 2) ---
+from .base_parameters import BaseParameters, find_base_parameters
+from .example_robots import EXAMPLE_ROBOTS, example_robot
+from .paper_arms import load_paper_fleet, paper_arm_paths, robots_dir
+from .robot import BODY_PARAMETER_NAMES, Robot
+
+__all__ += [
+    "BODY_PARAMETER_NAMES",
+    "BaseParameters",
+    "EXAMPLE_ROBOTS",
+    "Robot",
+    "example_robot",
+    "find_base_parameters",
+    "load_paper_fleet",
+    "paper_arm_paths",
+    "robots_dir",
+]
 # --- graph layer (issue 3) ---
 # --- controller and simulator (issue 4) ---

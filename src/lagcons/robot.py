@@ -1,0 +1,827 @@
+"""A fixed-base robot from a URDF as an uncertain Lagrangian system, with its Slotine-Li regressor.
+
+The plant, for m joints, q and v real vectors of length m (one entry per joint;
+a continuous joint's entry is a plain angle)::
+
+    M(q) a + C(q, v) v + g(q) + D v + F_c tanh(v / v_f) = tau
+
+with M the mass matrix (rotor inertia, Pinocchio's ``armature``, included on
+its diagonal), C Pinocchio's Coriolis matrix (M' - 2C skew-symmetric), g the
+generalised gravity, D the URDF's viscous ``damping`` and F_c its Coulomb
+``friction``, smoothed with ``tanh(v / v_f)`` (``friction_velocity`` v_f).
+
+The regressor Y(q, v, zeta, zeta_dot) (m, p) is linear in the parameters::
+
+    Y theta = M(q) zeta_dot + C(q, v) zeta + g(q) + D v + F_c tanh(v / v_f)
+
+It is built from two calls of Pinocchio's joint-torque regressor R (exact,
+because the Christoffel C is a symmetric bilinear form)::
+
+    Y_body = R_g(q, (v + zeta) / 2, zeta_dot) - R_0(q, (v - zeta) / 2, 0)
+
+(R_0 on a copy of the model with zero gravity), plus one column per joint
+term: ``v_j`` for damping, ``tanh(v_j / v_f)`` for Coulomb friction and
+``zeta_dot_j`` for armature.
+
+Parameterisations: ``"full"`` is 10 parameters per body in Pinocchio's order
+(m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz; inertia about the
+joint frame's origin, fixed links merged into their parent), followed by the
+joint terms; ``"base"`` keeps the identifiable combinations only (see
+:mod:`lagcons.base_parameters`), with ``theta_base = full_to_base @ theta_full``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+
+from .base_parameters import BaseParameters, find_base_parameters
+from .errors import (
+    InertiaError,
+    InvalidArgumentError,
+    JointNotFoundError,
+    RobotModelError,
+    ShapeError,
+    UnsupportedJointError,
+    URDFParseError,
+)
+from .example_robots import example_robot
+from .urdf_info import UrdfJoint, read_urdf
+
+__all__ = ["Robot", "BODY_PARAMETER_NAMES"]
+
+BODY_PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
+_PARAMETERIZATIONS = ("base", "full")
+_COULOMB_MODES = ("smooth", "ignore", "refuse")
+_JOINT_TERMS = ("present", "all")
+
+
+def _read_only(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+def _choice(value: object, name: str, valid: tuple[str, ...]) -> None:
+    if value not in valid:
+        raise InvalidArgumentError(
+            f"{name}={value!r} is not valid; choose one of {', '.join(map(repr, valid))}",
+            value=value,
+            valid=valid,
+        )
+
+
+def _finite_vector(value: object, name: str, size: int) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(size, float(array))
+    if array.shape != (size,):
+        raise ShapeError(
+            f"{name} has shape {array.shape}, expected ({size},)", value=array.shape, valid=(size,)
+        )
+    if not np.all(np.isfinite(array)):
+        raise InvalidArgumentError(
+            f"{name}={array.tolist()} has non-finite entries", value=array, valid="finite numbers"
+        )
+    return array
+
+
+class Robot:
+    """A fixed-base, fully actuated robot as a Lagrangian system with a linear parameterisation.
+
+    Build it with :meth:`from_urdf` or :meth:`from_example_robot_data`.
+    Positions q [rad or m], velocities v [rad/s or m/s], accelerations and
+    torques tau [N m or N] are all arrays of shape (m,), m = :attr:`dof`,
+    ordered as :attr:`joint_names`.
+
+    ``model``/``data`` (Pinocchio) are the reduced model that is simulated
+    (locked joints removed, fixed joints merged); ``data`` is not thread-safe,
+    so use one Robot per thread.
+    """
+
+    def __init__(
+        self,
+        *,
+        model: pin.Model,
+        visual_model: pin.GeometryModel | None,
+        collision_model: pin.GeometryModel | None,
+        joints: Sequence[UrdfJoint],
+        urdf_path: Path | None,
+        package_dirs: Sequence[str],
+        parameterization: str,
+        name: str,
+        coulomb_friction: str,
+        friction_velocity: float,
+        joint_terms: str,
+        base: BaseParameters | None = None,
+        nominal_full_parameters: np.ndarray | None = None,
+    ) -> None:
+        """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
+        self.model = model
+        self.data = model.create_data() if hasattr(model, "create_data") else model.createData()
+        self.visual_model = visual_model
+        self.collision_model = collision_model
+        self.urdf_path = urdf_path
+        self.package_dirs = tuple(package_dirs)
+        self.name = name
+        self.parameterization = parameterization
+        self.friction_velocity = float(friction_velocity)
+        self.joint_terms = joint_terms
+        m = model.nv
+        self.dof = m
+        self.joint_names = tuple(model.names[1:])
+        self.link_names = tuple(joint.child for joint in joints)
+        self._model0 = model.copy()
+        self._model0.gravity.linear = np.zeros(3)
+        self._data0 = self._model0.createData()
+
+        # Coordinates: pinocchio stores a continuous joint as (cos, sin).
+        plain_q, plain_v, cos_q, cont_v = [], [], [], []
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            if joint.nv != 1 or joint.nq not in (1, 2):
+                raise UnsupportedJointError(
+                    f"joint '{model.names[j]}' ({joint.shortname()}) has nq={joint.nq}, "
+                    f"nv={joint.nv}; lagcons supports one-DOF revolute, continuous and "
+                    "prismatic joints",
+                    value=model.names[j],
+                    valid="one-DOF joints",
+                )
+            if joint.nq == 1:
+                plain_q.append(joint.idx_q)
+                plain_v.append(joint.idx_v)
+            else:
+                cos_q.append(joint.idx_q)
+                cont_v.append(joint.idx_v)
+        self._plain_q = np.array(plain_q, dtype=np.intp)
+        self._plain_v = np.array(plain_v, dtype=np.intp)
+        self._cos_q = np.array(cos_q, dtype=np.intp)
+        self._sin_q = self._cos_q + 1
+        self._cont_v = np.array(cont_v, dtype=np.intp)
+        self._has_continuous = bool(cos_q)
+        self.continuous_joints = tuple(self.joint_names[k] for k in cont_v)
+        self._q_pin = np.zeros(model.nq)
+
+        # Limits (URDF values; inf where absent).
+        self.lower_limits = _read_only(np.array([j.lower for j in joints], dtype=float))
+        self.upper_limits = _read_only(np.array([j.upper for j in joints], dtype=float))
+        self.velocity_limits = _read_only(np.array([j.velocity for j in joints], dtype=float))
+        self.effort_limits = _read_only(np.array([j.effort for j in joints], dtype=float))
+
+        # Joint terms of the plant.
+        self.damping = _read_only(np.array([j.damping for j in joints], dtype=float))
+        coulomb = np.array([j.friction for j in joints], dtype=float)
+        with_friction = [n for n, f in zip(self.joint_names, coulomb, strict=True) if f != 0.0]
+        if with_friction and coulomb_friction == "refuse":
+            named = [f"{n} ({f:g})" for n, f in zip(self.joint_names, coulomb, strict=True) if f]
+            raise RobotModelError(
+                f"{name}: joints with Coulomb friction: {', '.join(named)}; pass "
+                "coulomb_friction='smooth' to model it as F_c tanh(v / friction_velocity) "
+                "or 'ignore' to drop it",
+                value=named,
+                valid=_COULOMB_MODES,
+            )
+        if with_friction and coulomb_friction == "ignore":
+            warnings.warn(
+                f"{name}: Coulomb friction of joints {with_friction} is ignored "
+                "(coulomb_friction='ignore')",
+                UserWarning,
+                stacklevel=3,
+            )
+            coulomb[:] = 0.0
+        self.coulomb_friction = _read_only(coulomb)
+        self._joints = tuple(
+            dataclasses.replace(j, friction=float(f)) for j, f in zip(joints, coulomb, strict=True)
+        )
+        self.armature = _read_only(np.array(model.armature, dtype=float))
+        self._has_friction = bool(np.any(self.damping != 0.0) or np.any(coulomb != 0.0))
+
+        self._check_inertias()
+
+        # Full parameterisation: bodies, then joint terms (damping, Coulomb, armature).
+        everywhere = joint_terms == "all"
+        rows = np.arange(m)
+        self._damping_rows = rows[(self.damping != 0.0) | everywhere]
+        self._coulomb_rows = rows[(coulomb != 0.0) | everywhere]
+        self._armature_rows = rows[(self.armature != 0.0) | everywhere]
+        self._n_body = 10 * (model.njoints - 1)
+        names = [f"{link}.{p}" for link in self.link_names for p in BODY_PARAMETER_NAMES]
+        names += [f"{self.joint_names[k]}.damping" for k in self._damping_rows]
+        names += [f"{self.joint_names[k]}.coulomb" for k in self._coulomb_rows]
+        names += [f"{self.joint_names[k]}.armature" for k in self._armature_rows]
+        self.full_parameter_names = tuple(names)
+        p_full = len(names)
+        start = self._n_body
+        flat: list[np.ndarray] = []
+        for term_rows in (self._damping_rows, self._coulomb_rows, self._armature_rows):
+            cols = start + np.arange(term_rows.size)
+            flat.append(term_rows * p_full + cols)
+            start += term_rows.size
+        self._damping_flat, self._coulomb_flat, self._armature_flat = flat
+        self._full = np.zeros((m, p_full))
+        self._full_flat = self._full.reshape(-1)
+        self._full_body = self._full[:, : self._n_body]
+        self._has_terms = p_full > self._n_body
+        self._half_sum = np.zeros(m)
+        self._half_diff = np.zeros(m)
+        self._zeros = np.zeros(m)
+        self._tau = np.zeros(m)
+
+        full_parameters = self._current_full_parameters()
+        if nominal_full_parameters is None:
+            nominal_full_parameters = full_parameters
+        if parameterization == "base":
+            if base is None:
+                base = find_base_parameters(self._sample_full_regressors(), names)
+            self._base = base
+            self._columns = np.ascontiguousarray(base.columns)
+            self.full_to_base = base.full_to_base
+            self.parameter_names = base.names
+        else:
+            self._base = None
+            self._columns = np.arange(p_full)
+            self.full_to_base = _read_only(np.eye(p_full))
+            self.parameter_names = self.full_parameter_names
+        self.n_parameters = len(self.parameter_names)
+        self.full_parameters = _read_only(full_parameters)
+        self.parameters = _read_only(self.full_to_base @ full_parameters)
+        self.nominal_full_parameters = _read_only(np.array(nominal_full_parameters))
+        self.nominal_parameters = _read_only(self.full_to_base @ nominal_full_parameters)
+        self._take_columns = parameterization == "base"
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_urdf(
+        cls,
+        path_or_xml: str | Path,
+        *,
+        package_dirs: Sequence[str | Path] | None = None,
+        locked_joints: Sequence[str] | Mapping[str, float] = (),
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        parameterization: Literal["base", "full"] = "base",
+        name: str | None = None,
+        armature: float | Sequence[float] | None = None,
+        coulomb_friction: Literal["smooth", "ignore", "refuse"] = "smooth",
+        friction_velocity: float = 0.01,
+        joint_terms: Literal["present", "all"] = "present",
+        load_geometry: bool = True,
+    ) -> Robot:
+        """Load a robot from a URDF file or URDF text.
+
+        Parameters
+        ----------
+        path_or_xml:
+            Path of a ``.urdf`` file, or URDF text (starting with ``<``).
+        package_dirs:
+            Folders in which ``package://`` mesh paths are resolved (default:
+            the URDF's folder and its two parents). Meshes are needed only for
+            ``visual_model``/``collision_model``; when they cannot be found a
+            ``UserWarning`` is issued and both are ``None``.
+        locked_joints:
+            Joint names to freeze at their neutral position (0), or a mapping
+            name -> position [rad or m] (plain angle for continuous joints).
+        gravity:
+            Gravity vector in the base frame [m/s^2], shape (3,).
+        parameterization:
+            ``"base"`` (identifiable combinations) or ``"full"`` (10 per body + joint terms).
+        name:
+            The robot's name (default: the URDF's ``<robot name>``).
+        armature:
+            Rotor inertia per joint [kg m^2], scalar or shape (m,) of the
+            reduced model, >= 0 (default: none).
+        coulomb_friction:
+            How a URDF ``<dynamics friction>`` is treated: ``"smooth"``
+            models F_c tanh(v / friction_velocity), ``"ignore"`` drops it
+            (with a warning), ``"refuse"`` raises.
+        friction_velocity:
+            v_f [rad/s or m/s] of the smooth sign, > 0. The smoothed friction
+            acts like a damping F_c / v_f near v = 0: an explicit integrator's
+            step must resolve it.
+        joint_terms:
+            ``"present"``: regressor columns for damping, Coulomb friction and
+            armature only where the model has them; ``"all"``: for every joint,
+            so that an adaptive law can estimate terms the model says are 0.
+        load_geometry:
+            Load the visual and collision geometry (meshes); ``False`` skips
+            it (faster; ``visual_model``/``collision_model`` are then ``None``).
+        """
+        _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
+        _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
+        _choice(joint_terms, "joint_terms", _JOINT_TERMS)
+        gravity_vector = _finite_vector(gravity, "gravity", 3)
+        if not (isinstance(friction_velocity, (int, float)) and friction_velocity > 0):
+            raise InvalidArgumentError(
+                f"friction_velocity={friction_velocity!r} must be a positive number [rad/s]",
+                value=friction_velocity,
+                valid="> 0",
+            )
+        source = read_urdf(path_or_xml)
+        where = str(source.path) if source.path is not None else "the URDF string"
+        try:
+            if source.path is not None:
+                full_model = pin.buildModelFromUrdf(str(source.path))
+            else:
+                full_model = pin.buildModelFromXML(source.xml)
+        except Exception as exc:  # pinocchio raises bare RuntimeError/ValueError
+            raise URDFParseError(
+                f"Pinocchio cannot build a model from {where}: {exc}",
+                value=str(exc),
+                valid="a valid URDF",
+            ) from None
+        if package_dirs is None:
+            dirs = [] if source.path is None else [str(p) for p in source.path.parents[:3]]
+        else:
+            dirs = [str(Path(p).expanduser()) for p in package_dirs]
+        names = list(full_model.names[1:])
+        locked = cls._locked_positions(full_model, locked_joints, names)
+        for joint_name in names:
+            if source.joints[joint_name].mimic and joint_name not in locked:
+                raise UnsupportedJointError(
+                    f"joint '{joint_name}' in {where} is a mimic joint; lagcons needs every joint "
+                    "independently actuated: lock it with locked_joints (or remove its <mimic>)",
+                    value=joint_name,
+                    valid="joints without <mimic>, or mimic joints listed in locked_joints",
+                )
+        visual, collision = None, None
+        if load_geometry:
+            visual, collision = cls._load_geometry(full_model, source, dirs, where)
+        if locked:
+            if len(locked) == len(names):
+                raise InvalidArgumentError(
+                    f"locked_joints locks every joint of {where}; leave at least one free",
+                    value=sorted(locked),
+                    valid=f"a proper subset of {names}",
+                )
+            reference = pin.neutral(full_model)
+            for joint_name, position in locked.items():
+                joint = full_model.joints[full_model.getJointId(joint_name)]
+                if joint.nq == 2:
+                    reference[joint.idx_q : joint.idx_q + 2] = (
+                        math.cos(position),
+                        math.sin(position),
+                    )
+                else:
+                    reference[joint.idx_q] = position
+            ids = [full_model.getJointId(n) for n in locked]
+            if visual is not None and collision is not None:
+                model, (visual, collision) = pin.buildReducedModel(
+                    full_model, [visual, collision], ids, reference
+                )
+            else:
+                model = pin.buildReducedModel(full_model, ids, reference)
+        else:
+            model = full_model
+        model.gravity.linear = gravity_vector
+        joints = [source.joints[n] for n in model.names[1:]]
+        if armature is not None:
+            model.armature = _finite_vector(armature, "armature", model.nv)
+            if np.any(model.armature < 0):
+                raise InvalidArgumentError(
+                    f"armature={model.armature.tolist()} has negative entries",
+                    value=model.armature.copy(),
+                    valid=">= 0 [kg m^2]",
+                )
+        return cls(
+            model=model,
+            visual_model=visual,
+            collision_model=collision,
+            joints=joints,
+            urdf_path=source.path,
+            package_dirs=dirs,
+            parameterization=parameterization,
+            name=name if name is not None else (source.name or "robot"),
+            coulomb_friction=coulomb_friction,
+            friction_velocity=friction_velocity,
+            joint_terms=joint_terms,
+        )
+
+    @classmethod
+    def from_example_robot_data(
+        cls,
+        name: str,
+        *,
+        package_dirs: Sequence[str | Path] | None = None,
+        locked_joints: Sequence[str] | Mapping[str, float] | None = None,
+        gravity: Sequence[float] = (0.0, 0.0, -9.81),
+        parameterization: Literal["base", "full"] = "base",
+        armature: float | Sequence[float] | None = None,
+        coulomb_friction: Literal["smooth", "ignore", "refuse"] = "smooth",
+        friction_velocity: float = 0.01,
+        joint_terms: Literal["present", "all"] = "present",
+        load_geometry: bool = True,
+    ) -> Robot:
+        """Load a model of the example-robot-data package by name (ur5, panda, kinova, ...).
+
+        ``locked_joints=None`` uses the model's default (panda: its two
+        fingers, making it a 7-DOF arm); other options as :meth:`from_urdf`.
+        The valid names are the keys of :data:`lagcons.EXAMPLE_ROBOTS`.
+        """
+        path, share, default_locked = example_robot(name)
+        return cls.from_urdf(
+            path,
+            package_dirs=[share] if package_dirs is None else package_dirs,
+            locked_joints=default_locked if locked_joints is None else locked_joints,
+            gravity=gravity,
+            parameterization=parameterization,
+            name=name,
+            armature=armature,
+            coulomb_friction=coulomb_friction,
+            friction_velocity=friction_velocity,
+            joint_terms=joint_terms,
+            load_geometry=load_geometry,
+        )
+
+    @staticmethod
+    def _load_geometry(
+        model: pin.Model, source, dirs: list[str], where: str
+    ) -> tuple[pin.GeometryModel | None, pin.GeometryModel | None]:
+        models = []
+        try:
+            for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
+                if source.path is not None:
+                    models.append(
+                        pin.buildGeomFromUrdf(model, str(source.path), kind, package_dirs=dirs)
+                    )
+                else:
+                    models.append(
+                        pin.buildGeomFromUrdfString(model, source.xml, kind, package_dirs=dirs)
+                    )
+        except Exception as exc:  # a missing mesh: dynamics stay usable
+            warnings.warn(
+                f"{where}: geometry not loaded ({exc}); visual_model and collision_model are "
+                f"None. Pass package_dirs (searched: {dirs}) to draw the robot.",
+                UserWarning,
+                stacklevel=4,
+            )
+            return None, None
+        return models[0], models[1]
+
+    @staticmethod
+    def _locked_positions(
+        model: pin.Model, locked_joints: Sequence[str] | Mapping[str, float], names: list[str]
+    ) -> dict[str, float]:
+        if isinstance(locked_joints, str):
+            locked_joints = (locked_joints,)
+        if isinstance(locked_joints, Mapping):
+            items = list(locked_joints.items())
+        else:
+            items = [(n, 0.0) for n in locked_joints]
+        locked: dict[str, float] = {}
+        for joint_name, position in items:
+            if joint_name not in names:
+                raise JointNotFoundError(
+                    f"locked joint '{joint_name}' is not a joint of the model; its joints: "
+                    f"{', '.join(names)}",
+                    value=joint_name,
+                    valid=names,
+                )
+            try:
+                value = float(position)
+            except (TypeError, ValueError):
+                raise InvalidArgumentError(
+                    f"locked joint '{joint_name}': position {position!r} is not a number",
+                    value=position,
+                    valid="a position in rad or m",
+                ) from None
+            if not math.isfinite(value):
+                raise InvalidArgumentError(
+                    f"locked joint '{joint_name}': position {value} is not finite",
+                    value=value,
+                    valid="a finite position in rad or m",
+                )
+            locked[joint_name] = value
+        return locked
+
+    def with_parameters_scaled(
+        self,
+        scale: float | Sequence[float] | None = None,
+        *,
+        seed: int | None = None,
+        spread: float = 0.1,
+    ) -> Robot:
+        """The same arm built slightly differently: each link's mass and inertia scaled.
+
+        Parameters
+        ----------
+        scale:
+            Factor per link (shape (n_links,), ordered as :attr:`link_names`)
+            or one for all, > 0. Default: ``1 + spread * U(-1, 1)`` per link,
+            drawn from ``numpy.random.default_rng(seed)``.
+        seed:
+            Seed of the random factors (reproducible); ignored when ``scale`` is given.
+        spread:
+            Half-width of the random factors, in [0, 1).
+
+        The centres of mass stay put (all 10 parameters of a body scale by its
+        factor); joint damping, friction and armature are unchanged. The new
+        robot's :attr:`nominal_parameters` are this robot's nominal ones, so a
+        controller can start from theta_hat(0) = nominal.
+        """
+        n_links = len(self.link_names)
+        if scale is None:
+            if not (isinstance(spread, (int, float)) and 0.0 <= spread < 1.0):
+                raise InvalidArgumentError(
+                    f"spread={spread!r} must be in [0, 1)", value=spread, valid="[0, 1)"
+                )
+            rng = np.random.default_rng(seed)
+            factors = 1.0 + spread * rng.uniform(-1.0, 1.0, n_links)
+        else:
+            factors = _finite_vector(scale, "scale", n_links)
+            if np.any(factors <= 0):
+                raise InvalidArgumentError(
+                    f"scale={factors.tolist()} must be positive", value=factors, valid="> 0"
+                )
+        model = self.model.copy()
+        for j in range(1, model.njoints):
+            inertia = model.inertias[j]
+            s = float(factors[j - 1])
+            model.inertias[j] = pin.Inertia(s * inertia.mass, inertia.lever, s * inertia.inertia)
+        return Robot(
+            model=model,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            joints=self._joints,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            parameterization=self.parameterization,
+            name=self.name,
+            coulomb_friction="smooth",
+            friction_velocity=self.friction_velocity,
+            joint_terms=self.joint_terms,
+            base=self._base,
+            nominal_full_parameters=self.nominal_full_parameters,
+        )
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity vector in the base frame [m/s^2], shape (3,) (a copy)."""
+        return _read_only(np.array(self.model.gravity.linear))
+
+    @property
+    def n_full_parameters(self) -> int:
+        """Number of parameters of the full parameterisation."""
+        return len(self.full_parameter_names)
+
+    def __repr__(self) -> str:
+        return (
+            f"Robot(name={self.name!r}, dof={self.dof}, parameterization={self.parameterization!r},"
+            f" n_parameters={self.n_parameters})"
+        )
+
+    # ------------------------------------------------------------------ coordinates
+    def to_pinocchio_q(self, q: np.ndarray) -> np.ndarray:
+        """Pinocchio configuration (nq,) from joint positions q (m,) (angle -> cos, sin)."""
+        return self._to_pin(self._vector(q, "q")).copy()
+
+    def from_pinocchio_q(self, q_pin: np.ndarray) -> np.ndarray:
+        """Joint positions q (m,) from a Pinocchio configuration (nq,) (cos, sin -> angle)."""
+        q_pin = np.asarray(q_pin, dtype=float)
+        if q_pin.shape != (self.model.nq,):
+            raise ShapeError(
+                f"q_pin has shape {q_pin.shape}, expected ({self.model.nq},) (Pinocchio's nq)",
+                value=q_pin.shape,
+                valid=(self.model.nq,),
+            )
+        q = np.empty(self.dof)
+        q[self._plain_v] = q_pin[self._plain_q]
+        q[self._cont_v] = np.arctan2(q_pin[self._sin_q], q_pin[self._cos_q])
+        return q
+
+    def _to_pin(self, q: np.ndarray) -> np.ndarray:
+        if not self._has_continuous:
+            return q
+        out = self._q_pin
+        out[self._plain_q] = q[self._plain_v]
+        angles = q[self._cont_v]
+        out[self._cos_q] = np.cos(angles)
+        out[self._sin_q] = np.sin(angles)
+        return out
+
+    def _vector(self, x: object, name: str) -> np.ndarray:
+        array = np.ascontiguousarray(x, dtype=np.float64)
+        if array.shape != (self.dof,):
+            raise ShapeError(
+                f"{name} has shape {array.shape}, expected ({self.dof},): one entry per joint "
+                f"of {self.name} ({', '.join(self.joint_names)})",
+                value=array.shape,
+                valid=(self.dof,),
+            )
+        return array
+
+    # ------------------------------------------------------------------ dynamics
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) [kg m^2], shape (m, m), symmetric positive definite (armature included)."""
+        upper = pin.crba(self.model, self.data, self._to_pin(self._vector(q, "q")))
+        return np.triu(upper) + np.triu(upper, 1).T
+
+    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """C(q, v), shape (m, m), Pinocchio's (Christoffel) one: dM/dt - 2C is skew-symmetric."""
+        qp = self._to_pin(self._vector(q, "q"))
+        return pin.computeCoriolisMatrix(self.model, self.data, qp, self._vector(v, "v"))
+
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
+        """g(q) [N m], shape (m,)."""
+        qp = self._to_pin(self._vector(q, "q"))
+        return pin.computeGeneralizedGravity(self.model, self.data, qp)
+
+    def friction_torque(self, v: np.ndarray) -> np.ndarray:
+        """Joint friction D v + F_c tanh(v / v_f) [N m], shape (m,)."""
+        v = self._vector(v, "v")
+        return self.damping * v + self.coulomb_friction * np.tanh(v / self.friction_velocity)
+
+    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """tau = M a + C v + g + D v + F_c tanh(v / v_f) [N m], shape (m,)."""
+        qp = self._to_pin(self._vector(q, "q"))
+        v = self._vector(v, "v")
+        tau = pin.rnea(self.model, self.data, qp, v, self._vector(a, "a"))
+        if self._has_friction:
+            tau += self.friction_torque(v)
+        return tau
+
+    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations a (m,) [rad/s^2] under torques tau (m,) [N m]."""
+        return self._forward_dynamics_unchecked(
+            self._vector(q, "q"), self._vector(v, "v"), self._vector(tau, "tau")
+        )
+
+    def _forward_dynamics_unchecked(
+        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`forward_dynamics` without checks: contiguous float64 arrays of shape (m,)."""
+        if self._has_friction:
+            effective = self._tau
+            np.divide(v, self.friction_velocity, out=effective)
+            np.tanh(effective, out=effective)
+            effective *= self.coulomb_friction
+            effective += self.damping * v
+            np.subtract(tau, effective, out=effective)
+            tau = effective
+        return pin.aba(self.model, self.data, self._to_pin(q), v, tau)
+
+    def regressor(
+        self, q: np.ndarray, v: np.ndarray, zeta: np.ndarray, zeta_dot: np.ndarray
+    ) -> np.ndarray:
+        """The Slotine-Li regressor Y (m, p).
+
+        ``Y @ parameters == M(q) zeta_dot + C(q, v) zeta + g(q) + D v + F_c tanh(v / v_f)``,
+        with C Pinocchio's Coriolis matrix. q [rad], v [rad/s], zeta [rad/s],
+        zeta_dot [rad/s^2], each shape (m,).
+        """
+        return self._regressor_unchecked(
+            self._vector(q, "q"),
+            self._vector(v, "v"),
+            self._vector(zeta, "zeta"),
+            self._vector(zeta_dot, "zeta_dot"),
+        )
+
+    def _regressor_unchecked(
+        self,
+        q: np.ndarray,
+        v: np.ndarray,
+        zeta: np.ndarray,
+        zeta_dot: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """:meth:`regressor` without checks: contiguous float64 arrays of shape (m,).
+
+        Writes into ``out`` (C-contiguous, shape (m, p)) when given, and returns it;
+        otherwise returns a new array.
+        """
+        full = self._full_regressor(q, v, zeta, zeta_dot)
+        if self._take_columns:
+            return np.take(full, self._columns, axis=1, out=out)
+        if out is not None:
+            out[...] = full
+            return out
+        return full.copy() if full is self._full else full
+
+    def _full_regressor(
+        self, q: np.ndarray, v: np.ndarray, zeta: np.ndarray, zeta_dot: np.ndarray
+    ) -> np.ndarray:
+        """The full regressor (m, p_full): a new array, or the internal buffer with joint terms."""
+        qp = self._to_pin(q)
+        half_sum, half_diff = self._half_sum, self._half_diff
+        np.add(v, zeta, out=half_sum)
+        half_sum *= 0.5
+        np.subtract(v, zeta, out=half_diff)
+        half_diff *= 0.5
+        r_g = pin.computeJointTorqueRegressor(self.model, self.data, qp, half_sum, zeta_dot)
+        r_0 = pin.computeJointTorqueRegressor(self._model0, self._data0, qp, half_diff, self._zeros)
+        if not self._has_terms:
+            r_g -= r_0
+            return r_g
+        np.subtract(r_g, r_0, out=self._full_body)
+        flat = self._full_flat
+        if self._damping_rows.size:
+            flat[self._damping_flat] = v[self._damping_rows]
+        if self._coulomb_rows.size:
+            flat[self._coulomb_flat] = np.tanh(v[self._coulomb_rows] / self.friction_velocity)
+        if self._armature_rows.size:
+            flat[self._armature_flat] = zeta_dot[self._armature_rows]
+        return self._full
+
+    # ------------------------------------------------------------------ checks and samples
+    def mass_matrix_min_eigenvalue(self, n_samples: int = 64, seed: int = 0) -> float:
+        """Smallest eigenvalue of M(q) [kg m^2] over ``n_samples`` random q in the joint range.
+
+        q is uniform within the joint limits (clipped to [-pi, pi] rad for
+        revolute joints, [-1, 1] m for unbounded prismatic ones); the neutral
+        q = 0 is included. An estimate (an upper bound of the true minimum).
+        """
+        if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 1):
+            raise InvalidArgumentError(
+                f"n_samples={n_samples!r} must be a positive integer", value=n_samples, valid=">= 1"
+            )
+        rng = np.random.default_rng(seed)
+        smallest = math.inf
+        for q in self._sample_positions(rng, n_samples):
+            smallest = min(smallest, float(np.linalg.eigvalsh(self.mass_matrix(q))[0]))
+        return smallest
+
+    def _position_box(self) -> tuple[np.ndarray, np.ndarray]:
+        prismatic = np.array(
+            [
+                self.model.joints[j].shortname().startswith("JointModelP")
+                for j in range(1, self.model.njoints)
+            ]
+        )
+        reach = np.where(prismatic, 1.0, math.pi)
+        low = np.clip(self.lower_limits, -reach, reach)
+        high = np.clip(self.upper_limits, -reach, reach)
+        return low, np.maximum(high, low)
+
+    def _sample_positions(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        low, high = self._position_box()
+        samples = rng.uniform(low, high, size=(n, self.dof))
+        samples[0] = np.clip(0.0, low, high)
+        return samples
+
+    def _sample_full_regressors(self) -> np.ndarray:
+        """Full regressors at random states, stacked: shape (N m, p_full)."""
+        rng = np.random.default_rng(20240611)
+        n = max(30, math.ceil(4 * self._full.shape[1] / self.dof))
+        blocks = []
+        for q in self._sample_positions(rng, n):
+            v, zeta, zeta_dot = rng.standard_normal((3, self.dof))
+            blocks.append(np.array(self._full_regressor(q, v, zeta, zeta_dot)))
+        return np.vstack(blocks)
+
+    def _current_full_parameters(self) -> np.ndarray:
+        body = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
+        return np.concatenate(
+            [
+                *body,
+                self.damping[self._damping_rows],
+                self.coulomb_friction[self._coulomb_rows],
+                self.armature[self._armature_rows],
+            ]
+        )
+
+    def _check_inertias(self) -> None:
+        """Refuse a link whose inertia is unphysical or makes M singular (name the link)."""
+        for j in range(1, self.model.njoints):
+            inertia = self.model.inertias[j]
+            link = self.link_names[j - 1]
+            rotational = np.asarray(inertia.inertia)
+            eigenvalues = np.linalg.eigvalsh(0.5 * (rotational + rotational.T))
+            scale = max(1e-12, float(np.max(np.abs(eigenvalues))))
+            problem = None
+            if not inertia.mass >= 0.0:
+                problem = f"mass {inertia.mass:g} kg is negative"
+            elif eigenvalues[0] < -1e-9 * scale:
+                problem = (
+                    f"rotational inertia has a negative eigenvalue ({eigenvalues[0]:.3g} kg m^2)"
+                )
+            elif eigenvalues[2] > eigenvalues[0] + eigenvalues[1] + 1e-9 * scale:
+                problem = (
+                    "principal moments violate the triangle inequality "
+                    f"({', '.join(f'{e:.3g}' for e in eigenvalues)} kg m^2)"
+                )
+            if problem:
+                raise InertiaError(
+                    f"{self.name}: link '{link}' (with the links fixed to it): {problem}",
+                    value=link,
+                    valid="mass >= 0 and a physically consistent, positive semi-definite inertia",
+                )
+        rng = np.random.default_rng(7)
+        for q in self._sample_positions(rng, 8):
+            mass = self.mass_matrix(q)
+            eigenvalues, vectors = np.linalg.eigh(mass)
+            if not eigenvalues[0] > 1e-12 * max(1.0, float(eigenvalues[-1])):
+                k = int(np.argmax(np.abs(vectors[:, 0])))
+                link = self.link_names[k]
+                raise InertiaError(
+                    f"{self.name}: the mass matrix is singular or not positive definite "
+                    f"(smallest eigenvalue {eigenvalues[0]:.3g} at q={np.round(q, 3).tolist()}); "
+                    f"link '{link}' moved by joint '{self.joint_names[k]}' has (nearly) no mass or "
+                    "inertia about the joint axis",
+                    value=link,
+                    valid="links whose inertia makes M positive definite",
+                )

@@ -1,0 +1,403 @@
+"""The robot layer: dynamics, the Slotine-Li regressor, parameterisations, bad input."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import lagcons
+from lagcons import Robot
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER_URDFS = sorted((REPO / "robots").glob("*.urdf"))
+EXAMPLE_NAMES = ["ur3", "ur5", "ur10", "panda", "kinova", "z1", "xarm7", "so100"]
+CASES = [p.name for p in PAPER_URDFS] + EXAMPLE_NAMES
+_CACHE: dict[tuple, Robot] = {}
+
+
+def load(case: str, **options) -> Robot:
+    """Load a test robot once per option set (geometry skipped: dynamics only)."""
+    key = (case, tuple(sorted(options.items())))
+    if key not in _CACHE:
+        if case.endswith(".urdf"):
+            _CACHE[key] = Robot.from_urdf(REPO / "robots" / case, load_geometry=False, **options)
+        else:
+            _CACHE[key] = Robot.from_example_robot_data(case, load_geometry=False, **options)
+    return _CACHE[key]
+
+
+def random_state(robot: Robot, seed: int) -> tuple[np.ndarray, ...]:
+    """q within the joint range, v, zeta, zeta_dot standard normal."""
+    rng = np.random.default_rng(seed)
+    low = np.clip(robot.lower_limits, -math.pi, math.pi)
+    high = np.clip(robot.upper_limits, -math.pi, math.pi)
+    q = rng.uniform(low, high)
+    v, zeta, zeta_dot = rng.standard_normal((3, robot.dof))
+    return q, v, zeta, zeta_dot
+
+
+def pinocchio_reference(robot: Robot, q, v, zeta, zeta_dot) -> np.ndarray:
+    """M zeta_dot + C(q, v) zeta + g + D v + F_c tanh(v / v_f), from Pinocchio's own calls."""
+    qp = robot.to_pinocchio_q(q)
+    upper = pin.crba(robot.model, robot.data, qp)  # includes the armature
+    mass = np.triu(upper) + np.triu(upper, 1).T
+    coriolis = pin.computeCoriolisMatrix(robot.model, robot.data, qp, v)
+    gravity = pin.computeGeneralizedGravity(robot.model, robot.data, qp)
+    friction = robot.damping * v + robot.coulomb_friction * np.tanh(v / robot.friction_velocity)
+    return mass @ zeta_dot + coriolis @ zeta + gravity + friction
+
+
+def assert_close_relative(actual, expected, rtol=1e-9):
+    """Equal to rtol relative to the largest entry of expected."""
+    scale = max(1.0, float(np.max(np.abs(expected))))
+    assert np.max(np.abs(np.asarray(actual) - expected)) <= rtol * scale
+
+
+# ---------------------------------------------------------------- properties per robot
+@pytest.mark.parametrize("case", CASES)
+def test_mass_matrix_symmetric_positive_definite(case):
+    """M(q) is symmetric with positive eigenvalues at random states."""
+    robot = load(case)
+    for seed in range(3):
+        mass = robot.mass_matrix(random_state(robot, seed)[0])
+        assert mass.shape == (robot.dof, robot.dof)
+        assert np.array_equal(mass, mass.T)
+        assert np.linalg.eigvalsh(mass)[0] > 0
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_regressor_matches_pinocchio(case):
+    """Y theta equals M zeta_dot + C zeta + g (+ friction) from crba, computeCoriolisMatrix."""
+    robot = load(case)
+    for seed in range(3):
+        state = random_state(robot, seed)
+        y = robot.regressor(*state)
+        assert y.shape == (robot.dof, robot.n_parameters)
+        assert_close_relative(y @ robot.parameters, pinocchio_reference(robot, *state))
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_skew_symmetry(case):
+    """dM/dt - 2C is skew-symmetric, dM/dt by central differences along v."""
+    robot = load(case)
+    for seed in range(2):
+        q, v, _, _ = random_state(robot, seed)
+        h = 1e-6
+        mass_dot = (robot.mass_matrix(q + h * v) - robot.mass_matrix(q - h * v)) / (2 * h)
+        n = mass_dot - 2 * robot.coriolis_matrix(q, v)
+        scale = max(1.0, float(np.max(np.abs(mass_dot))))
+        assert np.max(np.abs(n + n.T)) < 1e-6 * scale
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_forward_inverse_dynamics_are_inverse(case):
+    """forward_dynamics(q, v, inverse_dynamics(q, v, a)) returns a."""
+    robot = load(case)
+    for seed in range(2):
+        q, v, a, _ = random_state(robot, seed)
+        tau = robot.inverse_dynamics(q, v, a)
+        assert_close_relative(robot.forward_dynamics(q, v, tau), a, rtol=1e-8)
+        assert_close_relative(robot._forward_dynamics_unchecked(q, v, tau), a, rtol=1e-8)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_base_and_full_give_same_torques(case):
+    """The base and full parameterisations give identical torques, and Y_full = Y_base B."""
+    base = load(case)
+    full = load(case, parameterization="full")
+    assert base.parameterization == "base" and full.parameterization == "full"
+    assert base.n_parameters <= full.n_parameters == base.n_full_parameters
+    for seed in range(2):
+        state = random_state(base, seed)
+        y_base, y_full = base.regressor(*state), full.regressor(*state)
+        assert_close_relative(y_base @ base.parameters, y_full @ full.parameters)
+        assert_close_relative(y_base @ base.full_to_base, y_full)
+    assert np.allclose(base.full_to_base @ full.parameters, base.parameters)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_base_has_no_zero_columns(case):
+    """No base-regressor column vanishes over random states; the base form has full rank."""
+    robot = load(case)
+    stacked = np.vstack([robot.regressor(*random_state(robot, s)) for s in range(20)])
+    assert np.all(np.max(np.abs(stacked), axis=0) > 1e-12)
+    assert np.linalg.matrix_rank(stacked) == robot.n_parameters
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_unchecked_regressor_writes_out(case):
+    """_regressor_unchecked with out= fills it with the same Y as regressor."""
+    robot = load(case)
+    state = random_state(robot, 5)
+    out = np.empty((robot.dof, robot.n_parameters))
+    result = robot._regressor_unchecked(*state, out=out)
+    assert result is out
+    assert np.array_equal(out, robot.regressor(*state))
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_pinocchio_coordinates_round_trip(case):
+    """from_pinocchio_q(to_pinocchio_q(q)) == q for q in (-pi, pi)."""
+    robot = load(case)
+    q = random_state(robot, 1)[0]
+    q_pin = robot.to_pinocchio_q(q)
+    assert q_pin.shape == (robot.model.nq,)
+    assert np.allclose(robot.from_pinocchio_q(q_pin), q, atol=1e-12)
+
+
+def test_continuous_joint_is_periodic():
+    """Kinova's continuous joints: q and q + 2 pi give the same dynamics."""
+    robot = load("kinova")
+    assert robot.model.nq == 9 and robot.dof == 6 and len(robot.continuous_joints) == 3
+    shift = np.zeros(robot.dof)
+    shift[[robot.joint_names.index(n) for n in robot.continuous_joints]] = 2 * math.pi
+    q, v, zeta, zeta_dot = random_state(robot, 3)
+    assert np.allclose(robot.mass_matrix(q), robot.mass_matrix(q + shift), atol=1e-12)
+    assert np.allclose(
+        robot.regressor(q, v, zeta, zeta_dot),
+        robot.regressor(q + shift, v, zeta, zeta_dot),
+        atol=1e-10,
+    )
+    assert np.allclose(
+        robot.forward_dynamics(q, v, zeta), robot.forward_dynamics(q + shift, v, zeta)
+    )
+
+
+# ---------------------------------------------------------------- paper arms, joint terms
+def test_paper_arm_base_parameter_counts():
+    """A planar 2R arm has 6 base parameters with gravity in its plane, 4 without."""
+    vertical = Robot.from_urdf(lagcons.paper_arm_paths()[0], load_geometry=False)
+    horizontal = Robot.from_urdf(
+        lagcons.paper_arm_paths()[0], gravity=(0, -9.81, 0), load_geometry=False
+    )
+    assert (vertical.n_parameters, horizontal.n_parameters) == (6, 4)
+    assert np.allclose(horizontal.gravity_torque(np.array([0.3, -1.0])), 0.0)
+
+
+def test_slotine_li_arm_matches_its_closed_form():
+    """Arm 0's M equals the Slotine-Li closed form (a1 + 2 a3 cos q2 + 2 a4 sin q2 ...)."""
+    robot = load("planar_2link_0.urdf")
+    m1, l1, lc1, i1, me, lce, ie, de = 1.0, 1.0, 0.5, 0.12, 2.0, 0.6, 0.25, math.radians(30)
+    a1 = i1 + m1 * lc1**2 + ie + me * lce**2 + me * l1**2
+    a2 = ie + me * lce**2
+    a3, a4 = me * l1 * lce * math.cos(de), me * l1 * lce * math.sin(de)
+    q2 = 0.7
+    h12 = a2 + a3 * math.cos(q2) + a4 * math.sin(q2)
+    expected = np.array([[a1 + 2 * a3 * math.cos(q2) + 2 * a4 * math.sin(q2), h12], [h12, a2]])
+    assert np.allclose(robot.mass_matrix(np.array([0.4, q2])), expected, atol=1e-12)
+
+
+def test_paper_fleet_and_package_copies():
+    """load_paper_fleet gives six 2-DOF arms; the package URDFs equal robots/'s."""
+    paths = lagcons.paper_arm_paths()
+    assert [p.name for p in paths] == [p.name for p in PAPER_URDFS]
+    for packaged, top in zip(paths, PAPER_URDFS, strict=True):
+        assert packaged.read_bytes() == top.read_bytes()
+    fleet = lagcons.load_paper_fleet()
+    assert [r.dof for r in fleet] == [2] * 6
+    assert all(r.joint_names == ("joint1", "joint2") for r in fleet)
+    assert len({tuple(np.round(r.parameters, 9)) for r in fleet}) == 6
+    assert all(r.visual_model is not None and r.visual_model.ngeoms > 0 for r in fleet)
+
+
+def test_joint_terms_all_and_armature():
+    """joint_terms='all' with armature: identity holds and the true joint terms are recovered."""
+    robot = load("ur5", joint_terms="all", armature=0.05, parameterization="full")
+    assert robot.n_full_parameters == 60 + 3 * 6
+    for seed in range(2):
+        state = random_state(robot, seed)
+        assert_close_relative(
+            robot.regressor(*state) @ robot.parameters, pinocchio_reference(robot, *state)
+        )
+    index = robot.parameter_names.index("wrist_3_joint.armature")
+    assert robot.parameters[index] == 0.05
+    base = load("ur5", joint_terms="all", armature=0.05)
+    state = random_state(base, 9)
+    assert_close_relative(
+        base.regressor(*state) @ base.parameters, pinocchio_reference(base, *state)
+    )
+
+
+def test_coulomb_friction_is_smooth_sign():
+    """xarm7's URDF friction enters as F_c tanh(v / v_f) in inverse dynamics and regressor."""
+    robot = load("xarm7")
+    assert np.all(robot.coulomb_friction > 0)
+    q, v, a, _ = random_state(robot, 0)
+    qp = robot.to_pinocchio_q(q)
+    expected = pin.rnea(robot.model, robot.data, qp, v, a) + robot.damping * v
+    expected += robot.coulomb_friction * np.tanh(v / robot.friction_velocity)
+    assert_close_relative(robot.inverse_dynamics(q, v, a), expected)
+
+
+def test_coulomb_friction_refused_or_ignored_on_request():
+    """coulomb_friction='refuse' raises naming a joint; 'ignore' warns and zeroes it."""
+    with pytest.raises(lagcons.RobotModelError, match="joint1"):
+        Robot.from_example_robot_data("xarm7", load_geometry=False, coulomb_friction="refuse")
+    with pytest.warns(UserWarning, match="ignored"):
+        robot = Robot.from_example_robot_data(
+            "xarm7", load_geometry=False, coulomb_friction="ignore"
+        )
+    assert np.all(robot.coulomb_friction == 0)
+
+
+# ---------------------------------------------------------------- uncertainty
+def test_scaled_parameters_reproducible_and_consistent():
+    """with_parameters_scaled: seed-reproducible, different, nominal kept, identity holds."""
+    nominal = load("ur5")
+    a = nominal.with_parameters_scaled(seed=3, spread=0.2)
+    b = nominal.with_parameters_scaled(seed=3, spread=0.2)
+    c = nominal.with_parameters_scaled(seed=4, spread=0.2)
+    assert np.array_equal(a.parameters, b.parameters)
+    assert not np.allclose(a.parameters, nominal.parameters)
+    assert not np.allclose(a.parameters, c.parameters)
+    assert np.array_equal(a.nominal_parameters, nominal.parameters)
+    assert a.parameter_names == nominal.parameter_names
+    masses = [a.model.inertias[j].mass / nominal.model.inertias[j].mass for j in range(1, 7)]
+    assert all(0.8 <= s <= 1.2 for s in masses)
+    state = random_state(a, 2)
+    assert_close_relative(a.regressor(*state) @ a.parameters, pinocchio_reference(a, *state))
+    doubled = nominal.with_parameters_scaled(2.0)
+    assert np.allclose(doubled.parameters, 2 * nominal.parameters)
+
+
+def test_min_eigenvalue_estimate():
+    """mass_matrix_min_eigenvalue is positive and below M's smallest eigenvalue at q = 0."""
+    robot = load("planar_2link_0.urdf")
+    estimate = robot.mass_matrix_min_eigenvalue(n_samples=32, seed=1)
+    assert 0 < estimate <= np.linalg.eigvalsh(robot.mass_matrix(np.zeros(2)))[0] + 1e-15
+
+
+def test_arrays_handed_out_are_read_only():
+    """parameters, limits and joint terms cannot be modified by callers."""
+    robot = load("ur5")
+    for array in (robot.parameters, robot.nominal_parameters, robot.lower_limits, robot.damping):
+        with pytest.raises(ValueError):
+            array[0] = 1.0
+
+
+def test_limits_and_names():
+    """Joint names, limits (inf where absent) and link names come from the URDF."""
+    kinova = load("kinova")
+    continuous = [kinova.joint_names.index(n) for n in kinova.continuous_joints]
+    assert np.all(np.isinf(kinova.lower_limits[continuous]))
+    panda = load("panda")
+    assert panda.dof == 7 and "panda_finger_joint1" not in panda.joint_names
+    assert panda.effort_limits[0] == 87.0
+    arm = load("planar_2link_0.urdf")
+    assert arm.link_names == ("link1", "link2")
+    assert np.allclose(arm.upper_limits, 2 * math.pi)
+
+
+# ---------------------------------------------------------------- bad input
+ARM_XML = (PAPER_URDFS[0]).read_text() if PAPER_URDFS else ""
+
+
+def test_missing_file():
+    """A missing URDF path raises RobotFileNotFoundError."""
+    with pytest.raises(lagcons.RobotFileNotFoundError, match="does not exist"):
+        Robot.from_urdf("/nonexistent/arm.urdf")
+
+
+def test_malformed_xml():
+    """Malformed XML raises URDFParseError."""
+    with pytest.raises(lagcons.URDFParseError, match="not well-formed"):
+        Robot.from_urdf("<robot name='x'><link name='a'></robot>")
+
+
+def test_unknown_example_robot_lists_valid_names():
+    """An unknown example-robot-data name lists the valid ones."""
+    with pytest.raises(lagcons.UnknownRobotError, match="ur5") as info:
+        Robot.from_example_robot_data("ur6")
+    assert "panda" in info.value.valid
+
+
+def test_unknown_locked_joint_lists_joints():
+    """An unknown locked joint lists the model's joints."""
+    with pytest.raises(lagcons.JointNotFoundError, match="joint1, joint2"):
+        Robot.from_urdf(ARM_XML, locked_joints=["elbow"], load_geometry=False)
+
+
+def test_locked_joint_at_position():
+    """Locking joint2 at a position leaves a 1-DOF arm whose gravity torque reflects it."""
+    robot = Robot.from_urdf(ARM_XML, locked_joints={"joint2": 0.5}, load_geometry=False)
+    assert robot.dof == 1 and robot.joint_names == ("joint1",)
+    full = load("planar_2link_0.urdf")
+    assert np.isclose(
+        robot.gravity_torque(np.array([0.3]))[0], full.gravity_torque(np.array([0.3, 0.5]))[0]
+    )
+
+
+def test_singular_inertia_names_the_link():
+    """A massless, inertia-free link 2 makes M singular: the error names link2."""
+    xml = ARM_XML.replace('<mass value="2.0" />', '<mass value="0.0" />')
+    xml = xml.replace(
+        'ixx="0.0125" ixy="0.0" ixz="0.0" iyy="0.25" iyz="0.0" izz="0.25"',
+        'ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"',
+    )
+    assert xml != ARM_XML
+    with pytest.raises(lagcons.InertiaError, match="link2"):
+        Robot.from_urdf(xml, load_geometry=False)
+
+
+def test_unphysical_inertia_names_the_link():
+    """An inertia violating the triangle inequality is refused, naming the link."""
+    xml = ARM_XML.replace('iyy="0.12" iyz="0.0" izz="0.12"', 'iyy="0.12" iyz="0.0" izz="5.0"')
+    with pytest.raises(lagcons.InertiaError, match="link1"):
+        Robot.from_urdf(xml, load_geometry=False)
+
+
+@pytest.mark.parametrize("kind", ["floating", "planar"])
+def test_unsupported_joint_type(kind):
+    """A floating or planar joint is refused, naming the joint."""
+    xml = ARM_XML.replace(
+        '<joint name="joint2" type="revolute">', f'<joint name="joint2" type="{kind}">'
+    )
+    with pytest.raises(lagcons.UnsupportedJointError, match="joint2"):
+        Robot.from_urdf(xml)
+
+
+def test_mimic_joint_refused_unless_locked():
+    """An unlocked mimic joint is refused naming it; locked, the model loads."""
+    xml = ARM_XML.replace(
+        '<child link="link2" />', '<child link="link2" /><mimic joint="joint1" />'
+    )
+    assert xml != ARM_XML
+    with pytest.raises(lagcons.UnsupportedJointError, match="joint2.*mimic"):
+        Robot.from_urdf(xml, load_geometry=False)
+    assert Robot.from_urdf(xml, locked_joints=["joint2"], load_geometry=False).dof == 1
+
+
+@pytest.mark.parametrize("method", ["mass_matrix", "gravity_torque"])
+def test_wrong_shape_of_q(method):
+    """q of the wrong shape raises ShapeError naming the expected shape."""
+    robot = load("planar_2link_0.urdf")
+    with pytest.raises(lagcons.ShapeError, match=r"expected \(2,\)"):
+        getattr(robot, method)(np.zeros(3))
+
+
+def test_wrong_shape_of_v():
+    """v of the wrong shape in regressor raises ShapeError."""
+    robot = load("planar_2link_0.urdf")
+    with pytest.raises(lagcons.ShapeError, match=r"v has shape \(2, 1\)"):
+        robot.regressor(np.zeros(2), np.zeros((2, 1)), np.zeros(2), np.zeros(2))
+
+
+def test_bad_options():
+    """An unknown parameterisation or a bad gravity vector is refused."""
+    with pytest.raises(lagcons.InvalidArgumentError, match="'base', 'full'"):
+        Robot.from_urdf(ARM_XML, parameterization="minimal")
+    with pytest.raises(lagcons.ShapeError, match="gravity"):
+        Robot.from_urdf(ARM_XML, gravity=(0, -9.81))
+
+
+def test_missing_meshes_warn_and_keep_dynamics():
+    """Missing meshes give a UserWarning and no geometry, but the dynamics load."""
+    path, _, _ = lagcons.example_robot("ur5")
+    with pytest.warns(UserWarning, match="geometry not loaded"):
+        robot = Robot.from_urdf(path, package_dirs=["/nonexistent"])
+    assert robot.visual_model is None and robot.collision_model is None
+    assert robot.dof == 6
