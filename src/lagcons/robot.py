@@ -254,6 +254,8 @@ class Robot:
         self.nominal_full_parameters = _read_only(np.array(nominal_full_parameters))
         self.nominal_parameters = _read_only(self.full_to_base @ nominal_full_parameters)
         self._take_columns = parameterization == "base"
+        self._shape = (m, self.n_parameters)
+        self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
 
     # ------------------------------------------------------------------ constructors
     @classmethod
@@ -695,8 +697,11 @@ class Robot:
         otherwise returns a new array.
         """
         full = self._full_regressor(q, v, zeta, zeta_dot)
-        if self._take_columns:
-            return np.take(full, self._columns, axis=1, out=out)
+        if self._take_columns:  # a flat take is ~2x cheaper than take(axis=1)
+            if out is None:
+                return full.ravel().take(self._flat_columns).reshape(self._shape)
+            full.ravel().take(self._flat_columns, out=out.reshape(-1))
+            return out
         if out is not None:
             out[...] = full
             return out
