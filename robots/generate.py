@@ -206,6 +206,13 @@ def build(index: int, arm: ArmParameters) -> ud.URDF:
     return ud.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
 
 
+def urdf_text(index: int, arm: ArmParameters) -> str:
+    """The indented URDF text of one arm, as written to disk."""
+    tree = ET.fromstring(build(index, arm).write_xml_string())
+    ET.indent(tree, space="  ")
+    return '<?xml version="1.0"?>\n' + ET.tostring(tree, encoding="unicode") + "\n"
+
+
 def table() -> str:
     """The Markdown parameter table of robots/README.md."""
     head = (
@@ -222,9 +229,7 @@ def table() -> str:
 def main() -> None:
     """Write every arm's URDF into each output directory and print the table."""
     for k, arm in enumerate(ARMS):
-        tree = ET.fromstring(build(k, arm).write_xml_string())
-        ET.indent(tree, space="  ")
-        text = '<?xml version="1.0"?>\n' + ET.tostring(tree, encoding="unicode") + "\n"
+        text = urdf_text(k, arm)
         for folder in OUTPUT_DIRS:
             folder.mkdir(parents=True, exist_ok=True)
             (folder / file_name(k)).write_text(text)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -202,6 +203,19 @@ def test_paper_fleet_and_package_copies():
     assert all(r.joint_names == ("joint1", "joint2") for r in fleet)
     assert len({tuple(np.round(r.parameters, 9)) for r in fleet}) == 6
     assert all(r.visual_model is not None and r.visual_model.ngeoms > 0 for r in fleet)
+
+
+def test_generator_output_is_current(monkeypatch):
+    """robots/generate.py regenerates exactly the committed URDFs and their README table."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("generate", REPO / "robots" / "generate.py")
+    generate = importlib.util.module_from_spec(spec)
+    monkeypatch.setitem(sys.modules, "generate", generate)  # dataclasses look it up
+    spec.loader.exec_module(generate)
+    for k, arm in enumerate(generate.ARMS):
+        assert (REPO / "robots" / generate.file_name(k)).read_text() == generate.urdf_text(k, arm)
+    assert generate.table() in (REPO / "robots" / "README.md").read_text()
 
 
 def test_joint_terms_all_and_armature():

@@ -53,7 +53,7 @@ from .errors import (
     URDFParseError,
 )
 from .example_robots import example_robot
-from .urdf_info import UrdfJoint, read_urdf
+from .urdf_info import UrdfJoint, UrdfSource, read_urdf
 
 __all__ = ["Robot", "BODY_PARAMETER_NAMES"]
 
@@ -124,7 +124,7 @@ class Robot:
     ) -> None:
         """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
         self.model = model
-        self.data = model.create_data() if hasattr(model, "create_data") else model.createData()
+        self.data = model.createData()
         self.visual_model = visual_model
         self.collision_model = collision_model
         self.urdf_path = urdf_path
@@ -441,7 +441,7 @@ class Robot:
 
     @staticmethod
     def _load_geometry(
-        model: pin.Model, source, dirs: list[str], where: str
+        model: pin.Model, source: UrdfSource, dirs: list[str], where: str
     ) -> tuple[pin.GeometryModel | None, pin.GeometryModel | None]:
         models = []
         try:
