@@ -16,7 +16,12 @@ from lagcons import (
 
 @pytest.fixture
 def graphs():
-    return lagcons.paper_graphs()
+    """A directed ring 0 -> 1 -> ... -> 5 -> 0 split in three: every interval needs all three."""
+    return (
+        Digraph.from_edges(6, [(1, 0), (4, 3)]),
+        Digraph.from_edges(6, [(2, 1), (5, 4)]),
+        Digraph.from_edges(6, [(3, 2), (0, 5)]),
+    )
 
 
 def reference_partition(topology, t_end):
@@ -86,6 +91,17 @@ def test_paper_random_switching_passes_and_matches_the_reference(graphs, period,
     lengths = rep.intervals[:, 1] - rep.intervals[:, 0]
     assert rep.longest_interval == lengths.max() and lengths.min() >= 3 * period - 1e-12
     assert not rep.intervals.flags.writeable
+
+
+def test_paper_graphs_random_switching_passes():
+    """The paper graphs under 20 s of random switching pass; intervals need two graphs at least."""
+    top = RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+    rep = check_joint_connectivity(top, 20.0)
+    closed, rem = reference_partition(top, 20.0)
+    assert rep.ok
+    np.testing.assert_array_equal(rep.intervals, np.array(closed))
+    lengths = rep.intervals[:, 1] - rep.intervals[:, 0]
+    assert lengths.min() >= 2 * 0.05 - 1e-12
 
 
 def test_dwell_times_are_reported(graphs):

@@ -181,17 +181,18 @@ def test_union_rejects_bad_lists():
         union([Digraph.from_edges(2, []), Digraph.from_edges(3, [])])
 
 
-def test_paper_graphs_need_all_three():
-    """No paper graph, nor any pair, has a spanning tree; the union of the three does."""
+def test_paper_graphs_jointly_connected():
+    """No paper graph alone has a spanning tree; their union is strongly connected, unbalanced."""
     gs = lagcons.paper_graphs()
     assert len(gs) == 3 and all(g.n == 6 for g in gs)
-    for i in range(3):
-        assert not gs[i].has_spanning_tree()
-        for j in range(i + 1, 3):
-            assert not union([gs[i], gs[j]]).has_spanning_tree()
+    for g in gs:
+        assert not g.has_spanning_tree()
+        assert len(g.closed_groups()) >= 2
     u = union(gs)
     assert u.roots() == tuple(range(6))
-    np.testing.assert_allclose(u.left_eigenvector(), 1 / 6)
+    gamma = u.left_eigenvector()
+    assert np.all(gamma > 0) and np.ptp(gamma) > 0.1  # not balanced
+    np.testing.assert_allclose(gamma @ u.laplacian, 0, atol=1e-12)
 
 
 def test_equality_hash_and_dict_round_trip():

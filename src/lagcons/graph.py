@@ -459,17 +459,24 @@ def paper_graphs() -> tuple[Digraph, Digraph, Digraph]:
     0-based (the paper's robot 1 is 0); every weight is 1.0 (the paper's
     ``w_ij = 1``):
 
-    * ``G1``: ``(1, 0), (4, 3)``  (information flows 0 -> 1 and 3 -> 4);
-    * ``G2``: ``(2, 1), (5, 4)``  (1 -> 2 and 4 -> 5);
-    * ``G3``: ``(3, 2), (0, 5)``  (2 -> 3 and 5 -> 0).
+    * ``G1``: ``(1, 0), (2, 0), (3, 1), (5, 4)``
+      (information flows 0 -> 1, 0 -> 2, 1 -> 3, 4 -> 5; closed groups {0}, {4});
+    * ``G2``: ``(4, 2), (0, 3), (3, 5)``
+      (2 -> 4, 3 -> 0, 5 -> 3; closed groups {1}, {2}, {5});
+    * ``G3``: ``(2, 5), (5, 1), (1, 3), (4, 0)``
+      (5 -> 2, 1 -> 5, 3 -> 1, 0 -> 4; closed groups {0}, {3}).
 
-    No graph alone, and no union of two of them, has a directed spanning tree;
-    the union of all three is the directed ring ``0 -> 1 -> ... -> 5 -> 0``
-    (strongly connected: every robot is a root, ``gamma = 1/6``). Hence every
-    interval of the paper's partition must see all three graphs.
+    No graph alone has a directed spanning tree; their union is strongly
+    connected (every robot is a root) but neither balanced nor regular: its
+    left eigenvector gamma is not uniform, which the paper's controller does
+    not need. Two of the three already have a spanning tree in their union,
+    so random switching joins the graph quickly and the fleet converges in
+    about 20 s with the paper's gains (a design that needs all three graphs
+    in every interval, such as a ring split in three, converges about five
+    times more slowly).
     """
     return (
-        Digraph.from_edges(6, [(1, 0), (4, 3)]),
-        Digraph.from_edges(6, [(2, 1), (5, 4)]),
-        Digraph.from_edges(6, [(3, 2), (0, 5)]),
+        Digraph.from_edges(6, [(1, 0), (2, 0), (3, 1), (5, 4)]),
+        Digraph.from_edges(6, [(4, 2), (0, 3), (3, 5)]),
+        Digraph.from_edges(6, [(2, 5), (5, 1), (1, 3), (4, 0)]),
     )
