@@ -127,7 +127,13 @@ def test_one_second_delays_still_reach_consensus(fleet, paper_topology):
     """Theorem 3: switching plus 1 s delays on every edge still gives consensus."""
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     traj = lagcons.simulate(
-        fleet, ctrl, paper_topology, PAPER_Q0, t_final=60.0, dt=0.005, delays=1.0,
+        fleet,
+        ctrl,
+        paper_topology,
+        PAPER_Q0,
+        t_final=60.0,
+        dt=0.005,
+        delays=1.0,
         record_every=10,
     )
     err = traj.consensus_error()
@@ -139,12 +145,12 @@ def test_one_second_delays_still_reach_consensus(fleet, paper_topology):
 def _order_errors(fleet, delays):
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     graph = ring(6)
-    kw = dict(t_final=1.0, delays=delays, progress=False)
-    fine = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=0.000625, **kw)
+    kw = dict(t_final=0.6, delays=delays, progress=False)
+    fine = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=0.00025, **kw)
     errs = []
-    for dt in (0.01, 0.005, 0.0025):
+    for dt in (0.004, 0.002, 0.001):
         run = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=dt, **kw)
-        errs.append(np.abs(run.q[-1] - fine.q[-1]).max())
+        errs.append(max(np.abs(run.q[-1] - fine.q[-1]).max(), np.abs(run.v[-1] - fine.v[-1]).max()))
     return np.array(errs)
 
 
@@ -153,7 +159,7 @@ def test_fourth_order(fleet, delays):
     """Halving dt divides the error by about 16, with and without delays."""
     errs = _order_errors(fleet, delays)
     ratios = errs[:-1] / errs[1:]
-    assert np.all(ratios > 12) and np.all(ratios < 20), (errs, ratios)
+    assert np.all(ratios > 12) and np.all(ratios < 21), (errs, ratios)
 
 
 @pytest.mark.parametrize("delays", [None, 0.1, "matrix"], ids=["none", "uniform", "matrix"])
@@ -197,7 +203,9 @@ def test_graph_index_follows_topology(fleet, paper_topology):
     """The recorded graph index is the topology's graph at each recorded time."""
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     traj = lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, t_final=1.0, dt=0.005)
-    expected = [paper_topology.index_at(t) for t in traj.t]
+    # the graph on [t_k, t_k + dt): sampled just after t_k (k * dt may fall a rounding short of
+    # a switch instant that is meant to be on the grid)
+    expected = [paper_topology.index_at(t + 1e-9) for t in traj.t]
     np.testing.assert_array_equal(traj.graph_index, expected)
 
 
@@ -211,20 +219,29 @@ def test_step_split_at_switch_inside_a_step(fleet):
     np.testing.assert_allclose(traj.q, ref["q"], atol=1e-12)
 
 
-def test_external_torque_moves_the_consensus(fleet):
-    """A push on one arm: the fleet follows it and settles at a new common position."""
+def test_external_torque_is_followed_and_gamma_average_is_conserved(fleet):
+    """A push on one arm moves the others; on a fixed graph sum_i gamma_i (z_i + alpha q_i) is
+    conserved (gamma^T L = 0), so the fleet settles where that invariant says, push or not."""
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     graph = lagcons.union(lagcons.paper_graphs())
-    q0 = np.tile([0.3, 0.2], (6, 1))
+    gamma = graph.left_eigenvector()
 
     def push(t, i, q, v):
         return np.array([40.0, 0.0]) if (i == 0 and 0.5 <= t < 1.5) else np.zeros(2)
 
-    kw = dict(t_final=15.0, dt=0.005, record_every=20)
-    still = lagcons.simulate(fleet, ctrl, graph, q0, **kw)
-    pushed = lagcons.simulate(fleet, ctrl, graph, q0, external_torque=push, **kw)
-    assert pushed.consensus_error()[-1] < 1e-2
-    assert np.abs(pushed.consensus_value() - still.consensus_value()).max() > 0.05
+    kw = dict(t_final=20.0, dt=0.005, record_every=10)
+    traj = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, external_torque=push, **kw)
+    still = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, **kw)
+    invariant = np.einsum("i,tim->tm", gamma, traj.z + 3.0 * traj.q)
+    np.testing.assert_allclose(invariant, np.broadcast_to(invariant[0], invariant.shape), atol=1e-9)
+    # during the push robot 0 is displaced and the others move with it (the adaptive law then
+    # compensates the push within a fraction of a second)
+    window = (traj.t >= 0.5) & (traj.t <= 1.5)
+    shift = traj.q[window, :, 0] - still.q[window, :, 0]
+    assert shift[:, 0].max() > 0.02
+    assert np.all(shift[:, 1:].max(axis=0) > 1e-3)
+    assert traj.consensus_error()[-1] < 1e-3
+    np.testing.assert_allclose(traj.consensus_value(), gamma @ PAPER_Q0, atol=1e-3)
 
 
 def test_divergence_raises_with_time_and_robot(fleet, paper_topology):

@@ -64,11 +64,14 @@ class XiHistory:
         self._xi0: np.ndarray | None = None
 
     # -- filling -------------------------------------------------------------
+    def start(self, xi0: np.ndarray) -> None:
+        """Set xi(0), the default history for t < 0, before the first stage is evaluated."""
+        self._xi0 = np.array(xi0, dtype=float)
+        self._count = 0
+
     def push(self, t: float, xi: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> None:
         """Append the sample at step boundary ``t`` (times must increase)."""
-        if self._count == 0:
-            self._xi0 = np.array(xi, dtype=float)
-        elif self._count == self._t.shape[0]:
+        if self._count == self._t.shape[0]:
             self._make_room(t)
         k = self._count
         self._t[k] = t
@@ -148,7 +151,7 @@ class XiHistory:
         if self.initial_history is not None:
             return np.asarray(self.initial_history(t), dtype=float)
         if self._xi0 is None:
-            raise RuntimeError("history queried before the initial sample was pushed")
+            raise RuntimeError("XiHistory.start(xi0) must be called before the first query")
         return self._xi0
 
 

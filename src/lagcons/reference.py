@@ -69,6 +69,7 @@ def simulate_reference(
         )
         for i, r in enumerate(robots)
     ]
+    xi_initial = [st.v + alpha * st.q for st in states]  # the history before t = 0
     # per robot: times, xi, left and right derivatives of xi at step boundaries
     hist: list[list[Any]] = [[[], [], [], []] for _ in range(n)]
 
@@ -77,8 +78,8 @@ def simulate_reference(
 
     def delayed_xi(j: int, when: float) -> np.ndarray:
         times, xs, dls, drs = hist[j]
-        if when < times[0]:
-            return xs[0]
+        if not times or when < times[0]:
+            return xi_initial[j]
         if len(times) == 1:
             return xs[0]
         k = bisect.bisect_right(times, when) - 1

@@ -554,6 +554,8 @@ def simulate(
     g_prev: int | None = None
     t = 0.0
     hist = dyn.history
+    if hist is not None:
+        hist.start(dyn.xi(x))
     for k in range(n_steps):
         t = k * dt
         t_end = min((k + 1) * dt, t_final)
