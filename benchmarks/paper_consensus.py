@@ -1,0 +1,64 @@
+"""The paper's two simulations: consensus error at 10, 20, 40 s, consensus value, wall times.
+
+Run: python benchmarks/paper_consensus.py   (about a minute on 2 cores)
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+import lagcons
+
+PAPER_Q0 = np.array(
+    [
+        [np.pi / 6, np.pi / 3],
+        [-np.pi / 6, np.pi / 6],
+        [-np.pi / 2, np.pi / 2],
+        [np.pi / 3, -np.pi / 6],
+        [-2 * np.pi / 3, -2 * np.pi / 3],
+        [np.pi / 2, -np.pi / 2],
+    ]
+)
+
+
+def run(delays: float | None, t_final: float, dt: float) -> tuple[lagcons.Trajectory, float]:
+    fleet = lagcons.load_paper_fleet()
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+    t0 = time.perf_counter()
+    traj = lagcons.simulate(
+        fleet, ctrl, topo, PAPER_Q0, t_final=t_final, dt=dt, delays=delays, progress=False
+    )
+    return traj, time.perf_counter() - t0
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--t-final", type=float, default=40.0, help="horizon [s] (default 40)")
+    args = parser.parse_args()
+    print(f"lagcons {lagcons.__version__}, {os.cpu_count()} cores")
+    print(f"{'case':<22} {'err@10s':>9} {'err@20s':>9} {'err@40s':>9} {'|v|@end':>9}  value")
+    for name, delays in (("switching", None), ("switching + 1 s delay", 1.0)):
+        traj, _ = run(delays, args.t_final, 0.005)
+        err = traj.consensus_error()
+        at = [err[np.searchsorted(traj.t, s)] if s <= traj.t[-1] else np.nan for s in (10, 20, 40)]
+        print(
+            f"{name:<22} {at[0]:9.2e} {at[1]:9.2e} {at[2]:9.2e} {traj.velocity_norm()[-1]:9.2e}"
+            f"  {np.array2string(traj.consensus_value(), precision=4)}"
+        )
+    print("\nwall time of a 20 s run (6 arms, random switching every 50 ms):")
+    for dt in (0.005, 0.001):
+        for name, delays in (("no delay", None), ("1 s delay", 1.0)):
+            _, wall = run(delays, 20.0, dt)
+            print(
+                f"  dt = {dt * 1e3:.0f} ms, {name:<9}: {wall:6.2f} s "
+                f"({20.0 / wall:5.1f}x real time)"
+            )
+
+
+if __name__ == "__main__":
+    main()
