@@ -1,15 +1,24 @@
-"""3D playback: the offline page (checked in headless Chromium) and the live viewer."""
+"""3D playback: the offline page (checked in headless Chromium) and the live viewer.
+
+Every page here is made from real ``lagcons.Robot`` models and real
+``lagcons.simulate`` runs (short ones).
+"""
 
 from __future__ import annotations
 
+import base64
 import os
 import re
+import sysconfig
 import urllib.request
+from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import pytest
+import umsgpack
+from scipy.spatial.transform import Rotation
 
-import _playback_fixtures as fx
 import lagcons
 from lagcons import browser, playback
 
@@ -18,22 +27,94 @@ needs_browser = pytest.mark.skipif(
     CHROMIUM is None, reason="no Chromium found (install Debian's chromium or set LAGCONS_CHROMIUM)"
 )
 SIZE = (480, 320)  # small windows keep each browser run at a few seconds
-T_GRAPH0, T_GRAPH1 = 1.0, 3.0  # the fixture's graph switches every 2 s
+Q0 = np.random.default_rng(1).uniform(-2.0, 2.0, (6, 2))  # six 2-link arms [rad]
+UR5_URDF = (
+    Path(sysconfig.get_paths()["purelib"])
+    / "cmeel.prefix/share/example-robot-data/robots/ur_description/urdf/ur5_robot.urdf"
+)
+
+
+def _edges(n, pairs):
+    return lagcons.Digraph.from_edges(n, pairs)
+
+
+def _pair_run(robots, *, dt, t_final, K=20.0):
+    """Two robots; robot 0 listens to 1 until t_final / 2, then 1 listens to 0."""
+    q0 = np.random.default_rng(0).uniform(-1.0, 1.0, (2, robots[0].dof))
+    topo = lagcons.SwitchingTopology(
+        [_edges(2, [(0, 1)]), _edges(2, [(1, 0)])], [t_final / 2], [0, 1]
+    )
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=2.0, K=K, Gamma=2.0)
+    return lagcons.simulate(robots, ctrl, topo, q0, t_final=t_final, dt=dt, progress=False)
+
+
+def _scene(traj, robots):
+    """The scene export_html would build with its defaults (50 fps)."""
+    return playback._build_scene(
+        traj,
+        robots,
+        fps=50.0,
+        base_placements=None,
+        edge_anchor="base",
+        colors=None,
+        edge_height=None,
+    )
+
+
+def active_edges(traj, time: float) -> set[tuple[int, int]]:
+    """Edges (i, j) of the graph holding at ``time`` [s] (sample at or before)."""
+    k = int(np.searchsorted(traj.t, time + 1e-9, side="right") - 1)
+    a = traj.graph_adjacency[traj.graph_index[k]]
+    return {(int(i), int(j)) for i, j in zip(*np.nonzero(a > 0), strict=True) if i != j}
 
 
 @pytest.fixture(scope="module")
-def two_link_page(tmp_path_factory):
-    robots = [fx.two_link(f"arm{i}") for i in range(6)]
-    traj = fx.trajectory(6, 2)
-    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("two") / "p.html")
+def fleet():
+    return lagcons.load_paper_fleet()
+
+
+@pytest.fixture(scope="module")
+def paper_run(fleet):
+    """The paper's fleet and gains; the graph switches 0 -> 1 -> 2 at 1 s and 2 s."""
+    topo = lagcons.SwitchingTopology(lagcons.paper_graphs(), [1.0, 2.0], [0, 1, 2])
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    return lagcons.simulate(fleet, ctrl, topo, Q0, t_final=3.0, dt=0.005, progress=False)
+
+
+@pytest.fixture(scope="module")
+def ur5():
+    return lagcons.Robot.from_example_robot_data("ur5")
+
+
+@pytest.fixture(scope="module")
+def ur5_without_meshes():
+    """UR5 whose package:// meshes cannot be found: visual_model is None."""
+    with pytest.warns(UserWarning, match="geometry not loaded"):
+        robot = lagcons.Robot.from_urdf(UR5_URDF, package_dirs=[os.devnull], name="ur5_bare")
+    assert robot.visual_model is None and robot.collision_model is None
+    return robot
+
+
+@pytest.fixture(scope="module")
+def two_link_page(tmp_path_factory, fleet, paper_run):
+    path = playback.export_html(paper_run, fleet, tmp_path_factory.mktemp("two") / "p.html")
+    return path, paper_run, fleet
+
+
+@pytest.fixture(scope="module")
+def ur_page(tmp_path_factory, ur5, ur5_without_meshes):
+    robots = [ur5, ur5_without_meshes]
+    traj = _pair_run(robots, dt=0.001, t_final=0.6)
+    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("ur") / "p.html")
     return path, traj, robots
 
 
 @pytest.fixture(scope="module")
-def ur_page(tmp_path_factory):
-    robots = [fx.ur("ur5", "left"), fx.ur("ur5", "right")]
-    traj = fx.trajectory(2, 6)
-    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("ur") / "p.html")
+def panda_page(tmp_path_factory):
+    panda = lagcons.Robot.from_example_robot_data("panda")  # fingers locked: 7 DOF
+    robots = [panda, panda.with_parameters_scaled(seed=1)]
+    traj = _pair_run(robots, dt=0.0005, t_final=0.3)
+    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("panda") / "p.html")
     return path, traj, robots
 
 
@@ -63,43 +144,90 @@ def test_page_is_self_contained(two_link_page):
     assert "MeshCat.Viewer" in text
 
 
-def test_meshes_are_sent_once_per_file():
+def _decode(geometry, matrix):
+    """Vertices [m] (V, 3) and faces (F, 3) of an indexed, quantised BufferGeometry."""
+    dtypes = {"Int16Array": "<i2", "Uint16Array": "<u2", "Uint32Array": "<u4"}
+    pos, index = geometry["data"]["attributes"]["position"], geometry["data"]["index"]
+    raw = np.frombuffer(pos["array"].data, dtype=dtypes[pos["type"]]).reshape(-1, 3)
+    faces = np.frombuffer(index["array"].data, dtype=dtypes[index["type"]]).reshape(-1, 3)
+    return raw @ matrix[:3, :3].T + matrix[:3, 3], faces
+
+
+def test_indexed_geometry_keeps_shape_and_hard_edges():
+    """Quantised vertices lie within half a step of the mesh; creases split, smooth parts don't."""
+    import trimesh
+
+    box = trimesh.creation.box(extents=[0.3, 0.2, 0.1])
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.05)
+    for mesh, n_vertices in ((box, 24), (sphere, len(sphere.vertices))):  # box: 4 per side
+        geometry, matrix = playback._indexed_geometry(mesh)
+        assert "normal" not in geometry["data"]["attributes"]  # the viewer computes them
+        v, f = _decode(geometry, matrix)
+        assert len(v) == n_vertices and len(f) == len(mesh.faces)
+        step = matrix[0, 0]
+        dist = np.linalg.norm(v[:, None] - mesh.vertices[None], axis=2).min(axis=1)
+        assert dist.max() <= 0.87 * step  # half a step along each axis
+        np.testing.assert_allclose(trimesh.Trimesh(v, f).area, mesh.area, rtol=1e-3)
+
+
+def test_meshes_are_sent_once_per_file(ur5):
     """Two UR5 copies send each of UR5's 7 visual meshes once, referenced twice."""
-    robots = [fx.ur("ur5"), fx.ur("ur5", "b")]
-    scene = playback._build_scene(
-        fx.trajectory(2, 6, duration=0.2),
-        robots,
-        fps=50.0,
-        base_placements=None,
-        edge_anchor="base",
-        colors=None,
-        edge_height=None,
-    )
+    robots = [ur5, ur5.with_parameters_scaled(seed=1)]
+    scene = _scene(_pair_run(robots, dt=0.001, t_final=0.1), robots)
     _, unique, refs = playback._encode_payload(scene)
     assert (unique, refs) == (7, 14)
 
 
-def test_own_materials_split_meshes_per_colour():
+def test_own_materials_split_meshes_per_colour(ur5):
     """colors='materials' keeps the DAE colours: more, differently coloured parts."""
-    robot = fx.ur("ur5")
-    one = playback._geometry_parts(robot, playback._MeshCache(), own_materials=False)
-    own = playback._geometry_parts(robot, playback._MeshCache(), own_materials=True)
+    one = playback._geometry_parts(ur5, playback._MeshCache(), own_materials=False)
+    own = playback._geometry_parts(ur5, playback._MeshCache(), own_materials=True)
     assert len(one) == 7 and len(own) > len(one)
     assert len({p.colour for p in own}) >= 2
 
 
-def test_robot_without_geometry_gets_primitives():
-    """A robot with no visual or collision model is drawn with spheres and cylinders."""
-    parts = playback._geometry_parts(fx.two_link(geometry=False), playback._MeshCache(), False)
-    kinds = sorted(p.geometry["type"] for p in parts)
-    assert (
-        kinds.count("SphereGeometry") == 2 and kinds.count("CylinderGeometry") == 3
-    )  # base post, 2 links
+def test_robot_without_meshes_gets_primitives(ur5_without_meshes):
+    """A robot whose meshes are missing is drawn with a sphere per joint and link cylinders."""
+    model = ur5_without_meshes.model
+    parts = playback._geometry_parts(ur5_without_meshes, playback._MeshCache(), False)
+    kinds = [p.geometry["type"] for p in parts]
+    assert kinds.count("SphereGeometry") == model.njoints - 1
+    assert kinds.count("CylinderGeometry") >= 4  # UR5 has 4 joints with an offset from the last
+    assert {p.joint for p in parts} <= set(range(model.njoints))  # 0: the base post
 
 
-def test_default_layout_is_a_circle_around_the_origin():
+def test_continuous_joints_are_posed_like_pinocchio(tmp_path):
+    """For kinova (continuous joints, nq = 9 != nv = 6) the animated poses equal Pinocchio's FK."""
+    kinova = lagcons.Robot.from_example_robot_data("kinova")
+    assert kinova.continuous_joints and kinova.model.nq != kinova.dof
+    robots = [kinova, kinova.with_parameters_scaled(seed=1)]
+    traj = _pair_run(robots, dt=1e-5, t_final=0.04, K=5.0)
+    scene = _scene(traj, robots)
+    anim = next(c for c in scene.commands if c["type"] == "set_animation")["animations"]
+    path = f"/lagcons/robots/1_kinova/j{kinova.model.njoints - 1}"
+    tracks = {t["name"]: t for t in next(a for a in anim if a["path"] == path)["clip"]["tracks"]}
+    pos = np.frombuffer(tracks[".position"]["values"].data, dtype="<f4").reshape(-1, 3)
+    quat = np.frombuffer(tracks[".quaternion"]["values"].data, dtype="<f4").reshape(-1, 4)
+    data = kinova.model.createData()
+    for f, s in enumerate(playback.frame_samples(traj.t, 50.0)):
+        pin.forwardKinematics(kinova.model, data, kinova.to_pinocchio_q(traj.q[s, 1]))
+        placement = data.oMi[kinova.model.njoints - 1]
+        np.testing.assert_allclose(pos[f], placement.translation, atol=1e-6)
+        rotation = Rotation.from_quat(quat[f].astype(float)).as_matrix()  # x, y, z, w
+        np.testing.assert_allclose(rotation, placement.rotation, atol=1e-5)
+
+
+def test_page_from_a_loaded_trajectory_is_identical(tmp_path, fleet, paper_run):
+    """Trajectory.save then Trajectory.load gives the same page, byte for byte."""
+    loaded = lagcons.Trajectory.load(paper_run.save(tmp_path / "run.npz"))
+    a = playback.export_html(paper_run, fleet, tmp_path / "a.html")
+    b = playback.export_html(loaded, fleet, tmp_path / "b.html")
+    assert a.read_bytes() == b.read_bytes()
+
+
+def test_default_layout_is_a_circle_around_the_origin(fleet):
     """Default bases lie on a circle centred at the origin, equally spaced."""
-    bases = playback.default_base_placements([fx.two_link() for _ in range(6)])
+    bases = playback.default_base_placements(fleet)
     pos = bases[:, :2, 3]
     np.testing.assert_allclose(pos.mean(axis=0), 0.0, atol=1e-12)
     radii = np.linalg.norm(pos, axis=1)
@@ -108,11 +236,9 @@ def test_default_layout_is_a_circle_around_the_origin():
     np.testing.assert_allclose(gaps, gaps[0])
 
 
-def test_export_is_atomic(tmp_path):
+def test_export_is_atomic(tmp_path, fleet, paper_run):
     """The page is written whole and no temporary file remains."""
-    out = playback.export_html(
-        fx.trajectory(1, 2, duration=0.1), [fx.two_link()], tmp_path / "a.html"
-    )
+    out = playback.export_html(paper_run, fleet, tmp_path / "a.html", fps=5.0)
     assert out.read_text().rstrip().endswith("</html>")
     assert os.listdir(tmp_path) == ["a.html"]
 
@@ -123,28 +249,22 @@ def test_export_is_atomic(tmp_path):
         ({"fps": 0.0}, lagcons.InvalidArgumentError),
         ({"base_placements": np.zeros((3, 3))}, lagcons.ShapeError),
         ({"edge_anchor": "tip"}, lagcons.InvalidArgumentError),
-        ({"colors": ["#ff0000", "blue!"]}, lagcons.InvalidArgumentError),
+        ({"colors": ["#ff0000"] * 5 + ["blue!"]}, lagcons.InvalidArgumentError),
+        ({"colors": ["#ff0000"] * 2}, lagcons.ShapeError),
         ({"colors": "rainbow"}, lagcons.InvalidArgumentError),
     ],
 )
-def test_bad_arguments_raise(tmp_path, kwargs, error):
+def test_bad_arguments_raise(tmp_path, fleet, paper_run, kwargs, error):
     """Bad fps, placements, anchors and colours raise a LagconsError naming the value."""
     with pytest.raises(error) as info:
-        playback.export_html(
-            fx.trajectory(2, 2, duration=0.1),
-            [fx.two_link(), fx.two_link()],
-            tmp_path / "x.html",
-            **kwargs,
-        )
+        playback.export_html(paper_run, fleet, tmp_path / "x.html", **kwargs)
     assert info.value.valid is not None
 
 
-def test_dof_mismatch_raises(tmp_path):
-    """A trajectory with the wrong number of joints raises DofMismatchError."""
+def test_dof_mismatch_raises(tmp_path, paper_run, ur5):
+    """A 2-joint trajectory shown on 6-joint robots raises DofMismatchError."""
     with pytest.raises(lagcons.DofMismatchError):
-        playback.export_html(
-            fx.trajectory(1, 3, duration=0.1), [fx.two_link()], tmp_path / "x.html"
-        )
+        playback.export_html(paper_run, [ur5] * 6, tmp_path / "x.html")
 
 
 def _listening_addresses(port: int) -> set[str]:
@@ -174,16 +294,29 @@ def _group_members(pgid: int) -> list[int]:
     return pids
 
 
-def test_live_viewer_is_loopback_only_and_closes_cleanly():
-    """play() serves on 127.0.0.1 only and close() leaves no server process behind."""
-    traj = fx.trajectory(2, 2, duration=0.2)
-    with playback.play(traj, [fx.two_link(), fx.two_link()]) as live:
+def _server_scene(live) -> list[dict]:
+    """The commands the MeshCat server replays to a new browser (its ``get_scene`` answer)."""
+    live._socket.send_multipart([b"get_scene"])
+    html = live._socket.recv().decode()
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([^"]*)"', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def test_live_viewer_is_loopback_only_and_closes_cleanly(fleet, paper_run):
+    """play() of a real run serves it on 127.0.0.1 only; close() leaves no process behind."""
+    expected = _scene(paper_run, fleet)
+    with playback.play(paper_run, fleet) as live:
         port = int(live.web_url.rsplit(":", 1)[1].split("/")[0])
         assert _listening_addresses(port) == {"0100007F"}
         zport = int(live.zmq_url.rsplit(":", 1)[1])
         assert _listening_addresses(zport) == {"0100007F"}
         with urllib.request.urlopen(live.web_url, timeout=10) as resp:
             assert b"MeshCat.Viewer" in resp.read()
+        held = _server_scene(live)
+        objects = sorted(c["path"] for c in held if c["type"] == "set_object")
+        assert objects == sorted(c["path"] for c in expected.commands if c["type"] == "set_object")
+        (anim,) = [c for c in held if c["type"] == "set_animation"]
+        assert len(anim["animations"]) == len(expected.commands[-1]["animations"])
         pid = live.pid
         assert _group_members(pid)
     assert not live.running
@@ -211,35 +344,46 @@ def _png(path) -> np.ndarray:
     return np.asarray(Image.open(path).convert("RGB"))
 
 
-def _check_page(page, traj, robots, tmp_path):
-    for time in (T_GRAPH0, T_GRAPH1):
+def _check_page(page, traj, robots, tmp_path, times):
+    """Every robot drawn in full, edges as the topology at each time, robots visible on screen."""
+    for time in times:
         state = browser.page_state(page, time=time, size=SIZE)
         assert state["size"] == list(SIZE)
         assert [r["name"] for r in state["robots"]] == [r.name for r in robots]
         for r in state["robots"]:
             assert r["meshes"] > 0 and r["visible_meshes"] == r["meshes"], r
-        assert {tuple(e) for e in state["edges"]} == fx.active_edges(traj, time), time
-    shot = _png(browser.render_screenshot(page, tmp_path / "fleet.png", time=T_GRAPH1, size=SIZE))
+        assert {tuple(e) for e in state["edges"]} == active_edges(traj, time), time
+    last = times[-1]
+    shot = _png(browser.render_screenshot(page, tmp_path / "fleet.png", time=last, size=SIZE))
     empty = _png(
         browser.render_screenshot(
-            page, tmp_path / "empty.png", time=T_GRAPH1, size=SIZE, hide="robots,edges"
+            page, tmp_path / "empty.png", time=last, size=SIZE, hide="robots,edges"
         )
     )
     assert shot.shape == empty.shape == (SIZE[1], SIZE[0], 3)
-    for r in state["robots"]:  # state at T_GRAPH1: same camera and time as the shots
+    for r in state["robots"]:  # state at the last time: same camera and time as the shots
         assert _changed_fraction(shot, empty, r["screen_box"]) > 0.05, r
 
 
 @needs_browser
 def test_two_link_fleet_in_chromium(two_link_page, tmp_path):
-    """Six 2-link arms are all drawn and the edges shown match the graph at two times."""
+    """The paper's six 2-link arms are all drawn; the edges match the switching graph."""
     page, traj, robots = two_link_page
-    _check_page(page, traj, robots, tmp_path)
+    assert active_edges(traj, 0.5) != active_edges(traj, 1.5)
+    _check_page(page, traj, robots, tmp_path, (0.5, 1.5))
 
 
 @needs_browser
 def test_ur_fleet_in_chromium(ur_page, tmp_path):
-    """Two UR5 with meshes are drawn and the edges shown match the graph at two times."""
+    """A UR5 with meshes and one without (primitives) are drawn; edges follow the switch."""
     page, traj, robots = ur_page
-    assert fx.active_edges(traj, T_GRAPH0) != fx.active_edges(traj, T_GRAPH1)
-    _check_page(page, traj, robots, tmp_path)
+    assert active_edges(traj, 0.1) != active_edges(traj, 0.5)
+    _check_page(page, traj, robots, tmp_path, (0.1, 0.5))
+
+
+@needs_browser
+def test_panda_fleet_in_chromium(panda_page, tmp_path):
+    """Two pandas with locked fingers are drawn with all their meshes."""
+    page, traj, robots = panda_page
+    assert all(r.dof == 7 for r in robots)
+    _check_page(page, traj, robots, tmp_path, (0.2,))

@@ -275,28 +275,91 @@ class _Part:
 
     joint: int
     placement: np.ndarray  # (4, 4) in the joint frame
-    geometry: dict[str, Any]  # three.js geometry JSON (without uuid); mesh data as bytes
+    geometry: dict[str, Any]  # three.js geometry JSON (without uuid)
     matrix: np.ndarray  # (4, 4) intrinsic transform of the geometry
     colour: int | None  # own colour 0xRRGGBB, or None
     opacity: float = 1.0
     scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
 
+#: Faces meeting at more than this angle [rad] keep a hard edge; smoother ones are shaded smooth.
+CREASE_ANGLE = np.radians(30.0)
+
+#: msgpack extension codes of meshcat's viewer for typed arrays
+_EXT_CODES = {
+    "<i2": (0x13, "Int16Array"),
+    "<u2": (0x14, "Uint16Array"),
+    "<u4": (0x16, "Uint32Array"),
+}
+
+
+def _typed(a: np.ndarray, dtype: str, item_size: int) -> dict[str, Any]:
+    """A three.js BufferAttribute JSON whose array is a msgpack typed-array extension."""
+    import umsgpack
+
+    code, name = _EXT_CODES[dtype]
+    return {
+        "itemSize": item_size,
+        "type": name,
+        "array": umsgpack.Ext(code, np.ascontiguousarray(a, dtype=dtype).tobytes()),
+        "normalized": False,
+    }
+
+
+def _indexed_geometry(mesh: Any) -> tuple[dict[str, Any], np.ndarray]:
+    """A compact three.js BufferGeometry of a trimesh mesh, and its dequantising matrix.
+
+    Vertices are merged, then split again along creases sharper than
+    :data:`CREASE_ANGLE` (so that hard edges stay hard under the viewer's
+    ``computeVertexNormals``, which runs because no normals are sent).
+    Positions are int16 on a uniform grid over the mesh's bounding box (step =
+    largest extent / 65534, i.e. ~10 um for a 0.7 m UR10 link); the returned
+    (4, 4) matrix maps them back to metres. Indices are uint16 when possible.
+    """
+    import trimesh
+
+    merged = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
+    smooth = trimesh.graph.smooth_shade(merged, angle=CREASE_ANGLE)
+    v = np.asarray(smooth.vertices, dtype=float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    centre = (lo + hi) / 2.0
+    step = max(float((hi - lo).max()) / 65534.0, 1e-12)
+    quantised = np.round((v - centre) / step)
+    matrix = np.diag([step, step, step, 1.0])
+    matrix[:3, 3] = centre
+    faces = np.asarray(smooth.faces)
+    index_type = "<u2" if len(v) <= 0xFFFF else "<u4"
+    data = {
+        "attributes": {"position": _typed(quantised, "<i2", 3)},
+        "index": _typed(faces.ravel(), index_type, 1),
+    }
+    return {"type": "BufferGeometry", "data": data}, matrix
+
+
+@dataclass(frozen=True)
+class _Mesh:
+    """One piece of a mesh file, ready to send: geometry JSON, its matrix, its own colour."""
+
+    geometry: dict[str, Any]
+    matrix: np.ndarray
+    colour: int | None
+
+
 class _MeshCache:
-    """Loads mesh files once per export: same file -> same STL bytes, sent once."""
+    """Loads mesh files once per export: same file -> same geometry, sent once."""
 
     def __init__(self) -> None:
-        self._cache: dict[tuple[str, bool], list[tuple[bytes, int | None]]] = {}
+        self._cache: dict[tuple[str, bool], list[_Mesh]] = {}
 
-    def load(self, path: str, per_colour: bool) -> list[tuple[bytes, int | None]]:
-        """Binary STL pieces of one mesh file: one piece, or one per material colour."""
+    def load(self, path: str, per_colour: bool) -> list[_Mesh]:
+        """The pieces of one mesh file: one piece, or one per material colour."""
         key = (os.path.realpath(path), per_colour)
         if key not in self._cache:
             self._cache[key] = self._load(path, per_colour)
         return self._cache[key]
 
     @staticmethod
-    def _load(path: str, per_colour: bool) -> list[tuple[bytes, int | None]]:
+    def _load(path: str, per_colour: bool) -> list[_Mesh]:
         import trimesh
 
         try:
@@ -314,7 +377,7 @@ class _MeshCache:
         out = []
         for colour, parts in groups.items():
             merged = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
-            out.append((merged.export(file_type="stl"), colour))
+            out.append(_Mesh(*_indexed_geometry(merged), colour))
         return out
 
 
@@ -374,19 +437,16 @@ def _geometry_parts(robot: Any, cache: _MeshCache, own_materials: bool) -> list[
                 height=2.0 * float(shape.halfLength), radius=float(shape.radius), count=[16, 16]
             )
             caps.apply_translation([0, 0, -float(shape.halfLength)])
-            geom = {
-                "type": "_meshfile_geometry",
-                "format": "stl",
-                "data": caps.export(file_type="stl"),
-            }
-            parts.append(_Part(g.parentJoint, placement, geom, np.eye(4), own, opacity))
+            geom, matrix = _indexed_geometry(caps)
+            parts.append(_Part(g.parentJoint, placement, geom, matrix, own, opacity))
         elif mesh_path and os.path.isfile(mesh_path):
             pieces = cache.load(mesh_path, per_colour=own_materials and not g.overrideMaterial)
             scale = np.asarray(g.meshScale, dtype=float).copy()
-            for data, colour in pieces:
-                geom = {"type": "_meshfile_geometry", "format": "stl", "data": data}
-                c = own if colour is None else colour
-                parts.append(_Part(g.parentJoint, placement, geom, np.eye(4), c, opacity, scale))
+            for piece in pieces:
+                c = own if piece.colour is None else piece.colour
+                parts.append(
+                    _Part(g.parentJoint, placement, piece.geometry, piece.matrix, c, opacity, scale)
+                )
         else:
             raise InvalidArgumentError(
                 f"robot {robot.name!r}: geometry {g.name!r} of type {kind} cannot be drawn"
@@ -807,18 +867,21 @@ def _encode_payload(scene: _Scene) -> tuple[bytes, int, int]:
     """
     import umsgpack
 
-    table: dict[str, bytes] = {}
+    table: dict[str, Any] = {}
     refs = 0
     out = []
     for cmd in scene.commands:
         if cmd["type"] == "set_object":
+            cmd = {**cmd, "object": {**cmd["object"]}}  # the scene's own commands stay intact
+            geoms = []
             for geom in cmd["object"]["geometries"]:
-                data = geom.get("data")
-                if isinstance(data, bytes):
-                    key = hashlib.sha1(data).hexdigest()
-                    table.setdefault(key, data)
-                    geom["data"] = _MESH_REF + key
+                if geom.get("type") == "BufferGeometry":
+                    key = hashlib.sha1(umsgpack.packb(geom["data"])).hexdigest()
+                    table.setdefault(key, geom["data"])
+                    geom = {**geom, "data": _MESH_REF + key}
                     refs += 1
+                geoms.append(geom)
+            cmd["object"]["geometries"] = geoms
         out.append(umsgpack.packb(cmd))
     first = umsgpack.packb({"type": "lagcons_meshes", "path": "", "meshes": table})
     chunks = [first, *out]
@@ -838,7 +901,7 @@ _PAGE_JS = r"""
     if (cmd.type === "set_object" && cmd.object.geometries) {
       for (const g of cmd.object.geometries) {
         if (typeof g.data === "string" && g.data.startsWith("__REF__")) {
-          g.data = new Uint8Array(meshes[g.data.slice(__REFLEN__)]);  // own ArrayBuffer
+          g.data = meshes[g.data.slice(__REFLEN__)];  // the loader copies the arrays
         }
       }
     }
