@@ -18,6 +18,12 @@ Colours: by default every robot is drawn in one colour of its own (matplotlib's
 arrow in its sender's colour. ``colors="materials"`` keeps the robots' own
 materials instead (URDF colours, and per-material colours of DAE meshes).
 
+Meshes: each mesh file is loaded once per export (trimesh), merged per colour
+and sent once however many robots use it, as an indexed three.js
+BufferGeometry with int16 positions (see :func:`_indexed_geometry`); the
+viewer computes the normals. A six-UR page (UR3/5/10 x 2, 20 s at 50 fps) is
+about 4.6 MB.
+
 Time: frame k of the animation is at page time k / fps [s] and shows the
 trajectory at time t[0] + k / fps, using the last sample at or before it.
 
