@@ -87,3 +87,27 @@ from .browser import page_state, render_screenshot  # noqa: E402
 from .playback import LiveViewer, export_html, play  # noqa: E402
 
 __all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]
+# --- scenarios, command line, figures (issue 5) ---
+# plots.py (matplotlib) is imported only by save_run_figures' callers: lagcons.plots.
+from .scenario import (  # noqa: E402
+    BuiltScenario,
+    RunResult,
+    Scenario,
+    load_scenario,
+    run_scenario,
+    scenarios_dir,
+    shipped_scenario,
+)
+from .summary import format_summary, summarize  # noqa: E402
+
+__all__ += [
+    "Scenario",
+    "BuiltScenario",
+    "RunResult",
+    "load_scenario",
+    "run_scenario",
+    "scenarios_dir",
+    "shipped_scenario",
+    "summarize",
+    "format_summary",
+]

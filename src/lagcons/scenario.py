@@ -1,0 +1,1006 @@
+"""Scenario files: one TOML file describes one run (fleet, graphs, switching, delays, gains).
+
+A scenario is read and validated by :func:`load_scenario` before anything is
+loaded or simulated: unknown keys are refused with the nearest valid key
+suggested, and every error is a :class:`~lagcons.errors.ScenarioError` naming
+the file, the key and the value. :meth:`Scenario.build` then loads the robots
+and returns what :func:`lagcons.simulate` needs; :func:`run_scenario` (used by
+the ``lagcons`` command) runs it and writes its outputs into a folder.
+
+The format (every key optional unless marked; lengths in m, angles in rad,
+times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
+
+    name = "paper_switching"          # default: the file's stem
+    description = "..."
+    t_final = 20.0                    # required, > 0
+    dt = 0.005                        # required, > 0 (RK4 step)
+    record_every = 1                  # record one step in this many
+    step_check = "error"              # or "warn", "off" (RK4 step limit)
+    gravity = [0.0, 0.0, -9.81]       # [m/s^2], in every robot's base frame
+    delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
+
+    [controller]                      # required
+    alpha = 3.0                       # [1/s]
+    K = 30.0                          # scalar, (m, m) matrix, or one per robot
+    Gamma = 6.0                       # scalar, (p, p) matrix, or one per robot
+    theta_hat0 = "zeros"              # or "nominal"
+
+    [[robots]]                        # one table per robot (or per `count` copies)
+    paper_arm = 0                     # exactly one of paper_arm, example, urdf
+    # example = "ur5"                 #   an example-robot-data name
+    # urdf = "arm.urdf"               #   a path relative to this file
+    name = "arm0"
+    q0 = ["pi/6", "pi/3"]             # default zeros; with count > 1, one list per copy
+    v0 = [0.0, 0.0]
+    base = { xyz = [0, 0, 0], rpy = [0, 0, 0] }   # placement in the 3D scene
+    count = 1                         # copies of this robot
+    spacing = [1.0, 0, 0]             # copy k's base is xyz + k * spacing
+    perturb = { spread = 0.1, seed = 1 }          # link masses/inertias scaled (copy k: seed + k)
+    locked_joints = ["finger"]        # or a table name -> position
+    parameterization = "base"         # or "full"
+
+    [topology]                        # required
+    kind = "random"                   # "fixed", "schedule" or "random"
+    paper = true                      # the paper's three graphs (lagcons.paper_graphs())
+    period = 0.05                     # random: interval length [s] ...
+    dwell = [0.02, 0.08]              # ... or random dwell times in [T_D, T_0)
+    seed = 0
+    switch_times = [1.0, 2.0]         # schedule: t_1 < t_2 < ...
+    sequence = [0, 1, 2]              # schedule: graph on [t_k, t_k+1), t_0 = 0
+
+    [[topology.graphs]]               # when paper is not set; fixed: exactly one
+    edges = [[1, 0], [2, 0]]          # (i, j): robot i receives from robot j (0-based)
+    weights = 1.0                     # or one per edge
+    # adjacency = [[0, 0], [1, 0]]    # instead of edges
+
+    [[pushes]]                        # external torques on the plant
+    robot = 0
+    start = 5.0
+    stop = 6.0
+    torque = [2.0, 0.0]               # [N m], shape (m,)
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import difflib
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from .errors import LagconsError, ScenarioError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on 3.10 only
+    import tomli as tomllib
+
+__all__ = [
+    "Scenario",
+    "RobotSpec",
+    "Push",
+    "BuiltScenario",
+    "load_scenario",
+    "scenarios_dir",
+    "shipped_scenario",
+    "run_scenario",
+    "RunResult",
+]
+
+_TOP_KEYS = (
+    "name",
+    "description",
+    "t_final",
+    "dt",
+    "record_every",
+    "step_check",
+    "gravity",
+    "delays",
+    "controller",
+    "robots",
+    "topology",
+    "pushes",
+)
+_CONTROLLER_KEYS = ("alpha", "K", "Gamma", "theta_hat0")
+_ROBOT_KEYS = (
+    "paper_arm",
+    "example",
+    "urdf",
+    "name",
+    "q0",
+    "v0",
+    "base",
+    "count",
+    "spacing",
+    "perturb",
+    "locked_joints",
+    "parameterization",
+)
+_BASE_KEYS = ("xyz", "rpy")
+_PERTURB_KEYS = ("spread", "seed")
+_TOPOLOGY_KEYS = ("kind", "paper", "graphs", "period", "dwell", "seed", "switch_times", "sequence")
+_GRAPH_KEYS = ("edges", "weights", "adjacency")
+_PUSH_KEYS = ("robot", "start", "stop", "torque")
+_KINDS = ("fixed", "schedule", "random")
+
+
+def scenarios_dir() -> Path:
+    """The folder of the scenario files shipped with the package (``lagcons/scenarios``)."""
+    return Path(__file__).resolve().parent / "scenarios"
+
+
+def shipped_scenario(name: str) -> Path:
+    """Path of a shipped scenario by stem (``"paper_switching"``, ``"paper_switching_delays"``)."""
+    path = scenarios_dir() / f"{name}.toml"
+    if not path.is_file():
+        valid = sorted(p.stem for p in scenarios_dir().glob("*.toml"))
+        raise ScenarioError(
+            f"no shipped scenario named {name!r}; shipped: {', '.join(valid)}",
+            value=name,
+            valid=valid,
+        )
+    return path
+
+
+# ----------------------------------------------------------------------------
+# the parsed scenario
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class RobotSpec:
+    """One robot of the fleet as written in the file (copies already expanded).
+
+    ``source`` is ``("paper_arm", k)``, ``("example", name)`` or ``("urdf", path)``;
+    ``q0``/``v0`` are (m,) tuples or None (zeros); ``base`` a (4, 4) transform
+    [m] or None (default layout); ``perturb`` (spread, seed) or None.
+    """
+
+    source: tuple[str, Any]
+    name: str
+    key: str
+    q0: tuple[float, ...] | None
+    v0: tuple[float, ...] | None
+    base: np.ndarray | None
+    perturb: tuple[float, int] | None
+    locked_joints: Any
+    parameterization: str
+
+
+@dataclass(frozen=True)
+class Push:
+    """An external torque [N m] on robot ``robot`` (0-based) for ``start <= t < stop`` [s]."""
+
+    robot: int
+    start: float
+    stop: float
+    torque: tuple[float, ...]
+
+
+class BuiltScenario(NamedTuple):
+    """What :meth:`Scenario.build` returns: ``simulate(robots, controller, topology, **kwargs)``."""
+
+    robots: list[Any]
+    controller: Any
+    topology: Any
+    simulate_kwargs: dict[str, Any]
+    base_placements: np.ndarray | None
+
+
+@dataclass(frozen=True, eq=False)
+class Scenario:
+    """A validated scenario file (see the module docstring for the format).
+
+    Times in s; ``gravity`` [m/s^2] shape (3,); ``delays`` None, a scalar or an
+    (n, n) nested list [s]; ``graphs`` the possible graphs (``Digraph``).
+    """
+
+    path: Path
+    name: str
+    description: str
+    t_final: float
+    dt: float
+    record_every: int
+    step_check: str
+    gravity: tuple[float, float, float]
+    delays: Any
+    alpha: float
+    K: Any
+    Gamma: Any
+    theta_hat0: str
+    robots: tuple[RobotSpec, ...]
+    kind: str
+    graphs: tuple[Any, ...]
+    topology_options: Mapping[str, Any] = field(default_factory=dict)
+    pushes: tuple[Push, ...] = ()
+    text: str = ""
+
+    @property
+    def n_robots(self) -> int:
+        """Number of robots n (copies counted)."""
+        return len(self.robots)
+
+    def with_t_final(self, t_final: float) -> Scenario:
+        """The same scenario with another horizon [s] (> 0)."""
+        t = _positive_number(t_final, str(self.path), "t_final")
+        return dataclasses.replace(self, t_final=t)
+
+    def _error(self, message: str, key: str | None, value: Any, valid: Any) -> ScenarioError:
+        return ScenarioError(message, file=str(self.path), key=key, value=value, valid=valid)
+
+    def build_topology(self) -> Any:
+        """The topology (``FixedTopology``, ``SwitchingTopology`` or ``RandomSwitching``)."""
+        from .topology import FixedTopology, RandomSwitching, SwitchingTopology
+
+        opts = self.topology_options
+        try:
+            if self.kind == "fixed":
+                return FixedTopology(self.graphs[0])
+            if self.kind == "schedule":
+                return SwitchingTopology(self.graphs, opts["switch_times"], opts["sequence"])
+            dwell = opts.get("dwell")
+            return RandomSwitching(
+                self.graphs,
+                period=opts.get("period", 0.05),
+                seed=opts.get("seed", 0),
+                dwell=None if dwell is None else tuple(dwell),
+            )
+        except LagconsError as exc:
+            raise self._error(exc.message, "topology", exc.value, exc.valid) from exc
+
+    def build_robots(self) -> list[Any]:
+        """Load the fleet (``lagcons.Robot``), in file order, copies expanded."""
+        from .paper_arms import paper_arm_paths
+        from .robot import Robot
+
+        robots = []
+        for spec in self.robots:
+            kind, what = spec.source
+            common = dict(gravity=self.gravity, parameterization=spec.parameterization)
+            try:
+                if kind == "paper_arm":
+                    robot = Robot.from_urdf(
+                        paper_arm_paths()[what],
+                        name=spec.name,
+                        locked_joints=spec.locked_joints or (),
+                        **common,
+                    )
+                elif kind == "example":
+                    robot = Robot.from_example_robot_data(
+                        what, locked_joints=spec.locked_joints, **common
+                    )
+                    robot.name = spec.name
+                else:
+                    robot = Robot.from_urdf(
+                        what, name=spec.name, locked_joints=spec.locked_joints or (), **common
+                    )
+                if spec.perturb is not None:
+                    spread, seed = spec.perturb
+                    robot = robot.with_parameters_scaled(seed=seed, spread=spread)
+            except LagconsError as exc:
+                raise self._error(exc.message, f"{spec.key}.{kind}", what, exc.valid) from exc
+            robots.append(robot)
+        m0 = robots[0].dof
+        for spec, robot in zip(self.robots, robots):
+            if robot.dof != m0:
+                raise self._error(
+                    f"robot {spec.name!r} has {robot.dof} joints but {self.robots[0].name!r} "
+                    f"has {m0}: a fleet needs one dof",
+                    spec.key,
+                    robot.dof,
+                    m0,
+                )
+            for name, vec in (("q0", spec.q0), ("v0", spec.v0)):
+                if vec is not None and len(vec) != robot.dof:
+                    raise self._error(
+                        f"{len(vec)} values for a robot with {robot.dof} joints "
+                        f"({', '.join(robot.joint_names)})",
+                        f"{spec.key}.{name}",
+                        list(vec),
+                        f"{robot.dof} numbers",
+                    )
+        for k, push in enumerate(self.pushes):
+            if len(push.torque) != m0:
+                raise self._error(
+                    f"{len(push.torque)} torques for robots with {m0} joints",
+                    f"pushes[{k}].torque",
+                    list(push.torque),
+                    f"{m0} numbers [N m]",
+                )
+        return robots
+
+    def build(self) -> BuiltScenario:
+        """Load the robots and make the controller, topology and ``simulate`` arguments.
+
+        Returns ``(robots, controller, topology, simulate_kwargs, base_placements)``;
+        ``lagcons.simulate(robots, controller, topology, **simulate_kwargs)`` runs it.
+        ``base_placements`` is (n, 4, 4) [m], or None when no robot gives ``base``.
+        """
+        from .controller import DynamicFeedbackConsensus
+        from .delays import validate_delays
+
+        robots = self.build_robots()
+        topology = self.build_topology()
+        try:
+            controller = DynamicFeedbackConsensus(self.alpha, self.K, self.Gamma)
+            controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
+        except LagconsError as exc:
+            raise self._error(exc.message, "controller", exc.value, exc.valid) from exc
+        if self.delays is not None:
+            try:
+                validate_delays(self.delays, topology)
+            except LagconsError as exc:
+                raise self._error(exc.message, "delays", self.delays, exc.valid) from exc
+        m = robots[0].dof
+        q0 = np.array([s.q0 if s.q0 is not None else np.zeros(m) for s in self.robots], float)
+        v0 = np.array([s.v0 if s.v0 is not None else np.zeros(m) for s in self.robots], float)
+        kwargs: dict[str, Any] = {
+            "q0": q0,
+            "v0": v0,
+            "t_final": self.t_final,
+            "dt": self.dt,
+            "delays": self.delays,
+            "record_every": self.record_every,
+            "step_check": self.step_check,
+            "theta_hat0": None if self.theta_hat0 == "zeros" else "nominal",
+            "external_torque": _push_torque(self.pushes, m) if self.pushes else None,
+        }
+        if all(s.base is None for s in self.robots):
+            bases = None
+        else:
+            from .playback import default_base_placements
+
+            default = default_base_placements(robots)
+            bases = np.array(
+                [s.base if s.base is not None else default[i] for i, s in enumerate(self.robots)]
+            )
+        return BuiltScenario(robots, controller, topology, kwargs, bases)
+
+
+def _push_torque(pushes: Sequence[Push], m: int) -> Callable[..., np.ndarray]:
+    """The ``external_torque(t, i, q, v)`` of the pushes: their sum on robot i at time t."""
+    table = [(p.robot, p.start, p.stop, np.array(p.torque, dtype=float)) for p in pushes]
+    zero = np.zeros(m)
+
+    def external_torque(t: float, i: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        out = zero
+        for robot, start, stop, tau in table:
+            if robot == i and start <= t < stop:
+                out = out + tau
+        return out
+
+    return external_torque
+
+
+# ----------------------------------------------------------------------------
+# reading and validating
+# ----------------------------------------------------------------------------
+
+
+class _Reader:
+    """Validation helpers that raise ScenarioError naming the file and the key."""
+
+    def __init__(self, file: str) -> None:
+        self.file = file
+
+    def error(self, message: str, key: str | None, value: Any = None, valid: Any = None) -> None:
+        raise ScenarioError(message, file=self.file, key=key, value=value, valid=valid)
+
+    def table(self, value: Any, key: str, allowed: Sequence[str]) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            self.error(f"{value!r} is not a table", key, value, "a TOML table")
+        for k in value:
+            if k not in allowed:
+                near = difflib.get_close_matches(k, allowed, n=1, cutoff=0.5)
+                hint = f"; did you mean '{near[0]}'?" if near else ""
+                where = f"{key}.{k}" if key else k
+                self.error(
+                    f"unknown key '{k}'{hint} (valid keys: {', '.join(allowed)})",
+                    where,
+                    k,
+                    list(allowed),
+                )
+        return value
+
+    def number(self, value: Any, key: str) -> float:
+        if isinstance(value, str):
+            try:
+                return _angle_expression(value)
+            except ValueError:
+                self.error(
+                    f"{value!r} is not a number nor an expression such as '-2*pi/3'",
+                    key,
+                    value,
+                    "a number, or a string of numbers, pi, + - * / and parentheses",
+                )
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.error(f"{value!r} is not a number", key, value, "a number")
+        x = float(value)
+        if not math.isfinite(x):
+            self.error(f"{value!r} is not finite", key, value, "a finite number")
+        return x
+
+    def positive(self, value: Any, key: str) -> float:
+        x = self.number(value, key)
+        if x <= 0:
+            self.error(f"{value!r} is not > 0", key, value, "a number > 0")
+        return x
+
+    def integer(self, value: Any, key: str, minimum: int) -> int:
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            self.error(f"{value!r} is not an integer >= {minimum}", key, value, f">= {minimum}")
+        return int(value)
+
+    def vector(self, value: Any, key: str, size: int | None = None) -> tuple[float, ...]:
+        if not isinstance(value, list):
+            self.error(f"{value!r} is not a list of numbers", key, value, "a list of numbers")
+        out = tuple(self.number(x, f"{key}[{k}]") for k, x in enumerate(value))
+        if size is not None and len(out) != size:
+            self.error(f"{len(out)} numbers given", key, value, f"{size} numbers")
+        return out
+
+    def matrix(self, value: Any, key: str) -> list[list[float]]:
+        if not isinstance(value, list) or not value:
+            self.error(f"{value!r} is not a list of rows", key, value, "a list of rows")
+        rows = [list(self.vector(r, f"{key}[{k}]")) for k, r in enumerate(value)]
+        if len({len(r) for r in rows}) != 1:
+            self.error("rows of different lengths", key, value, "rows of one length")
+        return rows
+
+    def choice(self, value: Any, key: str, valid: Sequence[str]) -> str:
+        if value not in valid:
+            near = difflib.get_close_matches(str(value), valid, n=1, cutoff=0.5)
+            hint = f"; did you mean '{near[0]}'?" if near else ""
+            self.error(
+                f"{value!r} is not one of {', '.join(map(repr, valid))}{hint}",
+                key,
+                value,
+                list(valid),
+            )
+        return str(value)
+
+    def gain(self, value: Any, key: str) -> Any:
+        """A scalar, a matrix, or a list of scalars/matrices (one per robot)."""
+        if isinstance(value, list) and value and isinstance(value[0], list):
+            if value[0] and isinstance(value[0][0], list):
+                return [np.array(self.matrix(g, f"{key}[{k}]")) for k, g in enumerate(value)]
+            return np.array(self.matrix(value, key))
+        if isinstance(value, list):
+            return [self.positive(g, f"{key}[{k}]") for k, g in enumerate(value)]
+        return self.positive(value, key)
+
+
+_ALLOWED_NODES = (
+    ast.Expression,
+    ast.BinOp,
+    ast.UnaryOp,
+    ast.Add,
+    ast.Sub,
+    ast.Mult,
+    ast.Div,
+    ast.USub,
+    ast.UAdd,
+    ast.Constant,
+    ast.Name,
+    ast.Load,
+)
+
+
+def _angle_expression(text: str) -> float:
+    """Evaluate numbers, ``pi``, + - * / and parentheses (``"-2*pi/3"``); ValueError otherwise."""
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError:
+        raise ValueError(text) from None
+    for node in ast.walk(tree):
+        if not isinstance(node, _ALLOWED_NODES):
+            raise ValueError(text)
+        if isinstance(node, ast.Name) and node.id != "pi":
+            raise ValueError(text)
+        if isinstance(node, ast.Constant) and (
+            isinstance(node.value, bool) or not isinstance(node.value, (int, float))
+        ):
+            raise ValueError(text)
+    try:
+        value = float(eval(compile(tree, "<angle>", "eval"), {"__builtins__": {}}, {"pi": math.pi}))
+    except ZeroDivisionError:
+        raise ValueError(text) from None
+    if not math.isfinite(value):
+        raise ValueError(text)
+    return value
+
+
+def _positive_number(value: Any, file: str, key: str) -> float:
+    return _Reader(file).positive(value, key)
+
+
+def _rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), URDF's convention."""
+    r, p, y = rpy
+    cr, sr, cp, sp, cy, sy = np.cos(r), np.sin(r), np.cos(p), np.sin(p), np.cos(y), np.sin(y)
+    return np.array(
+        [
+            [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+            [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+            [-sp, cp * sr, cp * cr],
+        ]
+    )
+
+
+def load_scenario(path: str | os.PathLike[str], *, base_dir: str | Path | None = None) -> Scenario:
+    """Read and validate a scenario file.
+
+    Parameters
+    ----------
+    path:
+        The ``.toml`` file.
+    base_dir:
+        Folder against which relative ``urdf`` paths are resolved (default:
+        the file's folder; ``lagcons play`` uses it for a copied scenario).
+
+    Raises
+    ------
+    ScenarioError
+        For a missing or malformed file, an unknown key (the nearest valid key
+        is suggested), a bad value or a missing URDF; the message names the
+        file, the key and the value.
+    """
+    p = Path(path)
+    file = str(p)
+    reader = _Reader(file)
+    if not p.is_file():
+        reader.error("no such scenario file", None, file, "an existing .toml file")
+    text = p.read_text(encoding="utf-8")
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        reader.error(f"not valid TOML: {exc}", None, None, "a TOML document")
+    return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, text)
+
+
+def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenario:
+    r = _Reader(str(path))
+    r.table(doc, "", _TOP_KEYS)
+    for key in ("t_final", "dt", "controller", "robots", "topology"):
+        if key not in doc:
+            r.error("required key is missing", key, None, "see lagcons.scenario's docstring")
+    t_final = r.positive(doc["t_final"], "t_final")
+    dt = r.positive(doc["dt"], "dt")
+    if dt > t_final:
+        r.error(f"dt = {dt} s is longer than t_final = {t_final} s", "dt", dt, f"<= {t_final}")
+    record_every = r.integer(doc.get("record_every", 1), "record_every", 1)
+    step_check = r.choice(doc.get("step_check", "error"), "step_check", ("error", "warn", "off"))
+    gravity = r.vector(doc.get("gravity", [0.0, 0.0, -9.81]), "gravity", 3)
+    name = doc.get("name", path.stem)
+    description = doc.get("description", "")
+    for key, v in (("name", name), ("description", description)):
+        if not isinstance(v, str):
+            r.error(f"{v!r} is not a string", key, v, "a string")
+
+    ctrl = r.table(doc["controller"], "controller", _CONTROLLER_KEYS)
+    for key in ("alpha", "K", "Gamma"):
+        if key not in ctrl:
+            r.error("required key is missing", f"controller.{key}", None, "a positive gain")
+    alpha = r.positive(ctrl["alpha"], "controller.alpha")
+    K = r.gain(ctrl["K"], "controller.K")
+    Gamma = r.gain(ctrl["Gamma"], "controller.Gamma")
+    theta_hat0 = r.choice(
+        ctrl.get("theta_hat0", "zeros"), "controller.theta_hat0", ("zeros", "nominal")
+    )
+
+    robots = _parse_robots(r, doc["robots"], base_dir)
+    n = len(robots)
+    kind, graphs, options = _parse_topology(r, doc["topology"], n)
+
+    delays: Any = None
+    if "delays" in doc:
+        d = doc["delays"]
+        if isinstance(d, list):
+            delays = r.matrix(d, "delays")
+            if len(delays) != n or len(delays[0]) != n:
+                r.error(
+                    f"a {len(delays)} x {len(delays[0])} matrix for {n} robots",
+                    "delays",
+                    d,
+                    f"an {n} x {n} matrix",
+                )
+            if any(x < 0 for row in delays for x in row):
+                r.error("negative delay", "delays", d, "delays >= 0 [s]")
+        else:
+            delays = r.number(d, "delays")
+            if delays < 0:
+                r.error(f"{d!r} is negative", "delays", d, "delays >= 0 [s]")
+
+    pushes = []
+    raw_pushes = doc.get("pushes", [])
+    if not isinstance(raw_pushes, list):
+        r.error("pushes must be an array of tables [[pushes]]", "pushes", raw_pushes, "[[pushes]]")
+    for k, raw in enumerate(raw_pushes):
+        key = f"pushes[{k}]"
+        t = r.table(raw, key, _PUSH_KEYS)
+        for req in _PUSH_KEYS:
+            if req not in t:
+                r.error("required key is missing", f"{key}.{req}", None, list(_PUSH_KEYS))
+        robot = r.integer(t["robot"], f"{key}.robot", 0)
+        if robot >= n:
+            r.error(f"robot {robot} does not exist", f"{key}.robot", robot, f"0..{n - 1}")
+        start = r.number(t["start"], f"{key}.start")
+        stop = r.number(t["stop"], f"{key}.stop")
+        if not 0 <= start < stop:
+            r.error(f"start = {start} s, stop = {stop} s", f"{key}.stop", stop, "0 <= start < stop")
+        pushes.append(Push(robot, start, stop, r.vector(t["torque"], f"{key}.torque")))
+
+    return Scenario(
+        path=path,
+        name=name,
+        description=description,
+        t_final=t_final,
+        dt=dt,
+        record_every=record_every,
+        step_check=step_check,
+        gravity=gravity,  # type: ignore[arg-type]
+        delays=delays,
+        alpha=alpha,
+        K=K,
+        Gamma=Gamma,
+        theta_hat0=theta_hat0,
+        robots=tuple(robots),
+        kind=kind,
+        graphs=graphs,
+        topology_options=options,
+        pushes=tuple(pushes),
+        text=text,
+    )
+
+
+def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
+    from .example_robots import EXAMPLE_ROBOTS
+    from .paper_arms import N_PAPER_ARMS
+
+    if not isinstance(raw, list) or not raw:
+        r.error(
+            "robots must be a non-empty array of tables [[robots]]", "robots", raw, "[[robots]]"
+        )
+    out: list[RobotSpec] = []
+    for k, item in enumerate(raw):
+        key = f"robots[{k}]"
+        t = r.table(item, key, _ROBOT_KEYS)
+        sources = [s for s in ("paper_arm", "example", "urdf") if s in t]
+        if len(sources) != 1:
+            r.error(
+                f"give exactly one of paper_arm, example, urdf (got {sources or 'none'})",
+                key,
+                sources,
+                ["paper_arm", "example", "urdf"],
+            )
+        kind = sources[0]
+        what: Any = t[kind]
+        if kind == "paper_arm":
+            what = r.integer(what, f"{key}.paper_arm", 0)
+            if what >= N_PAPER_ARMS:
+                r.error(
+                    f"there are {N_PAPER_ARMS} paper arms",
+                    f"{key}.paper_arm",
+                    what,
+                    f"0..{N_PAPER_ARMS - 1}",
+                )
+            default_name = f"arm{what}"
+        elif kind == "example":
+            if what not in EXAMPLE_ROBOTS:
+                r.choice(what, f"{key}.example", tuple(EXAMPLE_ROBOTS))
+            default_name = what
+        else:
+            if not isinstance(what, str):
+                r.error(f"{what!r} is not a path", f"{key}.urdf", what, "a path to a .urdf")
+            full = (base_dir / what).resolve()
+            if not full.is_file():
+                r.error(
+                    f"no URDF file at {str(full)!r}",
+                    f"{key}.urdf",
+                    what,
+                    "a path to an existing .urdf, relative to the scenario file",
+                )
+            what = full
+            default_name = full.stem
+        name = t.get("name", default_name)
+        if not isinstance(name, str):
+            r.error(f"{name!r} is not a string", f"{key}.name", name, "a string")
+        count = r.integer(t.get("count", 1), f"{key}.count", 1)
+
+        q0s = _per_copy(r, t, key, "q0", count)
+        v0s = _per_copy(r, t, key, "v0", count)
+        base = None
+        if "base" in t:
+            b = r.table(t["base"], f"{key}.base", _BASE_KEYS)
+            base = np.eye(4)
+            base[:3, 3] = r.vector(b.get("xyz", [0.0, 0.0, 0.0]), f"{key}.base.xyz", 3)
+            base[:3, :3] = _rpy_matrix(
+                r.vector(b.get("rpy", [0.0, 0.0, 0.0]), f"{key}.base.rpy", 3)
+            )
+        spacing = np.array(r.vector(t.get("spacing", [0.0, 0.0, 0.0]), f"{key}.spacing", 3))
+        if "spacing" in t and base is None:
+            base = np.eye(4)
+        perturb = None
+        if "perturb" in t:
+            pt = r.table(t["perturb"], f"{key}.perturb", _PERTURB_KEYS)
+            spread = r.number(pt.get("spread", 0.1), f"{key}.perturb.spread")
+            if not 0 <= spread < 1:
+                r.error("spread must be in [0, 1)", f"{key}.perturb.spread", spread, "[0, 1)")
+            perturb = (spread, r.integer(pt.get("seed", 0), f"{key}.perturb.seed", 0))
+        locked = t.get("locked_joints")
+        if locked is not None:
+            if isinstance(locked, dict):
+                locked = {
+                    str(j): r.number(x, f"{key}.locked_joints.{j}") for j, x in locked.items()
+                }
+            elif not (isinstance(locked, list) and all(isinstance(j, str) for j in locked)):
+                r.error(
+                    f"{locked!r} is not a list of joint names nor a table",
+                    f"{key}.locked_joints",
+                    locked,
+                    "a list of joint names, or a table name -> position",
+                )
+        param = r.choice(
+            t.get("parameterization", "base"), f"{key}.parameterization", ("base", "full")
+        )
+        for c in range(count):
+            b = None
+            if base is not None:
+                b = base.copy()
+                b[:3, 3] += c * spacing
+                b.setflags(write=False)
+            out.append(
+                RobotSpec(
+                    source=(kind, what),
+                    name=name if count == 1 else f"{name}-{c}",
+                    key=key,
+                    q0=q0s[c],
+                    v0=v0s[c],
+                    base=b,
+                    perturb=None if perturb is None else (perturb[0], perturb[1] + c),
+                    locked_joints=locked,
+                    parameterization=param,
+                )
+            )
+    return out
+
+
+def _per_copy(
+    r: _Reader, t: dict[str, Any], key: str, vkey: str, count: int
+) -> list[tuple[float, ...] | None]:
+    """``t[vkey]`` for each of ``count`` copies: one list for all, or one list per copy."""
+    if vkey not in t:
+        return [None] * count
+    v = t[vkey]
+    if count > 1 and isinstance(v, list) and v and isinstance(v[0], list):
+        if len(v) != count:
+            r.error(
+                f"{len(v)} lists for count = {count} copies",
+                f"{key}.{vkey}",
+                v,
+                f"one list, or {count} lists",
+            )
+        return [r.vector(x, f"{key}.{vkey}[{c}]") for c, x in enumerate(v)]
+    return [r.vector(v, f"{key}.{vkey}")] * count
+
+
+def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...], dict[str, Any]]:
+    from .graph import Digraph, paper_graphs
+
+    t = r.table(raw, "topology", _TOPOLOGY_KEYS)
+    kind = r.choice(t.get("kind", "random"), "topology.kind", _KINDS)
+    paper = t.get("paper", False)
+    if not isinstance(paper, bool):
+        r.error(f"{paper!r} is not true or false", "topology.paper", paper, "true or false")
+    if paper == ("graphs" in t):
+        r.error(
+            "give either paper = true or [[topology.graphs]]",
+            "topology.graphs",
+            t.get("graphs"),
+            "one of the two",
+        )
+    if paper:
+        graphs: tuple[Any, ...] = paper_graphs()
+        if n != graphs[0].n:
+            r.error(
+                f"the paper graphs have {graphs[0].n} vertices but the fleet has {n} robots",
+                "topology.paper",
+                paper,
+                "a fleet of 6 robots, or your own [[topology.graphs]]",
+            )
+    else:
+        raw_graphs = t["graphs"]
+        if not isinstance(raw_graphs, list) or not raw_graphs:
+            r.error("graphs must be [[topology.graphs]] tables", "topology.graphs", raw_graphs, "")
+        gs = []
+        for k, g in enumerate(raw_graphs):
+            key = f"topology.graphs[{k}]"
+            gt = r.table(g, key, _GRAPH_KEYS)
+            try:
+                if "adjacency" in gt:
+                    if "edges" in gt or "weights" in gt:
+                        r.error("give adjacency or edges, not both", key, None, "one of the two")
+                    adj = r.matrix(gt["adjacency"], f"{key}.adjacency")
+                    if len(adj) != n or len(adj[0]) != n:
+                        r.error(
+                            f"a {len(adj)} x {len(adj[0])} matrix for {n} robots",
+                            f"{key}.adjacency",
+                            adj,
+                            f"{n} x {n}",
+                        )
+                    gs.append(Digraph(np.array(adj)))
+                elif "edges" in gt:
+                    edges = gt["edges"]
+                    if not isinstance(edges, list):
+                        r.error("edges must be a list of [i, j]", f"{key}.edges", edges, "[[i, j]]")
+                    w = gt.get("weights", 1.0)
+                    weights = r.vector(w, f"{key}.weights") if isinstance(w, list) else w
+                    gs.append(Digraph.from_edges(n, [tuple(e) for e in edges], weights))
+                else:
+                    r.error("a graph needs edges or adjacency", key, gt, "edges or adjacency")
+            except (LagconsError, TypeError) as exc:
+                if isinstance(exc, ScenarioError):
+                    raise
+                msg = exc.message if isinstance(exc, LagconsError) else str(exc)
+                r.error(msg, key, gt, getattr(exc, "valid", None))
+        graphs = tuple(gs)
+    options: dict[str, Any] = {}
+    if kind == "fixed":
+        if len(graphs) != 1:
+            r.error(
+                f"a fixed topology has one graph, {len(graphs)} given",
+                "topology.graphs",
+                len(graphs),
+                "one [[topology.graphs]]",
+            )
+        extra = [k for k in ("period", "dwell", "seed", "switch_times", "sequence") if k in t]
+    elif kind == "schedule":
+        for req in ("switch_times", "sequence"):
+            if req not in t:
+                r.error("required for kind = 'schedule'", f"topology.{req}", None, "a list")
+        options["switch_times"] = list(r.vector(t["switch_times"], "topology.switch_times"))
+        seq = t["sequence"]
+        if not isinstance(seq, list):
+            r.error(f"{seq!r} is not a list", "topology.sequence", seq, "graph indices")
+        options["sequence"] = seq
+        extra = [k for k in ("period", "dwell", "seed") if k in t]
+    else:
+        if "period" in t and "dwell" in t:
+            r.error("give period or dwell, not both", "topology.dwell", t["dwell"], "one of them")
+        if "period" in t:
+            options["period"] = r.positive(t["period"], "topology.period")
+        if "dwell" in t:
+            options["dwell"] = r.vector(t["dwell"], "topology.dwell", 2)
+        options["seed"] = r.integer(t.get("seed", 0), "topology.seed", 0)
+        extra = [k for k in ("switch_times", "sequence") if k in t]
+    if extra:
+        r.error(f"not used by kind = '{kind}'", f"topology.{extra[0]}", t[extra[0]], "remove it")
+    return kind, graphs, options
+
+
+# ----------------------------------------------------------------------------
+# running
+# ----------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What :func:`run_scenario` produced: the output folder, trajectory, summary and files."""
+
+    out_dir: Path
+    trajectory: Any
+    summary: dict[str, Any]
+    files: tuple[str, ...]
+
+
+def _say(quiet: bool, text: str) -> None:
+    if not quiet:
+        print(text, flush=True)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | os.PathLike[str],
+    *,
+    html: bool = False,
+    quiet: bool = False,
+    figures: bool = True,
+) -> RunResult:
+    """Run a scenario and write its outputs into ``out_dir``.
+
+    Prints the joint-connectivity check, runs with a progress bar (unless
+    ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
+    ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
+    ``figures=False``) and, with ``html``, ``playback.html``. Everything is
+    written into a temporary folder beside ``out_dir`` and moved into place
+    only when complete: on any error (or KeyboardInterrupt) ``out_dir`` is left
+    as it was. An existing ``out_dir`` is replaced.
+    """
+    from .connectivity import check_joint_connectivity
+    from .simulator import simulate
+    from .summary import format_summary, summarize
+
+    out = Path(out_dir).absolute()
+    built = scenario.build()
+    report = check_joint_connectivity(built.topology, scenario.t_final)
+    _say(quiet, f"{scenario.name}: {scenario.n_robots} robots, t_final = {scenario.t_final:g} s")
+    _say(quiet, str(report))
+    wall0 = time.perf_counter()
+    traj = simulate(
+        built.robots,
+        built.controller,
+        built.topology,
+        progress=False if quiet else None,
+        **built.simulate_kwargs,
+    )
+    wall = time.perf_counter() - wall0
+    summary = summarize(traj, wall_time=wall)
+    summary["scenario"] = scenario.name
+    summary["scenario_dir"] = str(scenario.path.parent.resolve())
+    summary["connectivity_ok"] = bool(report.ok)
+    text = format_summary(summary)
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        traj.save(tmp / "trajectory.npz")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+        (tmp / "summary.txt").write_text(text + "\n", encoding="utf-8")
+        (tmp / "scenario.toml").write_text(scenario.text, encoding="utf-8")
+        if figures:
+            from .plots import save_run_figures
+
+            save_run_figures(traj, tmp, title=scenario.name)
+        if html:
+            from .playback import export_html
+
+            export_html(
+                traj,
+                built.robots,
+                tmp / "playback.html",
+                base_placements=built.base_placements,
+                title=f"lagcons: {scenario.name}",
+            )
+        _replace_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    _say(quiet, text)
+    _say(quiet, f"wrote {out}")
+    files = tuple(sorted(p.name for p in out.iterdir()))
+    return RunResult(out, traj, summary, files)
+
+
+def _replace_dir(src: Path, dst: Path) -> None:
+    """Move the complete folder ``src`` to ``dst``, replacing ``dst`` if it exists.
+
+    ``src`` (made by mkdtemp/mkstemp, owner-only) gets the usual permissions first.
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(src, 0o777 & ~umask)
+    for f in src.iterdir():
+        os.chmod(f, 0o666 & ~umask)
+    if dst.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".old", dir=dst.parent))
+        os.rmdir(old)
+        os.replace(dst, old)
+        try:
+            os.replace(src, dst)
+        except BaseException:
+            os.replace(old, dst)
+            raise
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(src, dst)

@@ -1,0 +1,71 @@
+"""The numbers that summarise a run: consensus error, time to consensus, torques, wall time."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["summarize", "format_summary", "CONSENSUS_TOLERANCE"]
+
+CONSENSUS_TOLERANCE = 1e-3
+"""The tolerance [rad or m] of "time to consensus" in summaries."""
+
+
+def summarize(trajectory: Any, *, wall_time: float | None = None) -> dict[str, Any]:
+    """A JSON-compatible summary of a :class:`~lagcons.Trajectory`.
+
+    Keys: ``robots`` (names), ``t_final`` [s], ``dt`` [s], ``steps``,
+    ``final_consensus_error`` (max |q_i - q_j| at t_final [rad]),
+    ``time_to_1e-3`` (first time after which the error stays below 1e-3 [s],
+    None if never), ``consensus_value`` (mean position at t_final, (m,) [rad]),
+    ``peak_torque`` ((n,) max |tau_i| over time and joints [N m]),
+    ``final_velocity_norm`` [rad/s], ``wall_time`` [s] (the given one, else
+    the simulator's).
+    """
+    settings = trajectory.settings
+    tau = np.abs(np.asarray(trajectory.tau))
+    wall = wall_time if wall_time is not None else settings.get("wall_time")
+    ttc = trajectory.time_to_consensus(CONSENSUS_TOLERANCE)
+    return {
+        "robots": list(trajectory.robot_names),
+        "t_final": float(trajectory.t[-1]),
+        "dt": settings.get("dt"),
+        "steps": settings.get("n_steps"),
+        "final_consensus_error": float(trajectory.consensus_error()[-1]),
+        "time_to_1e-3": ttc,
+        "consensus_value": [float(x) for x in trajectory.consensus_value()],
+        "peak_torque": [float(x) for x in tau.max(axis=(0, 2))],
+        "final_velocity_norm": float(trajectory.velocity_norm()[-1]),
+        "wall_time": None if wall is None else float(wall),
+    }
+
+
+def format_summary(summary: dict[str, Any]) -> str:
+    """The summary as a short Markdown table (also readable as plain text)."""
+    ttc = summary["time_to_1e-3"]
+    wall = summary["wall_time"]
+    rows = [
+        ("scenario", summary.get("scenario", "")),
+        (
+            "t_final, dt, steps",
+            f"{summary['t_final']:g} s, {summary['dt']:g} s, {summary['steps']}",
+        ),
+        (
+            "final consensus error (max over i, j, joints)",
+            f"{summary['final_consensus_error']:.3g} rad",
+        ),
+        ("time to reach 1e-3 (and stay)", "not reached" if ttc is None else f"{ttc:.3f} s"),
+        (
+            "consensus value (mean q at t_final)",
+            "[" + ", ".join(f"{x:.4f}" for x in summary["consensus_value"]) + "] rad",
+        ),
+        ("final max speed (norm of v_i)", f"{summary['final_velocity_norm']:.3g} rad/s"),
+    ]
+    for name, peak in zip(summary["robots"], summary["peak_torque"]):
+        rows.append((f"peak torque {name}", f"{peak:.3g} N m"))
+    rows.append(("wall time", "-" if wall is None else f"{wall:.2f} s"))
+    width = max(len(k) for k, _ in rows)
+    lines = [f"| {'quantity':<{width}} | value |", f"|{'-' * (width + 2)}|-------|"]
+    lines += [f"| {k:<{width}} | {v} |" for k, v in rows]
+    return "\n".join(lines)
