@@ -1,0 +1,170 @@
+"""The lagcons command: run, demo, check, help and exit codes (issues 5 and 6)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lagcons
+from lagcons.cli import main
+from lagcons.plots import RUN_FIGURES
+
+SHORT = """
+name = "short"
+t_final = 1.0
+dt = 0.005
+[controller]
+alpha = 3.0
+K = 30.0
+Gamma = 6.0
+[topology]
+kind = "random"
+period = 0.05
+seed = 1
+[[topology.graphs]]
+edges = [[1, 0], [2, 1]]
+[[topology.graphs]]
+edges = [[0, 2]]
+[[robots]]
+paper_arm = 0
+q0 = [0.5, -0.5]
+[[robots]]
+paper_arm = 1
+q0 = [-0.5, 0.5]
+[[robots]]
+paper_arm = 2
+q0 = [0.0, 1.0]
+"""
+
+
+def scenario(tmp_path: Path, text: str = SHORT) -> Path:
+    path = tmp_path / "short.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_run_writes_outputs_with_sane_summary(tmp_path, capsys):
+    """`lagcons run` exits 0 and writes trajectory, summaries and figures with sane values."""
+    out = tmp_path / "out"
+    assert main(["run", str(scenario(tmp_path)), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "joint connectivity on [0, 1) s" in printed
+    assert "final consensus error" in printed
+    names = {p.name for p in out.iterdir()}
+    assert names == {"trajectory.npz", "summary.json", "summary.txt", "scenario.toml", *RUN_FIGURES}
+    summary = json.loads((out / "summary.json").read_text())
+    traj = lagcons.Trajectory.load(out / "trajectory.npz")
+    assert summary["steps"] == 200 and summary["dt"] == 0.005 and summary["t_final"] == 1.0
+    assert summary["final_consensus_error"] == pytest.approx(traj.consensus_error()[-1])
+    assert summary["final_consensus_error"] < traj.consensus_error()[0] == pytest.approx(1.5)
+    assert len(summary["peak_torque"]) == 3 and all(x > 0 for x in summary["peak_torque"])
+    np.testing.assert_allclose(summary["consensus_value"], traj.q[-1].mean(axis=0))
+    assert summary["wall_time"] > 0 and summary["connectivity_ok"] is True
+    assert "peak torque arm2" in (out / "summary.txt").read_text()
+
+
+def test_run_quiet_prints_nothing_and_html_writes_page(tmp_path, capsys):
+    """--quiet silences the output; --html adds playback.html; --t-final overrides the horizon."""
+    out = tmp_path / "q"
+    argv = ["run", str(scenario(tmp_path)), "--out", str(out), "--quiet", "--html"]
+    assert main([*argv, "--t-final", "0.2"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err == ""
+    page = (out / "playback.html").read_text()
+    assert page.startswith("<!DOCTYPE html>") or "<html" in page[:200]
+    assert json.loads((out / "summary.json").read_text())["t_final"] == pytest.approx(0.2)
+
+
+@pytest.mark.parametrize(
+    "old, new, message",
+    [
+        ("dt = 0.005", "dt = 0.005\nrecord_evry = 2", "did you mean 'record_every'"),
+        ("paper_arm = 2", 'urdf = "nowhere/arm.urdf"', "no URDF file"),
+        ("paper_arm = 2", 'example = "ur5"', "6 joints but 'arm0' has 2"),
+        ("dt = 0.005", "dt = -1", "key 'dt': -1 is not > 0"),
+    ],
+)
+def test_bad_scenarios_exit_nonzero_with_one_line(tmp_path, capsys, old, new, message):
+    """Bad files give exit code 1 and one error line naming the file, no traceback."""
+    path = scenario(tmp_path, SHORT.replace(old, new, 1))
+    assert main(["run", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith("lagcons run: error: ") and str(path) in err and message in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_check_reports_connectivity_and_failure(tmp_path, capsys):
+    """`lagcons check` prints the report; exit 0 when it holds, 1 when it fails."""
+    assert main(["check", str(scenario(tmp_path))]) == 0
+    assert "holds" in capsys.readouterr().out
+    broken = SHORT.replace("[[1, 0], [2, 1]]", "[[1, 0]]").replace("[[0, 2]]", "[[1, 2]]")
+    assert main(["check", str(scenario(tmp_path, broken))]) == 1
+    assert "FAILS" in capsys.readouterr().out
+
+
+def test_demo_at_reduced_horizon(tmp_path, capsys):
+    """`lagcons demo --t-final` writes both paper simulations' figures, summaries and pages."""
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--t-final", "1.5", "--quiet"]) == 0
+    for name in ("paper_switching", "paper_switching_delays"):
+        files = {p.name for p in (out / name).iterdir()}
+        assert {"summary.json", "summary.txt", "trajectory.npz", "playback.html"} <= files
+        assert set(RUN_FIGURES) <= files
+        summary = json.loads((out / name / "summary.json").read_text())
+        assert summary["t_final"] == pytest.approx(1.5) and len(summary["robots"]) == 6
+    plain = json.loads((out / "paper_switching" / "summary.json").read_text())
+    delayed = json.loads((out / "paper_switching_delays" / "summary.json").read_text())
+    assert delayed["final_consensus_error"] > plain["final_consensus_error"]
+
+
+def test_help_of_every_command_and_argparse_errors(capsys):
+    """--help works for the program and each subcommand; a bad command line exits 2."""
+    for argv in (["--help"], ["run", "--help"], ["demo", "--help"], ["check", "--help"]):
+        with pytest.raises(SystemExit) as info:
+            main([*argv])
+        assert info.value.code == 0
+        assert "usage: lagcons" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as info:
+        main(["play", "--help"])
+    assert "127.0.0.1" in capsys.readouterr().out
+    with pytest.raises(SystemExit) as info:
+        main(["frobnicate"])
+    assert info.value.code == 2
+
+
+def test_play_missing_run_is_a_one_line_error(tmp_path, capsys):
+    """`lagcons play` on a folder without a run fails with exit 1 and one line."""
+    assert main(["play", str(tmp_path), "--no-browser", "--seconds", "0"]) == 1
+    err = capsys.readouterr().err
+    assert "no trajectory file" in err and err.count("\n") == 1
+
+
+def test_play_replays_a_finished_run(tmp_path, capsys):
+    """`lagcons play DIR` starts the loopback viewer on a finished run and stops it."""
+    out = tmp_path / "run"
+    assert (
+        main(["run", str(scenario(tmp_path)), "--out", str(out), "--quiet", "--t-final", "0.1"])
+        == 0
+    )
+    assert main(["play", str(out), "--no-browser", "--seconds", "0.5"]) == 0
+    assert "http://127.0.0.1:" in capsys.readouterr().out
+
+
+def test_console_entry_point_module():
+    """`python -m lagcons.cli --version` runs in a fresh interpreter."""
+    src = Path(lagcons.__file__).resolve().parents[1]
+    proc = subprocess.run(
+        [sys.executable, "-m", "lagcons.cli", "--version"],
+        capture_output=True,
+        text=True,
+        env={"PYTHONPATH": str(src), "PATH": "/usr/bin:/bin"},
+        timeout=60,
+    )
+    assert proc.returncode == 0 and proc.stdout.strip() == f"lagcons {lagcons.__version__}"

@@ -1,0 +1,202 @@
+"""Scenario files: parsing, validation errors, building the simulation (issue 5)."""
+
+from __future__ import annotations
+
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lagcons
+from lagcons.scenario import load_scenario, shipped_scenario
+
+BASE = """
+t_final = 0.2
+dt = 0.005
+[controller]
+alpha = 3.0
+K = 30.0
+Gamma = 6.0
+[topology]
+kind = "fixed"
+[[topology.graphs]]
+edges = [[1, 0]]
+[[robots]]
+paper_arm = 0
+q0 = ["pi/6", 0.5]
+[[robots]]
+paper_arm = 1
+q0 = [-0.5, "-2*pi/3"]
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def test_shipped_paper_scenarios_match_the_paper():
+    """The shipped files hold the paper's q0, gains, 50 ms random switching, dt and delays."""
+    s1 = load_scenario(shipped_scenario("paper_switching"))
+    s2 = load_scenario(shipped_scenario("paper_switching_delays"))
+    built = s1.build()
+    q0 = built.simulate_kwargs["q0"]
+    np.testing.assert_allclose(q0[4], [-2 * np.pi / 3, -2 * np.pi / 3])
+    np.testing.assert_allclose(q0[0], [np.pi / 6, np.pi / 3])
+    assert (s1.alpha, s1.K, s1.Gamma, s1.dt, s1.t_final) == (3.0, 30.0, 6.0, 0.005, 20.0)
+    assert isinstance(built.topology, lagcons.RandomSwitching)
+    assert built.topology.period == 0.05
+    assert built.topology.graphs == lagcons.paper_graphs()
+    assert s1.delays is None and s2.delays == 1.0 and s2.t_final == 40.0
+
+
+def test_build_gives_a_runnable_simulation(tmp_path):
+    """build() returns robots, gains, topology and kwargs that simulate() accepts."""
+    built = load_scenario(write(tmp_path, BASE)).build()
+    assert [r.name for r in built.robots] == ["arm0", "arm1"]
+    assert built.base_placements is None
+    traj = lagcons.simulate(built.robots, built.controller, built.topology, **built.simulate_kwargs)
+    np.testing.assert_allclose(traj.q[0], [[np.pi / 6, 0.5], [-0.5, -2 * np.pi / 3]])
+    assert traj.t[-1] == pytest.approx(0.2)
+
+
+def test_count_copies_perturb_and_base_spacing(tmp_path):
+    """count makes copies with their own seeds, names, q0 lists and spaced bases."""
+    text = BASE.replace(
+        '[[robots]]\npaper_arm = 1\nq0 = [-0.5, "-2*pi/3"]\n',
+        "[[robots]]\npaper_arm = 1\ncount = 2\nq0 = [[0.1, 0.2], [0.3, 0.4]]\n"
+        "perturb = { spread = 0.2, seed = 5 }\nbase = { xyz = [1, 0, 0] }\n"
+        "spacing = [0, 2, 0]\n",
+    ).replace("edges = [[1, 0]]", "edges = [[1, 0], [2, 1]]")
+    s = load_scenario(write(tmp_path, text))
+    assert [r.name for r in s.robots] == ["arm0", "arm1-0", "arm1-1"]
+    assert [r.perturb for r in s.robots] == [None, (0.2, 5), (0.2, 6)]
+    built = s.build()
+    np.testing.assert_allclose(built.base_placements[1][:3, 3], [1, 0, 0])
+    np.testing.assert_allclose(built.base_placements[2][:3, 3], [1, 2, 0])
+    np.testing.assert_allclose(built.simulate_kwargs["q0"][2], [0.3, 0.4])
+    m1 = built.robots[1].mass_matrix(np.zeros(2))
+    m2 = built.robots[2].mass_matrix(np.zeros(2))
+    assert not np.allclose(m1, m2)
+
+
+def test_schedule_adjacency_delays_and_pushes(tmp_path):
+    """A schedule of adjacency graphs, a delay matrix and a push build and run."""
+    text = """
+    t_final = 0.3
+    dt = 0.005
+    delays = [[0, 0.1], [0.1, 0]]
+    [controller]
+    alpha = 3.0
+    K = [30.0, 20.0]
+    Gamma = 6.0
+    theta_hat0 = "nominal"
+    [topology]
+    kind = "schedule"
+    switch_times = [0.1]
+    sequence = [0, 1]
+    [[topology.graphs]]
+    adjacency = [[0, 0], [1, 0]]
+    [[topology.graphs]]
+    adjacency = [[0, 2], [0, 0]]
+    [[robots]]
+    paper_arm = 0
+    [[robots]]
+    paper_arm = 2
+    q0 = [0.3, 0.0]
+    [[pushes]]
+    robot = 0
+    start = 0.05
+    stop = 0.15
+    torque = [5.0, 0.0]
+    """
+    built = load_scenario(write(tmp_path, text)).build()
+    assert isinstance(built.topology, lagcons.SwitchingTopology)
+    push = built.simulate_kwargs["external_torque"]
+    np.testing.assert_allclose(push(0.1, 0, None, None), [5.0, 0.0])
+    np.testing.assert_allclose(push(0.1, 1, None, None), [0.0, 0.0])
+    np.testing.assert_allclose(push(0.2, 0, None, None), [0.0, 0.0])
+    traj = lagcons.simulate(built.robots, built.controller, built.topology, **built.simulate_kwargs)
+    assert set(np.unique(traj.graph_index)) == {0, 1}
+
+
+def test_urdf_path_is_relative_to_the_scenario_file(tmp_path):
+    """urdf = "..." is resolved against the scenario's folder."""
+    urdf = lagcons.paper_arm_paths()[3]
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "arm.urdf").write_text(urdf.read_text())
+    text = BASE.replace("paper_arm = 1", 'urdf = "models/arm.urdf"')
+    built = load_scenario(write(tmp_path, text)).build()
+    assert built.robots[1].name == "arm"
+    assert built.robots[1].urdf_path.resolve() == (tmp_path / "models" / "arm.urdf").resolve()
+
+
+@pytest.mark.parametrize(
+    "old, new, key, fragment",
+    [
+        ("dt = 0.005", "dt = 0.005\nt_finale = 3", "t_finale", "did you mean 't_final'"),
+        ("alpha = 3.0", "alpah = 3.0", "controller.alpah", "did you mean 'alpha'"),
+        ("paper_arm = 1", "paper_arm = 1\nqo = [0, 0]", "robots[1].qo", "did you mean 'q0'"),
+        ("dt = 0.005", "dt = -0.005", "dt", "not > 0"),
+        ("dt = 0.005", "dt = 0.0", "dt", "not > 0"),
+        ('kind = "fixed"', 'kind = "fixd"', "topology.kind", "did you mean 'fixed'"),
+        ("paper_arm = 1", 'urdf = "missing.urdf"', "robots[1].urdf", "no URDF file"),
+        ("paper_arm = 1", "paper_arm = 9", "robots[1].paper_arm", "6 paper arms"),
+        ('q0 = ["pi/6", 0.5]', 'q0 = ["pie/6", 0.5]', "robots[0].q0[0]", "not a number"),
+        ("edges = [[1, 0]]", "edges = [[1, 1]]", "topology.graphs[0]", "self-loop"),
+        ("edges = [[1, 0]]", "edges = [[1, 0]]\nweight = 2", "topology.graphs[0].weight", "mean"),
+    ],
+)
+def test_bad_values_name_file_key_and_value(tmp_path, old, new, key, fragment):
+    """Each bad entry raises ScenarioError naming the file and the key, with a hint."""
+    path = write(tmp_path, BASE.replace(old, new, 1))
+    with pytest.raises(lagcons.ScenarioError) as info:
+        load_scenario(path)
+    assert info.value.file == str(path)
+    assert info.value.key == key
+    assert str(path) in str(info.value) and fragment in str(info.value)
+
+
+def test_dof_mismatch_and_wrong_q0_length_fail_at_build(tmp_path):
+    """A 6-DOF arm among 2-DOF arms, or a q0 of the wrong length, is a ScenarioError."""
+    ur = write(tmp_path, BASE.replace("paper_arm = 1\n", 'example = "ur3"\n'), "ur.toml")
+    with pytest.raises(lagcons.ScenarioError, match="6 joints but 'arm0' has 2") as info:
+        load_scenario(ur).build()
+    assert info.value.key == "robots[1]"
+    short = write(tmp_path, BASE.replace('q0 = ["pi/6", 0.5]', "q0 = [0.1]"), "q.toml")
+    with pytest.raises(lagcons.ScenarioError, match="1 values for a robot with 2 joints"):
+        load_scenario(short).build()
+
+
+def test_missing_required_key_and_bad_toml(tmp_path):
+    """A missing [controller] and a TOML syntax error are ScenarioErrors."""
+    start = BASE.index("[controller]")
+    no_ctrl = BASE[:start] + BASE[BASE.index("[topology]") :]
+    with pytest.raises(lagcons.ScenarioError, match="required key is missing") as info:
+        load_scenario(write(tmp_path, no_ctrl))
+    assert info.value.key == "controller"
+    with pytest.raises(lagcons.ScenarioError, match="not valid TOML"):
+        load_scenario(write(tmp_path, "t_final = = 2", "bad.toml"))
+    with pytest.raises(lagcons.ScenarioError, match="no such scenario file"):
+        load_scenario(tmp_path / "absent.toml")
+
+
+def test_run_scenario_writes_everything_or_nothing(tmp_path, monkeypatch):
+    """run_scenario writes all outputs; a failure while writing leaves no folder behind."""
+    scenario = load_scenario(write(tmp_path, BASE))
+    result = lagcons.run_scenario(scenario, tmp_path / "out", quiet=True, figures=False)
+    assert set(result.files) == {"trajectory.npz", "summary.json", "summary.txt", "scenario.toml"}
+    assert result.summary["steps"] == 40
+
+    def broken(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(lagcons.Trajectory, "save", broken)
+    with pytest.raises(KeyboardInterrupt):
+        lagcons.run_scenario(scenario, tmp_path / "never", quiet=True, figures=False)
+    with pytest.raises(KeyboardInterrupt):
+        lagcons.run_scenario(scenario, tmp_path / "out", quiet=True, figures=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
+    assert (tmp_path / "out" / "trajectory.npz").is_file()
