@@ -38,6 +38,7 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     perturb = { spread = 0.1, seed = 1 }          # link masses/inertias scaled (copy k: seed + k)
     locked_joints = ["finger"]        # or a table name -> position
     parameterization = "base"         # or "full"
+    armature = 0.05                   # rotor inertia per joint [kg m^2], scalar or one per joint
 
     [topology]                        # required
     kind = "random"                   # "fixed", "schedule" or "random"
@@ -126,6 +127,7 @@ _ROBOT_KEYS = (
     "perturb",
     "locked_joints",
     "parameterization",
+    "armature",
 )
 _BASE_KEYS = ("xyz", "rpy")
 _PERTURB_KEYS = ("spread", "seed")
@@ -176,6 +178,7 @@ class RobotSpec:
     perturb: tuple[float, int] | None
     locked_joints: Any
     parameterization: str
+    armature: float | tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -267,7 +270,11 @@ class Scenario:
         robots = []
         for spec in self.robots:
             kind, what = spec.source
-            common = dict(gravity=self.gravity, parameterization=spec.parameterization)
+            common = dict(
+                gravity=self.gravity,
+                parameterization=spec.parameterization,
+                armature=spec.armature,
+            )
             try:
                 if kind == "paper_arm":
                     robot = Robot.from_urdf(
@@ -754,6 +761,13 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
         param = r.choice(
             t.get("parameterization", "base"), f"{key}.parameterization", ("base", "full")
         )
+        armature: float | tuple[float, ...] | None = None
+        if "armature" in t:
+            a = t["armature"]
+            akey = f"{key}.armature"
+            armature = r.vector(a, akey) if isinstance(a, list) else r.number(a, akey)
+            if min(np.atleast_1d(armature)) < 0:
+                r.error(f"{a!r} has a negative entry", akey, a, "rotor inertias >= 0 [kg m^2]")
         for c in range(count):
             b = None
             if base is not None:
@@ -771,6 +785,7 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     perturb=None if perturb is None else (perturb[0], perturb[1] + c),
                     locked_joints=locked,
                     parameterization=param,
+                    armature=armature,
                 )
             )
     return out
