@@ -21,6 +21,7 @@ so what is held is bounded by the largest delay, not by the run length.
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
 
 import numpy as np
@@ -42,6 +43,11 @@ class XiHistory:
         ``None`` means constant ``xi(0)``.
     capacity:
         Initial number of samples held (grows when needed).
+
+    Sample k is stored as three rows ``[d_left_k, xi_k, d_right_k]`` of one
+    (3 capacity, n m) array, so the four rows an interval [t_k, t_{k+1}] needs
+    (xi_k, d_right_k, d_left_{k+1}, xi_{k+1}) are contiguous and xi of every
+    robot at one time is a single (4,) @ (4, n m) product.
     """
 
     def __init__(
@@ -56,63 +62,103 @@ class XiHistory:
         self.max_delay = float(max_delay)
         self.initial_history = initial_history
         cap = max(int(capacity), 4)
-        self._t = np.empty(cap)
-        self._y = np.empty((cap, n, m))
-        self._d_right = np.empty((cap, n, m))  # derivative on [t_k, t_{k+1})
-        self._d_left = np.empty((cap, n, m))  # derivative on (t_{k-1}, t_k]
-        self._count = 0
+        self._rows = np.zeros((3 * cap, n * m))
+        self._times: list[float] = []
         self._xi0: np.ndarray | None = None
+        self._weights = np.zeros(4)
 
     # -- filling -------------------------------------------------------------
     def start(self, xi0: np.ndarray) -> None:
         """Set xi(0), the default history for t < 0, before the first stage is evaluated."""
-        self._xi0 = np.array(xi0, dtype=float)
-        self._count = 0
+        self._xi0 = np.array(xi0, dtype=float).reshape(self.n, self.m)
+        self._xi0_flat = self._xi0.reshape(-1)
+        self._times = []
+
+    def next_slot(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Append a sample at step boundary ``t`` (times must increase) and return its
+        views ``(xi, d_left, d_right)``, each shape (n, m), for the caller to fill."""
+        if len(self._times) * 3 == self._rows.shape[0]:
+            self._make_room(t)
+        k = len(self._times)
+        self._times.append(float(t))
+        rows = self._rows
+        shape = (self.n, self.m)
+        return (
+            rows[3 * k + 1].reshape(shape),
+            rows[3 * k].reshape(shape),
+            rows[3 * k + 2].reshape(shape),
+        )
 
     def push(self, t: float, xi: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> None:
         """Append the sample at step boundary ``t`` (times must increase)."""
-        if self._count == self._t.shape[0]:
-            self._make_room(t)
-        k = self._count
-        self._t[k] = t
-        self._y[k] = xi
-        self._d_left[k] = d_left
-        self._d_right[k] = d_right
-        self._count = k + 1
+        y, left, right = self.next_slot(t)
+        y[...] = xi
+        left[...] = d_left
+        right[...] = d_right
 
     def set_right_derivative(self, d_right: np.ndarray) -> None:
         """Replace the right derivative of the newest sample (after a switch)."""
-        self._d_right[self._count - 1] = d_right
+        k = len(self._times) - 1
+        self._rows[3 * k + 2] = np.reshape(d_right, -1)
 
     def _make_room(self, t_now: float) -> None:
         horizon = t_now - self.max_delay
+        count = len(self._times)
         # keep the last sample at or before the horizon: it bounds the oldest interval
-        keep_from = max(int(np.searchsorted(self._t[: self._count], horizon, side="right")) - 1, 0)
-        if keep_from > self._count // 4:
-            kept = self._count - keep_from
-            for arr in (self._t, self._y, self._d_left, self._d_right):
-                arr[:kept] = arr[keep_from : self._count]
-            self._count = kept
+        keep_from = max(bisect.bisect_right(self._times, horizon) - 1, 0)
+        if keep_from > count // 4:
+            kept = count - keep_from
+            self._rows[: 3 * kept] = self._rows[3 * keep_from : 3 * count]
+            del self._times[:keep_from]
         else:
-            cap = 2 * self._t.shape[0]
-            self._t = _grow(self._t, cap)
-            self._y = _grow(self._y, cap)
-            self._d_left = _grow(self._d_left, cap)
-            self._d_right = _grow(self._d_right, cap)
+            new = np.zeros((2 * self._rows.shape[0], self._rows.shape[1]))
+            new[: self._rows.shape[0]] = self._rows
+            self._rows = new
 
     @property
     def nbytes(self) -> int:
         """Memory held by the buffers [bytes]."""
-        return sum(a.nbytes for a in (self._t, self._y, self._d_left, self._d_right))
+        return int(self._rows.nbytes) + 8 * len(self._times)
+
+    @property
+    def count(self) -> int:
+        """Number of samples held."""
+        return len(self._times)
 
     # -- evaluation ----------------------------------------------------------
+    def interpolate_into(self, when: float, out: np.ndarray) -> np.ndarray:
+        """xi of every robot at time ``when`` [s] (no later than the newest sample), written
+        into ``out`` (n m,) (robot-major), and returned."""
+        times = self._times
+        count = len(times)
+        if count == 0 or when < times[0]:
+            out[...] = np.reshape(self._initial(when), -1)
+            return out
+        if count == 1:
+            out[...] = self._rows[1]
+            return out
+        k = min(bisect.bisect_right(times, when) - 1, count - 2)
+        t0 = times[k]
+        h = times[k + 1] - t0
+        s = (when - t0) / h
+        s2 = s * s
+        s3 = s2 * s
+        w = self._weights
+        # rows xi_k, d_right_k, d_left_{k+1}, xi_{k+1}
+        w[0] = 2 * s3 - 3 * s2 + 1
+        w[1] = (s3 - 2 * s2 + s) * h
+        w[2] = (s3 - s2) * h
+        w[3] = -2 * s3 + 3 * s2
+        np.dot(w, self._rows[3 * k + 1 : 3 * k + 5], out=out)
+        return out
+
     def at_edges(self, tau: np.ndarray, sources: np.ndarray) -> np.ndarray:
         """xi_{sources[e]}(tau[e]) for every edge e, shape (E, m).
 
         ``tau`` (E,) are query times [s], no later than the newest sample.
         """
-        count = self._count
-        times = self._t[:count]
+        count = len(self._times)
+        times = np.asarray(self._times)
         out = np.empty((tau.shape[0], self.m))
         before = tau < times[0] if count else np.ones(tau.shape, bool)
         if before.any():
@@ -125,8 +171,9 @@ class XiHistory:
         if inside.any():
             ti = tau[inside]
             src = sources[inside]
+            samples = self._rows[: 3 * count].reshape(count, 3, self.n, self.m)
             if count == 1:
-                out[inside] = self._y[0, src]
+                out[inside] = samples[0, 1, src]
                 return out
             k = np.searchsorted(times, ti, side="right") - 1
             np.clip(k, 0, count - 2, out=k)
@@ -140,10 +187,10 @@ class XiHistory:
             h01 = -2 * s3 + 3 * s2
             h11 = (s3 - s2) * h[:, None]
             out[inside] = (
-                h00 * self._y[k, src]
-                + h10 * self._d_right[k, src]
-                + h01 * self._y[k + 1, src]
-                + h11 * self._d_left[k + 1, src]
+                h00 * samples[k, 1, src]
+                + h10 * samples[k, 2, src]
+                + h01 * samples[k + 1, 1, src]
+                + h11 * samples[k + 1, 0, src]
             )
         return out
 
@@ -153,9 +200,3 @@ class XiHistory:
         if self._xi0 is None:
             raise RuntimeError("XiHistory.start(xi0) must be called before the first query")
         return self._xi0
-
-
-def _grow(arr: np.ndarray, cap: int) -> np.ndarray:
-    new = np.empty((cap, *arr.shape[1:]), dtype=arr.dtype)
-    new[: arr.shape[0]] = arr
-    return new

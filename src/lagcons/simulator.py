@@ -21,6 +21,7 @@ from collections.abc import Callable, Sequence
 from typing import Any, Literal
 
 import numpy as np
+import pinocchio as pin
 
 from .controller import BoundGains, DynamicFeedbackConsensus
 from .errors import (
@@ -56,7 +57,8 @@ class NetworkDynamics:
     Parameters
     ----------
     robots:
-        The fleet (``lagcons.Robot``), all with the same dof m.
+        The fleet (``lagcons.Robot``), all with the same dof m; they may
+        differ otherwise (URDFs, parameter counts, joint terms).
     gains:
         Gains bound to this fleet (:meth:`DynamicFeedbackConsensus.bind`).
     graphs:
@@ -66,10 +68,25 @@ class NetworkDynamics:
         hold xi up to the current step start before a stage is evaluated.
     external_torque:
         ``f(t, i, q_i, v_i) -> (m,)`` added to robot i's plant, or ``None``.
+    initial_history:
+        xi for t < 0 with delays, ``phi(t) -> (n, m)``; ``None``: constant xi(0).
 
     After each call of :meth:`derivative`, :attr:`tau` (n, m) and :attr:`s`
-    (n, m) hold that stage's control torques and s_i.
+    (n, m) hold that stage's control torques and s_i (views of internal
+    buffers, overwritten by the next call).
+
+    How a stage is evaluated (all buffers preallocated): one (5, 3) product
+    gives s, (v + z)/2, (v - z)/2, -alpha v and xi for the whole fleet; one
+    product with a stacked Laplacian gives the coupling (delayed copies of xi
+    are stacked under xi, one per distinct delay value); robots that share a
+    regressor layout form a group whose regressors Y_i fill one
+    (n_g, m, p_full) buffer, on which Y theta and Y^T s are two batched
+    products (the base-parameter column selection is a flat gather of the
+    whole group); the per-robot Python loop is reduced to the Pinocchio calls.
     """
+
+    #: With more distinct delay values than this, delayed xi is interpolated per edge.
+    MAX_DELAY_GROUPS = 8
 
     def __init__(
         self,
@@ -81,54 +98,146 @@ class NetworkDynamics:
         initial_history: Callable[[float], np.ndarray] | None = None,
     ) -> None:
         self.robots = list(robots)
-        self.n = len(self.robots)
-        self.m = int(self.robots[0].dof)
+        n = self.n = len(self.robots)
+        m = self.m = int(self.robots[0].dof)
         self.p = [int(r.n_parameters) for r in self.robots]
         self.theta_offsets = np.concatenate([[0], np.cumsum(self.p)]).astype(int)
-        self.size = 3 * self.n * self.m + int(self.theta_offsets[-1])
+        n_theta = int(self.theta_offsets[-1])
+        nm = n * m
+        self.size = 3 * nm + n_theta
         self.gains = gains
         self.alpha = gains.alpha
         self.external_torque = external_torque
         self.delays = delays
-        nm = self.n * self.m
         self._slices = (slice(0, nm), slice(nm, 2 * nm), slice(2 * nm, 3 * nm))
-        self.tau = np.zeros((self.n, self.m))
-        self.s = np.zeros((self.n, self.m))
+
+        # delay groups: the distinct positive delays on the edges of any graph
+        edge_delays: list[float] = []
+        if delays is not None:
+            for g in graphs:
+                rows, cols, _ = g.edge_arrays()
+                edge_delays.extend(np.asarray(delays[rows, cols], dtype=float).tolist())
+        distinct = sorted({d for d in edge_delays if d > 0})
+        self._per_edge = len(distinct) > self.MAX_DELAY_GROUPS
+        self._delay_values = [] if self._per_edge else distinct
+        n_delayed = len(self._delay_values)
+
+        # the stage buffers: the state, and W = [s, hs, hd, -alpha v, xi, xi(t - d_1), ...]
+        self._x = np.zeros(self.size)
+        self._X3 = self._x[: 3 * nm].reshape(3, nm)
+        self._W = np.zeros((5 + n_delayed, nm))
+        a = self.alpha
+        self._A = np.array(
+            [[0, 1, -1], [0, 0.5, 0.5], [0, 0.5, -0.5], [0, -a, 0], [a, 1, 0]], dtype=float
+        )
+        self._W_lin = self._W[:5]
+        self.s = self._W[0].reshape(n, m)
+        self._hs = self._W[1].reshape(n, m)
+        self._hd = self._W[2].reshape(n, m)
+        self._neg_alpha_v = self._W[3].reshape(n, m)
+        self._xi = self._W[4].reshape(n, m)
+        self._xi_stack = self._W[4:].reshape((1 + n_delayed) * n, m)
+        self._xi_delayed = [self._W[5 + k] for k in range(n_delayed)]
+        self._zd = np.zeros((n, m))
+        self._coupling_out = np.zeros((n, m))
+        self.tau = np.zeros((n, m))
         self._coupling = [self._prepare_graph(g) for g in graphs]
         self.history: XiHistory | None = None
         if delays is not None:
-            self.history = XiHistory(
-                self.n, self.m, float(np.max(delays)), initial_history=initial_history
-            )
-        self._K = gains.K
-        self._Gamma = gains.Gamma
-        self._regressors = [r._regressor_unchecked for r in self.robots]
-        self._fds = [r._forward_dynamics_unchecked for r in self.robots]
+            self.history = XiHistory(n, m, float(np.max(delays)), initial_history=initial_history)
+
+        # gains: a scalar, a diagonal per robot, or full matrices
+        self._K_scalar = gains.K_scalar
+        if gains.K_scalar is None:
+            K = np.stack(gains.K)
+            if np.all(K == np.einsum("nij,ij->nij", K, np.eye(m))):
+                self._neg_K_diag: np.ndarray | None = -np.einsum("nii->ni", K).copy()
+                self._neg_K = None
+            else:
+                self._neg_K_diag, self._neg_K = None, -K
+        self._Gamma_scalar = gains.Gamma_scalar
+        self._neg_Gamma_diag: np.ndarray | None = None
+        self._neg_Gamma = None
+        if gains.Gamma_scalar is None:
+            if all(np.all(G == np.diag(np.diag(G))) for G in gains.Gamma):
+                self._neg_Gamma_diag = -np.concatenate([np.diag(G) for G in gains.Gamma])
+            else:
+                from scipy.sparse import block_diag
+
+                self._neg_Gamma = block_diag([-G for G in gains.Gamma], format="csr")
+        self._ys_base = np.zeros(n_theta)
+
+        # joint friction of the plant (D v + F_c tanh(v / v_f))
+        self._friction = any(r._has_friction for r in self.robots)
+        self._D = np.array([r.damping for r in self.robots], dtype=float)
+        self._Fc = np.array([r.coulomb_friction for r in self.robots], dtype=float)
+        self._inv_vf = np.array([[1.0 / r.friction_velocity] * m for r in self.robots])
+        self._tau_eff = np.zeros((n, m))
+        self._tmp = np.zeros((n, m))
+
+        # groups of robots whose regressors stack, and the per-robot call arguments
+        keyed: dict[tuple[Any, ...], list[int]] = {}
+        for i, r in enumerate(self.robots):
+            keyed.setdefault(_Group.key(r), []).append(i)
+        self._groups = [
+            _Group(members, self.robots, self.theta_offsets) for members in keyed.values()
+        ]
+        q = self._x[:nm].reshape(n, m)
+        v = self._x[nm : 2 * nm].reshape(n, m)
+        tau_in = self._tau_eff if (self._friction or external_torque is not None) else self.tau
+        q_pin: list[np.ndarray] = [q[i] for i in range(n)]
+        for grp in self._groups:
+            zeros = np.zeros(m)
+            for a_, i in enumerate(grp.members):
+                r = self.robots[i]
+                if grp.continuous:
+                    q_pin[i] = grp.q_pin[a_]
+                grp.args_g.append((r.model, r.data, q_pin[i], self._hs[i], self._zd[i]))
+                grp.args_0.append((r._model0, r._data0, q_pin[i], self._hd[i], zeros))
+                grp.out.append(grp.Y_body[a_])
+        self._aba_args = [
+            (r.model, r.data, q_pin[i], v[i], tau_in[i]) for i, r in enumerate(self.robots)
+        ]
 
     def _prepare_graph(self, graph: Any) -> dict[str, Any]:
+        """The stacked Laplacian [D - A_0, -A_1, ..., -A_D] of a graph (A_k: edges of delay d_k)."""
+        n = self.n
         rows, cols, w = graph.edge_arrays()
-        deg = np.zeros(self.n)
+        rows, cols, w = (np.asarray(rows), np.asarray(cols), np.asarray(w, dtype=float))
+        deg = np.zeros(n)
         np.add.at(deg, rows, w)
-        prep: dict[str, Any] = {"rows": rows, "cols": cols, "w": w, "deg": deg}
-        if self.n <= 48:
-            lap = np.diag(deg)
-            lap[rows, cols] -= w
-            prep["laplacian"] = lap
+        prep: dict[str, Any] = {"deg": deg}
+        if self.delays is not None:
+            edge_delay = np.asarray(self.delays[rows, cols], dtype=float)
+        else:
+            edge_delay = np.zeros(rows.shape[0])
+        if self._per_edge:
+            from scipy.sparse import csr_matrix
+
+            e = rows.shape[0]
+            prep["rows"], prep["cols"] = rows, cols
+            prep["edge_delay"] = edge_delay
+            prep["delayed"] = edge_delay > 0
+            prep["sum_edges"] = csr_matrix((w, (rows, np.arange(e))), shape=(n, max(e, 1)))
+            block = np.zeros(rows.shape[0], dtype=np.intp)
+        else:
+            lookup = {d: k + 1 for k, d in enumerate(self._delay_values)}
+            block = np.array([lookup.get(float(d), 0) for d in edge_delay], dtype=np.intp)
+        n_blocks = 1 + len(self._delay_values)
+        stacked_rows = np.concatenate([np.arange(n), rows])
+        stacked_cols = np.concatenate([np.arange(n), block * n + cols])
+        values = np.concatenate([deg, -w])
+        if n <= 48:
+            lap = np.zeros((n, n_blocks * n))
+            np.add.at(lap, (stacked_rows, stacked_cols), values)
             prep["dense"] = True
         else:
             from scipy.sparse import csr_matrix
 
-            lap = csr_matrix((-w, (rows, cols)), shape=(self.n, self.n)).tolil()
-            lap.setdiag(deg)
-            prep["laplacian"] = lap.tocsr()
+            lap = csr_matrix((values, (stacked_rows, stacked_cols)), shape=(n, n_blocks * n))
+            lap.sum_duplicates()
             prep["dense"] = False
-        if self.delays is not None:
-            from scipy.sparse import csr_matrix
-
-            e = rows.shape[0]
-            prep["edge_delay"] = np.asarray(self.delays[rows, cols], dtype=float)
-            prep["delayed"] = prep["edge_delay"] > 0
-            prep["sum_edges"] = csr_matrix((w, (rows, np.arange(e))), shape=(self.n, max(e, 1)))
+        prep["laplacian"] = lap
         return prep
 
     # -- views ---------------------------------------------------------------
@@ -158,68 +267,229 @@ class NetworkDynamics:
 
     # -- the derivative --------------------------------------------------------
     def coupling(self, t: float, xi: np.ndarray, graph_index: int) -> np.ndarray:
-        """sum_j w_ij [xi_i - xi_j(t - T_ij)] for every robot, shape (n, m)."""
+        """sum_j w_ij [xi_i - xi_j(t - T_ij)] for every robot, shape (n, m) (a new array)."""
+        self._xi[...] = xi
+        return self._couple(t, graph_index).copy()
+
+    def _couple(self, t: float, graph_index: int) -> np.ndarray:
+        """The coupling of the xi held in the stage buffer (an internal buffer)."""
         g = self._coupling[graph_index]
-        if self.delays is None:
-            return g["laplacian"] @ xi
-        cols = g["cols"]
-        src = xi[cols]
-        delayed = g["delayed"]
-        if delayed.any():
-            assert self.history is not None
-            src[delayed] = self.history.at_edges(t - g["edge_delay"][delayed], cols[delayed])
-        return g["deg"][:, None] * xi - g["sum_edges"] @ src
+        hist = self.history
+        for d, row in zip(self._delay_values, self._xi_delayed):
+            assert hist is not None
+            hist.interpolate_into(t - d, row)
+        out = self._coupling_out
+        if self._per_edge:
+            xi = self._xi
+            cols = g["cols"]
+            src = xi[cols]
+            delayed = g["delayed"]
+            if delayed.any():
+                assert hist is not None
+                src[delayed] = hist.at_edges(t - g["edge_delay"][delayed], cols[delayed])
+            np.multiply(g["deg"][:, None], xi, out=out)
+            out -= g["sum_edges"] @ src
+        elif g["dense"]:
+            np.dot(g["laplacian"], self._xi_stack, out=out)
+        else:
+            out[...] = g["laplacian"] @ self._xi_stack
+        return out
 
     def derivative(
         self, t: float, x: np.ndarray, graph_index: int, out: np.ndarray | None = None
     ) -> np.ndarray:
         """x' at time t [s] with graph ``graph_index`` active; fills :attr:`tau`, :attr:`s`."""
         dx = np.empty(self.size) if out is None else out
-        q, v, z, theta = self.split(x)
-        dq, dv, dz, dtheta = self.split(dx)
-        dq[...] = v
-        np.subtract(-self.alpha * v, self.coupling(t, v + self.alpha * q, graph_index), out=dz)
-        s = self.s
-        np.subtract(v, z, out=s)
-        gains = self.gains
-        tau = self.tau
-        if gains.K_scalar is not None:
-            np.multiply(-gains.K_scalar, s, out=tau)
+        X = self._x
+        if x is not X:
+            np.copyto(X, x)
+        np.dot(self._A, self._X3, out=self._W_lin)
+        zd = self._zd
+        np.subtract(self._neg_alpha_v, self._couple(t, graph_index), out=zd)
+        s, tau = self.s, self.tau
+        if self._K_scalar is not None:
+            np.multiply(s, -self._K_scalar, out=tau)
+        elif self._neg_K_diag is not None:
+            np.multiply(s, self._neg_K_diag, out=tau)
         else:
-            for i in range(self.n):
-                np.dot(self._K[i], s[i], out=tau[i])
-            np.negative(tau, out=tau)
-        off = self.theta_offsets
-        g_scalar = gains.Gamma_scalar
-        ext = self.external_torque
-        for i in range(self.n):
-            Y = self._regressors[i](q[i], v[i], z[i], dz[i])
-            th = theta[off[i] : off[i + 1]]
-            tau[i] += Y @ th
-            ys = Y.T @ s[i]
-            if g_scalar is not None:
-                np.multiply(-g_scalar, ys, out=dtheta[off[i] : off[i + 1]])
-            else:
-                dtheta[off[i] : off[i + 1]] = -(self._Gamma[i] @ ys)
-            if ext is None:
-                dv[i] = self._fds[i](q[i], v[i], tau[i])
-            else:
-                extra = np.asarray(ext(t, i, q[i].copy(), v[i].copy()), dtype=float)
-                if extra.shape != (self.m,) or not np.all(np.isfinite(extra)):
-                    raise InvalidArgumentError(
-                        f"external_torque(t={t:.6g}, i={i}, ...) returned {extra!r}; "
-                        f"expected a finite array of shape ({self.m},)",
-                        value=extra,
-                        valid=(self.m,),
-                    )
-                dv[i] = self._fds[i](q[i], v[i], tau[i] + extra)
+            np.matmul(self._neg_K, s[:, :, None], out=tau[:, :, None])
+        nm = self.n * self.m
+        theta = X[3 * nm :]
+        ys_base = self._ys_base
+        reg = _pin_regressor
+        for grp in self._groups:
+            if grp.continuous:
+                grp.fill_q_pin(X[:nm].reshape(self.n, self.m))
+            for args_g, args_0, y in zip(grp.args_g, grp.args_0, grp.out):
+                np.subtract(reg(*args_g), reg(*args_0), out=y)
+            if grp.has_terms:
+                grp.fill_terms(X[nm : 2 * nm], zd.reshape(-1))
+            grp.theta_full_flat[grp.full_pos] = theta[grp.theta_pos]
+            np.matmul(grp.Y, grp.theta_full_col, out=grp.Y_theta)
+            tau[grp.rows] += grp.Y_theta[:, :, 0]
+            np.matmul(s[grp.rows][:, None, :], grp.Y, out=grp.Ys)
+            ys_base[grp.theta_pos] = grp.Ys_flat[grp.full_pos]
+        dtheta = dx[3 * nm :]
+        if self._Gamma_scalar is not None:
+            np.multiply(ys_base, -self._Gamma_scalar, out=dtheta)
+        elif self._neg_Gamma_diag is not None:
+            np.multiply(ys_base, self._neg_Gamma_diag, out=dtheta)
+        else:
+            dtheta[...] = self._neg_Gamma @ ys_base
+        v = X[nm : 2 * nm].reshape(self.n, self.m)
+        if self._friction:
+            eff, tmp = self._tau_eff, self._tmp
+            np.multiply(v, self._inv_vf, out=eff)
+            np.tanh(eff, out=eff)
+            eff *= self._Fc
+            np.multiply(v, self._D, out=tmp)
+            eff += tmp
+            np.subtract(tau, eff, out=eff)
+        elif self.external_torque is not None:
+            np.copyto(self._tau_eff, tau)
+        if self.external_torque is not None:
+            self._add_external(t, X)
+        aba = _pin_aba
+        np.concatenate([aba(*args) for args in self._aba_args], out=dx[nm : 2 * nm])
+        np.copyto(dx[:nm], X[nm : 2 * nm])
+        np.copyto(dx[2 * nm : 3 * nm], zd.reshape(-1))
         return dx
+
+    def _add_external(self, t: float, X: np.ndarray) -> None:
+        q, v, _, _ = self.split(X)
+        ext = self.external_torque
+        assert ext is not None
+        for i in range(self.n):
+            extra = np.asarray(ext(t, i, q[i].copy(), v[i].copy()), dtype=float)
+            if extra.shape != (self.m,) or not np.all(np.isfinite(extra)):
+                raise InvalidArgumentError(
+                    f"external_torque(t={t:.6g}, i={i}, ...) returned {extra!r}; "
+                    f"expected a finite array of shape ({self.m},)",
+                    value=extra,
+                    valid=(self.m,),
+                )
+            self._tau_eff[i] += extra
 
     def xi_dot(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
         """d xi / dt = v' + alpha v from a state and its derivative, shape (n, m)."""
         _, v, _, _ = self.split(x)
         _, dv, _, _ = self.split(dx)
         return dv + self.alpha * v
+
+    def s_energy(self, x: np.ndarray) -> np.ndarray:
+        """0.5 s_i^T M_i(q_i) s_i for each robot, shape (n,), with s from the last stage."""
+        q, _, _, _ = self.split(x)
+        upper = np.array(
+            [_pin_crba(r.model, r.data, r._to_pin(q[i])) for i, r in enumerate(self.robots)]
+        )
+        s = self.s
+        # M = U + U^T - diag(U) from the upper triangle U that crba fills
+        us = np.einsum("nij,nj->ni", upper * self._upper_mask, s)
+        return np.einsum("ni,ni->n", s, us) - 0.5 * np.einsum("nii,ni->n", upper, s * s)
+
+    @property
+    def _upper_mask(self) -> np.ndarray:
+        return np.triu(np.ones((self.m, self.m)))
+
+
+_pin_regressor = pin.computeJointTorqueRegressor
+_pin_aba = pin.aba
+_pin_crba = pin.crba
+
+
+def _as_index(idx: np.ndarray) -> slice | np.ndarray:
+    """A slice when ``idx`` is a contiguous increasing range (views instead of copies)."""
+    idx = np.asarray(idx, dtype=np.intp)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
+class _Group:
+    """Robots whose regressors stack into one (n_g, m, p_full) buffer.
+
+    They share the full parameter count p_full, the body-parameter count and
+    the coordinate layout (which joints are continuous); their models, base
+    columns and joint terms may differ.
+    """
+
+    def __init__(self, members: list[int], robots: list[Any], theta_offsets: np.ndarray) -> None:
+        first = robots[members[0]]
+        m = int(first.dof)
+        ng = len(members)
+        self.members = members
+        self.rows = _as_index(np.array(members))
+        self.n_body = int(first._n_body)
+        self.p_full = int(first._full.shape[1])
+        self.Y = np.zeros((ng, m, self.p_full))
+        self.Y_body = self.Y[:, :, : self.n_body]
+        self.Y_flat = self.Y.reshape(-1)
+        self.theta_full = np.zeros((ng, self.p_full))
+        self.theta_full_flat = self.theta_full.reshape(-1)
+        self.theta_full_col = self.theta_full[:, :, None]
+        self.Y_theta = np.zeros((ng, m, 1))
+        self.Ys = np.zeros((ng, 1, self.p_full))
+        self.Ys_flat = self.Ys.reshape(-1)
+        self.args_g: list[tuple[Any, ...]] = []
+        self.args_0: list[tuple[Any, ...]] = []
+        self.out: list[np.ndarray] = []
+        parts: dict[str, list[np.ndarray]] = {
+            k: [] for k in ("th", "fu", "dp", "ds", "cp", "cs", "cv", "ap", "as")
+        }
+        for a, i in enumerate(members):
+            r = robots[i]
+            base = a * m * self.p_full
+            parts["th"].append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
+            parts["fu"].append(a * self.p_full + np.asarray(r._columns))
+            parts["dp"].append(base + r._damping_flat)
+            parts["ds"].append(i * m + r._damping_rows)
+            parts["cp"].append(base + r._coulomb_flat)
+            parts["cs"].append(i * m + r._coulomb_rows)
+            parts["cv"].append(np.full(r._coulomb_rows.size, 1.0 / r.friction_velocity))
+            parts["ap"].append(base + r._armature_flat)
+            parts["as"].append(i * m + r._armature_rows)
+        cat = {k: np.concatenate(v) for k, v in parts.items()}
+        self.theta_pos = _as_index(cat["th"])
+        self.full_pos = cat["fu"].astype(np.intp)
+        self.damping_pos, self.damping_src = cat["dp"].astype(np.intp), cat["ds"].astype(np.intp)
+        self.coulomb_pos, self.coulomb_src = cat["cp"].astype(np.intp), cat["cs"].astype(np.intp)
+        self.coulomb_inv_vf = cat["cv"]
+        self.armature_pos, self.armature_src = cat["ap"].astype(np.intp), cat["as"].astype(np.intp)
+        self.has_terms = self.p_full > self.n_body
+        self.continuous = bool(first._has_continuous)
+        if self.continuous:
+            self.q_pin = np.zeros((ng, int(first.model.nq)))
+            self._plain_q, self._plain_v = first._plain_q, first._plain_v
+            self._cos_q, self._sin_q, self._cont_v = first._cos_q, first._sin_q, first._cont_v
+
+    @staticmethod
+    def key(robot: Any) -> tuple[Any, ...]:
+        """Robots with equal keys can share a group."""
+        return (
+            int(robot._full.shape[1]),
+            int(robot._n_body),
+            int(robot.model.nq),
+            tuple(robot._plain_q.tolist()),
+            tuple(robot._cos_q.tolist()),
+        )
+
+    def fill_q_pin(self, q: np.ndarray) -> None:
+        """Pinocchio configurations of the members from joint positions q (n, m) of the fleet."""
+        qg = q[self.rows]
+        self.q_pin[:, self._plain_q] = qg[:, self._plain_v]
+        angles = qg[:, self._cont_v]
+        self.q_pin[:, self._cos_q] = np.cos(angles)
+        self.q_pin[:, self._sin_q] = np.sin(angles)
+
+    def fill_terms(self, v_flat: np.ndarray, zd_flat: np.ndarray) -> None:
+        """Joint-term columns: v_j (damping), tanh(v_j / v_f) (Coulomb), zeta_dot_j (armature)."""
+        y = self.Y_flat
+        if self.damping_pos.size:
+            y[self.damping_pos] = v_flat[self.damping_src]
+        if self.coulomb_pos.size:
+            y[self.coulomb_pos] = np.tanh(v_flat[self.coulomb_src] * self.coulomb_inv_vf)
+        if self.armature_pos.size:
+            y[self.armature_pos] = zd_flat[self.armature_src]
 
 
 def rk4_step(
@@ -229,19 +499,42 @@ def rk4_step(
     h: float,
     graph_index: int,
     k1: np.ndarray | None = None,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """One classical RK4 step of length h [s] from (t, x) with one graph active.
 
-    ``k1`` may be given when f(t, x) was already evaluated.
+    ``k1`` may be given when f(t, x) was already evaluated; the new state is
+    written into ``out`` (which must not be ``x``) when given, else returned new.
+    The stages use buffers preallocated on ``dynamics``.
     """
     f = dynamics.derivative
+    buffers = getattr(dynamics, "_rk4_buffers", None)
+    if buffers is None:
+        buffers = tuple(np.zeros(dynamics.size) for _ in range(4))
+        dynamics._rk4_buffers = buffers  # type: ignore[attr-defined]
+    kb1, k2, k3, k4 = buffers
     if k1 is None:
-        k1 = f(t, x, graph_index)
+        k1 = f(t, x, graph_index, out=kb1)
+    stage = dynamics._x
     half = 0.5 * h
-    k2 = f(t + half, x + half * k1, graph_index)
-    k3 = f(t + half, x + half * k2, graph_index)
-    k4 = f(t + h, x + h * k3, graph_index)
-    return x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    np.multiply(k1, half, out=stage)
+    stage += x
+    f(t + half, stage, graph_index, out=k2)
+    np.multiply(k2, half, out=stage)
+    stage += x
+    f(t + half, stage, graph_index, out=k3)
+    np.multiply(k3, h, out=stage)
+    stage += x
+    f(t + h, stage, graph_index, out=k4)
+    # x + h/6 (k1 + 2 (k2 + k3) + k4), accumulated in k2
+    k2 += k3
+    k2 *= 2.0
+    k2 += k1
+    k2 += k4
+    result = np.empty_like(x) if out is None else out
+    np.multiply(k2, h / 6.0, out=result)
+    result += x
+    return result
 
 
 def stability_step_limit(robots: Sequence[Any], gains: BoundGains) -> np.ndarray:
@@ -549,46 +842,76 @@ def simulate(
     callback = _progress_callback(progress, t_final)
 
     wall0 = _time.perf_counter()
+    switch_list = [float(s) for s in switches]
+    n_switches = len(switch_list)
     sw = 0  # next switch to consider
     tol = 1e-9 * dt
     g_prev: int | None = None
+    g = int(topology.index_at(0.0))
     t = 0.0
     hist = dyn.history
     if hist is not None:
         hist.start(dyn.xi(x))
+    nm = n * m
+    alpha = dyn.alpha
+    k1 = np.zeros(dyn.size)
+    left = np.zeros(dyn.size)
+    x_next = np.zeros(dyn.size)
     for k in range(n_steps):
         t = k * dt
         t_end = min((k + 1) * dt, t_final)
         # sub-steps split at the switch instants strictly inside (t, t_end)
-        cuts = [t]
-        while sw < switches.size and switches[sw] < t_end - tol:
-            if switches[sw] > t + tol:
-                cuts.append(float(switches[sw]))
+        cuts = None
+        crossed = False
+        while sw < n_switches and switch_list[sw] < t_end - tol:
+            if switch_list[sw] > t + tol:
+                if cuts is None:
+                    cuts = [t]
+                cuts.append(switch_list[sw])
             sw += 1
-        cuts.append(t_end)
-        for a, b in zip(cuts[:-1], cuts[1:]):
-            g = int(topology.index_at(0.5 * (a + b)))
+            crossed = True
+        if cuts is None:
+            intervals: Any = ((t, t_end),)
+        else:
+            cuts.append(t_end)
+            intervals = zip(cuts[:-1], cuts[1:])
+        for a, b in intervals:
+            if crossed or g_prev is None:
+                # the graph is constant between switch instants: look it up only after one
+                g = int(topology.index_at(0.5 * (a + b)))
+                crossed = cuts is not None
             if hist is not None and g_prev is not None and g != g_prev:
                 # the left derivative at this switch instant, with the old graph
-                d_left = dyn.xi_dot(x, dyn.derivative(a, x, g_prev))
+                dyn.derivative(a, x, g_prev, out=left)
+                d_left: np.ndarray | None = left[nm : 2 * nm]
             else:
                 d_left = None
-            k1 = dyn.derivative(a, x, g)
+            dyn.derivative(a, x, g, out=k1)
             if a == t and k % record_every == 0:
-                rec.record(a, x, dyn, g, robots)
+                rec.record(a, x, dyn, g)
             if hist is not None:
-                d_right = dyn.xi_dot(x, k1)
-                hist.push(a, dyn.xi(x), d_right if d_left is None else d_left, d_right)
-            x = rk4_step(dyn, a, x, b - a, g, k1=k1)
+                # xi(a) is in the stage buffer; xi' = v' + alpha v
+                y, dl, dr = hist.next_slot(a)
+                np.copyto(y, dyn._xi)
+                v_flat = x[nm : 2 * nm].reshape(n, m)
+                np.multiply(v_flat, alpha, out=dr)
+                dr += k1[nm : 2 * nm].reshape(n, m)
+                if d_left is None:
+                    np.copyto(dl, dr)
+                else:
+                    np.multiply(v_flat, alpha, out=dl)
+                    dl += d_left.reshape(n, m)
+            rk4_step(dyn, a, x, b - a, g, k1=k1, out=x_next)
+            x, x_next = x_next, x
             g_prev = g
-        if not (np.abs(x).max() < 1e10):
+        if not (np.dot(x, x) < 1e20) and not (np.abs(x).max() < 1e10):
             _raise_diverged(dyn, x, t_end)
         if callback is not None:
             callback(t_end, t_final)
     # the final state
     g = int(topology.index_at(t_final))
     dyn.derivative(t_final, x, g)
-    rec.record(t_final, x, dyn, g, robots)
+    rec.record(t_final, x, dyn, g)
     wall = _time.perf_counter() - wall0
 
     settings = {
@@ -643,7 +966,8 @@ class _Recorder:
         self.energy = np.empty((capacity, n))
         self.theta = np.empty((capacity, int(sum(p))))
 
-    def record(self, t: float, x: np.ndarray, dyn: NetworkDynamics, g: int, robots: Any) -> None:
+    def record(self, t: float, x: np.ndarray, dyn: NetworkDynamics, g: int) -> None:
+        """Store the sample at time t [s]; dyn's s and tau must be those of state x."""
         k = self.k
         q, v, z, theta = dyn.split(x)
         self.t[k] = t
@@ -654,9 +978,7 @@ class _Recorder:
         self.tau[k] = dyn.tau
         self.g[k] = g
         self.theta[k] = theta
-        for i, r in enumerate(robots):
-            si = dyn.s[i]
-            self.energy[k, i] = 0.5 * si @ (r.mass_matrix(q[i]) @ si)
+        self.energy[k] = dyn.s_energy(x)
         self.k = k + 1
 
     def finish(
