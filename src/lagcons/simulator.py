@@ -136,7 +136,7 @@ class NetworkDynamics:
         self._hd = self._W[2].reshape(n, m)
         self._neg_alpha_v = self._W[3].reshape(n, m)
         self._xi = self._W[4].reshape(n, m)
-        self._xi_stack = self._W[4:].reshape((1 + n_delayed) * n, m)
+        self._zd_stack = self._W[3:].reshape((2 + n_delayed) * n, m)
         self._xi_delayed = [self._W[5 + k] for k in range(n_delayed)]
         self._zd = np.zeros((n, m))
         self._coupling_out = np.zeros((n, m))
@@ -148,13 +148,14 @@ class NetworkDynamics:
 
         # gains: a scalar, a diagonal per robot, or full matrices
         self._K_scalar = gains.K_scalar
+        self._neg_K_diag: np.ndarray | None = None
+        self._neg_K: np.ndarray | None = None
         if gains.K_scalar is None:
             K = np.stack(gains.K)
             if np.all(K == np.einsum("nij,ij->nij", K, np.eye(m))):
-                self._neg_K_diag: np.ndarray | None = -np.einsum("nii->ni", K).copy()
-                self._neg_K = None
+                self._neg_K_diag = -np.einsum("nii->ni", K).copy()
             else:
-                self._neg_K_diag, self._neg_K = None, -K
+                self._neg_K = -K
         self._Gamma_scalar = gains.Gamma_scalar
         self._neg_Gamma_diag: np.ndarray | None = None
         self._neg_Gamma = None
@@ -198,6 +199,8 @@ class NetworkDynamics:
         self._aba_args = [
             (r.model, r.data, q_pin[i], v[i], tau_in[i]) for i, r in enumerate(self.robots)
         ]
+        self._out_views: dict[int, tuple[np.ndarray, ...]] = {}
+        self._evaluate = self._build_kernel()
 
     def _prepare_graph(self, graph: Any) -> dict[str, Any]:
         """The stacked Laplacian [D - A_0, -A_1, ..., -A_D] of a graph (A_k: edges of delay d_k)."""
@@ -227,17 +230,22 @@ class NetworkDynamics:
         stacked_rows = np.concatenate([np.arange(n), rows])
         stacked_cols = np.concatenate([np.arange(n), block * n + cols])
         values = np.concatenate([deg, -w])
+        # z' = -alpha v - coupling = [I, -laplacian] @ [-alpha v; xi; xi(t - d_1); ...]
+        zd_rows = np.concatenate([np.arange(n), stacked_rows])
+        zd_cols = np.concatenate([np.arange(n), n + stacked_cols])
+        zd_values = np.concatenate([np.ones(n), -values])
+        shape = (n, (1 + n_blocks) * n)
         if n <= 48:
-            lap = np.zeros((n, n_blocks * n))
-            np.add.at(lap, (stacked_rows, stacked_cols), values)
+            lap = np.zeros(shape)
+            np.add.at(lap, (zd_rows, zd_cols), zd_values)
             prep["dense"] = True
         else:
             from scipy.sparse import csr_matrix
 
-            lap = csr_matrix((values, (stacked_rows, stacked_cols)), shape=(n, n_blocks * n))
+            lap = csr_matrix((zd_values, (zd_rows, zd_cols)), shape=shape)
             lap.sum_duplicates()
             prep["dense"] = False
-        prep["laplacian"] = lap
+        prep["zd_matrix"] = lap
         return prep
 
     # -- views ---------------------------------------------------------------
@@ -269,16 +277,18 @@ class NetworkDynamics:
     def coupling(self, t: float, xi: np.ndarray, graph_index: int) -> np.ndarray:
         """sum_j w_ij [xi_i - xi_j(t - T_ij)] for every robot, shape (n, m) (a new array)."""
         self._xi[...] = xi
-        return self._couple(t, graph_index).copy()
+        self._neg_alpha_v[...] = 0.0
+        self._z_rate(t, graph_index)
+        return -self._zd
 
-    def _couple(self, t: float, graph_index: int) -> np.ndarray:
-        """The coupling of the xi held in the stage buffer (an internal buffer)."""
+    def _z_rate(self, t: float, graph_index: int) -> None:
+        """z' = -alpha v - coupling into the stage buffer, from -alpha v and xi held in W."""
         g = self._coupling[graph_index]
         hist = self.history
         for d, row in zip(self._delay_values, self._xi_delayed):
             assert hist is not None
             hist.interpolate_into(t - d, row)
-        out = self._coupling_out
+        zd = self._zd
         if self._per_edge:
             xi = self._xi
             cols = g["cols"]
@@ -287,73 +297,130 @@ class NetworkDynamics:
             if delayed.any():
                 assert hist is not None
                 src[delayed] = hist.at_edges(t - g["edge_delay"][delayed], cols[delayed])
-            np.multiply(g["deg"][:, None], xi, out=out)
-            out -= g["sum_edges"] @ src
+            np.multiply(g["deg"][:, None], xi, out=zd)
+            zd -= g["sum_edges"] @ src
+            np.subtract(self._neg_alpha_v, zd, out=zd)
         elif g["dense"]:
-            np.dot(g["laplacian"], self._xi_stack, out=out)
+            np.dot(g["zd_matrix"], self._zd_stack, out=zd)
         else:
-            out[...] = g["laplacian"] @ self._xi_stack
-        return out
+            zd[...] = g["zd_matrix"] @ self._zd_stack
 
     def derivative(
         self, t: float, x: np.ndarray, graph_index: int, out: np.ndarray | None = None
     ) -> np.ndarray:
         """x' at time t [s] with graph ``graph_index`` active; fills :attr:`tau`, :attr:`s`."""
         dx = np.empty(self.size) if out is None else out
-        X = self._x
-        if x is not X:
-            np.copyto(X, x)
-        np.dot(self._A, self._X3, out=self._W_lin)
-        zd = self._zd
-        np.subtract(self._neg_alpha_v, self._couple(t, graph_index), out=zd)
-        s, tau = self.s, self.tau
-        if self._K_scalar is not None:
-            np.multiply(s, -self._K_scalar, out=tau)
-        elif self._neg_K_diag is not None:
-            np.multiply(s, self._neg_K_diag, out=tau)
-        else:
-            np.matmul(self._neg_K, s[:, :, None], out=tau[:, :, None])
-        nm = self.n * self.m
-        theta = X[3 * nm :]
-        ys_base = self._ys_base
-        reg = _pin_regressor
-        for grp in self._groups:
-            if grp.continuous:
-                grp.fill_q_pin(X[:nm].reshape(self.n, self.m))
-            for args_g, args_0, y in zip(grp.args_g, grp.args_0, grp.out):
-                np.subtract(reg(*args_g), reg(*args_0), out=y)
-            if grp.has_terms:
-                grp.fill_terms(X[nm : 2 * nm], zd.reshape(-1))
-            grp.theta_full_flat[grp.full_pos] = theta[grp.theta_pos]
-            np.matmul(grp.Y, grp.theta_full_col, out=grp.Y_theta)
-            tau[grp.rows] += grp.Y_theta[:, :, 0]
-            np.matmul(s[grp.rows][:, None, :], grp.Y, out=grp.Ys)
-            ys_base[grp.theta_pos] = grp.Ys_flat[grp.full_pos]
-        dtheta = dx[3 * nm :]
-        if self._Gamma_scalar is not None:
-            np.multiply(ys_base, -self._Gamma_scalar, out=dtheta)
-        elif self._neg_Gamma_diag is not None:
-            np.multiply(ys_base, self._neg_Gamma_diag, out=dtheta)
-        else:
-            dtheta[...] = self._neg_Gamma @ ys_base
-        v = X[nm : 2 * nm].reshape(self.n, self.m)
-        if self._friction:
-            eff, tmp = self._tau_eff, self._tmp
-            np.multiply(v, self._inv_vf, out=eff)
-            np.tanh(eff, out=eff)
-            eff *= self._Fc
-            np.multiply(v, self._D, out=tmp)
-            eff += tmp
-            np.subtract(tau, eff, out=eff)
-        elif self.external_torque is not None:
-            np.copyto(self._tau_eff, tau)
-        if self.external_torque is not None:
-            self._add_external(t, X)
-        aba = _pin_aba
-        np.concatenate([aba(*args) for args in self._aba_args], out=dx[nm : 2 * nm])
-        np.copyto(dx[:nm], X[nm : 2 * nm])
-        np.copyto(dx[2 * nm : 3 * nm], zd.reshape(-1))
+        views = self._out_views.get(id(dx))
+        if views is None or views[0] is not dx:
+            nm = self.n * self.m
+            views = (dx, dx[:nm], dx[nm : 2 * nm], dx[2 * nm : 3 * nm], dx[3 * nm :])
+            if out is not None:
+                if len(self._out_views) > 16:
+                    self._out_views.clear()
+                self._out_views[id(dx)] = views
+        if x is not self._x:
+            np.copyto(self._x, x)
+        self._evaluate(t, graph_index, views[1], views[2], views[3], views[4])
         return dx
+
+    def _build_kernel(self) -> Callable[..., None]:
+        """The stage evaluation as a closure over the preallocated buffers (no attribute
+        look-ups in the loop)."""
+        n, m = self.n, self.m
+        nm = n * m
+        X, A, X3, W_lin = self._x, self._A, self._X3, self._W_lin
+        v_flat = X[nm : 2 * nm]
+        theta = X[3 * nm :]
+        zd = self._zd
+        zd_flat = zd.reshape(-1)
+        s, tau = self.s, self.tau
+        z_rate = self._z_rate
+        reg, aba = _pin_regressor, _pin_aba
+        np_dot, np_matmul, np_multiply, np_subtract = np.dot, np.matmul, np.multiply, np.subtract
+        np_copyto, np_concatenate = np.copyto, np.concatenate
+        k_scalar, neg_k_diag, neg_k = self._K_scalar, self._neg_K_diag, self._neg_K
+        g_scalar, neg_g_diag, neg_g = self._Gamma_scalar, self._neg_Gamma_diag, self._neg_Gamma
+        ys_base = self._ys_base
+        friction = self._friction
+        eff, tmp, inv_vf, Fc, D = self._tau_eff, self._tmp, self._inv_vf, self._Fc, self._D
+        external = self.external_torque is not None
+        add_external = self._add_external
+        aba_args = self._aba_args
+        plans = []
+        for grp in self._groups:
+            rows = grp.rows
+            contiguous = isinstance(rows, slice)
+            s_g = s[rows] if contiguous else None
+            plans.append(
+                (
+                    grp,
+                    list(zip(grp.args_g, grp.args_0, grp.out)),
+                    rows,
+                    s_g,
+                    None if s_g is None else s_g[:, None, :],
+                    tau[rows][:, :, None] if contiguous else grp.Y_theta,
+                    contiguous,
+                    None if neg_k_diag is None else neg_k_diag[rows],
+                    None if neg_k is None else neg_k[rows],
+                )
+            )
+
+        def evaluate(
+            t: float,
+            graph_index: int,
+            dq: np.ndarray,
+            dv: np.ndarray,
+            dz: np.ndarray,
+            dtheta: np.ndarray,
+        ) -> None:
+            np_dot(A, X3, out=W_lin)
+            z_rate(t, graph_index)
+            for grp, calls, rows, s_g, s_g3, tau_out, contiguous, nkd, nk in plans:
+                if grp.continuous:
+                    grp.fill_q_pin(X[:nm].reshape(n, m))
+                for args_g, args_0, y in calls:
+                    np_subtract(reg(*args_g), reg(*args_0), out=y)
+                if grp.has_terms:
+                    grp.fill_terms(v_flat, zd_flat)
+                if s_g is None:
+                    s_g = s[rows]
+                    s_g3 = s_g[:, None, :]
+                # theta_aug = [theta_full; -K s]: Y_aug theta_aug = Y theta - K s
+                grp.theta_full_flat[grp.full_pos] = theta[grp.theta_pos]
+                if k_scalar is not None:
+                    np_multiply(s_g, -k_scalar, out=grp.theta_k)
+                elif nkd is not None:
+                    np_multiply(s_g, nkd, out=grp.theta_k)
+                else:
+                    np_matmul(nk, s_g[:, :, None], out=grp.theta_k[:, :, None])
+                np_matmul(grp.Y, grp.theta_full_col, out=tau_out)
+                if not contiguous:
+                    tau[rows] = tau_out[:, :, 0]
+                np_matmul(s_g3, grp.Y, out=grp.Ys)
+                ys_base[grp.theta_pos] = grp.Ys_flat[grp.full_pos]
+            if g_scalar is not None:
+                np_multiply(ys_base, -g_scalar, out=dtheta)
+            elif neg_g_diag is not None:
+                np_multiply(ys_base, neg_g_diag, out=dtheta)
+            else:
+                dtheta[...] = neg_g @ ys_base
+            v = v_flat.reshape(n, m)
+            if friction:
+                np_multiply(v, inv_vf, out=eff)
+                np.tanh(eff, out=eff)
+                np_multiply(eff, Fc, out=eff)
+                np_multiply(v, D, out=tmp)
+                np.add(eff, tmp, out=eff)
+                np_subtract(tau, eff, out=eff)
+            elif external:
+                np_copyto(eff, tau)
+            if external:
+                add_external(t, X)
+            np_concatenate([aba(*args) for args in aba_args], out=dv)
+            np_copyto(dq, v_flat)
+            np_copyto(dz, zd_flat)
+
+        return evaluate
 
     def _add_external(self, t: float, X: np.ndarray) -> None:
         q, v, _, _ = self.split(X)
@@ -421,14 +488,18 @@ class _Group:
         self.rows = _as_index(np.array(members))
         self.n_body = int(first._n_body)
         self.p_full = int(first._full.shape[1])
-        self.Y = np.zeros((ng, m, self.p_full))
+        # Y_aug = [Y_full, I_m]: the last m columns multiply -K s in theta_aug
+        p_aug = self.p_full + m
+        self.Y = np.zeros((ng, m, p_aug))
+        self.Y[:, :, self.p_full :] = np.eye(m)
         self.Y_body = self.Y[:, :, : self.n_body]
         self.Y_flat = self.Y.reshape(-1)
-        self.theta_full = np.zeros((ng, self.p_full))
+        self.theta_full = np.zeros((ng, p_aug))
         self.theta_full_flat = self.theta_full.reshape(-1)
         self.theta_full_col = self.theta_full[:, :, None]
+        self.theta_k = self.theta_full[:, self.p_full :]
         self.Y_theta = np.zeros((ng, m, 1))
-        self.Ys = np.zeros((ng, 1, self.p_full))
+        self.Ys = np.zeros((ng, 1, p_aug))
         self.Ys_flat = self.Ys.reshape(-1)
         self.args_g: list[tuple[Any, ...]] = []
         self.args_0: list[tuple[Any, ...]] = []
@@ -438,15 +509,20 @@ class _Group:
         }
         for a, i in enumerate(members):
             r = robots[i]
-            base = a * m * self.p_full
+            base = a * m * p_aug
+
+            def restride(flat: np.ndarray) -> np.ndarray:
+                # the robot's flat (row * p_full + col) positions in a row of stride p_aug
+                return (flat // self.p_full) * p_aug + flat % self.p_full
+
             parts["th"].append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
-            parts["fu"].append(a * self.p_full + np.asarray(r._columns))
-            parts["dp"].append(base + r._damping_flat)
+            parts["fu"].append(a * p_aug + np.asarray(r._columns))
+            parts["dp"].append(base + restride(r._damping_flat))
             parts["ds"].append(i * m + r._damping_rows)
-            parts["cp"].append(base + r._coulomb_flat)
+            parts["cp"].append(base + restride(r._coulomb_flat))
             parts["cs"].append(i * m + r._coulomb_rows)
             parts["cv"].append(np.full(r._coulomb_rows.size, 1.0 / r.friction_velocity))
-            parts["ap"].append(base + r._armature_flat)
+            parts["ap"].append(base + restride(r._armature_flat))
             parts["as"].append(i * m + r._armature_rows)
         cat = {k: np.concatenate(v) for k, v in parts.items()}
         self.theta_pos = _as_index(cat["th"])
