@@ -312,3 +312,147 @@ def test_controller_gain_size_checked_against_fleet(fleet, paper_topology):
     ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=np.eye(3), Gamma=6.0)
     with pytest.raises(lagcons.ControllerError, match=r"dof m is 2"):
         lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, t_final=1, dt=0.005)
+
+
+def _modified_arm(k, name, damping=0.0, friction=0.0, continuous=False, **kw):
+    """Paper arm k from its URDF text with joint dynamics or continuous joints added."""
+    xml = lagcons.paper_arm_paths()[k].read_text()
+    if damping or friction:
+        xml = xml.replace(
+            "  </joint>", f'    <dynamics damping="{damping}" friction="{friction}" />\n  </joint>'
+        )
+    if continuous:
+        xml = xml.replace('type="revolute"', 'type="continuous"')
+    return lagcons.Robot.from_urdf(xml, name=name, load_geometry=False, **kw)
+
+
+@pytest.fixture(scope="module")
+def mixed_fleet(fleet):
+    """Six 2-DOF arms that differ in URDF, parameter count, joint terms and coordinates."""
+    return [
+        fleet[0],
+        _modified_arm(1, "damped", damping=0.3, friction=0.2),
+        lagcons.Robot.from_urdf(lagcons.paper_arm_paths()[2], parameterization="full"),
+        _modified_arm(3, "continuous", continuous=True),
+        _modified_arm(4, "armature", armature=0.05),
+        fleet[5],
+    ]
+
+
+def _mixed_gains(fleet):
+    rng = np.random.default_rng(5)
+    p = [r.n_parameters for r in fleet]
+    a = rng.standard_normal((p[2], p[2]))
+    gamma_full = a @ a.T / p[2] + np.eye(p[2])
+    return lagcons.DynamicFeedbackConsensus(
+        alpha=3.0,
+        K=[30.0, np.array([[30.0, 5.0], [5.0, 20.0]]), 25.0, np.diag([30.0, 20.0]), 30.0, 28.0],
+        Gamma=[6.0, np.diag(np.linspace(2, 6, p[1])), gamma_full, 4.0, 6.0, 6.0],
+    )
+
+
+def test_mixed_fleet_is_heterogeneous(mixed_fleet):
+    """The mixed fleet has distinct parameter counts, joint terms and a continuous-joint arm."""
+    assert len({r.n_parameters for r in mixed_fleet}) >= 3
+    assert mixed_fleet[1]._has_friction and mixed_fleet[3]._has_continuous
+    assert np.any(mixed_fleet[4].armature > 0)
+
+
+@pytest.mark.parametrize("delays", [None, "matrix", "per-edge"])
+def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, monkeypatch):
+    """Different URDFs, parameter counts, matrix gains and delays: fast path = reference."""
+    topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=2)
+    if delays == "per-edge":
+        # every edge its own delay, interpolated edge by edge
+        monkeypatch.setattr(lagcons.NetworkDynamics, "MAX_DELAY_GROUPS", 0)
+        delays = np.random.default_rng(1).uniform(0.01, 0.06, size=(6, 6))
+    elif delays == "matrix":
+        delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
+    ctrl = _mixed_gains(mixed_fleet)
+    theta0 = [np.array(r.nominal_parameters) * 0.5 for r in mixed_fleet]
+    v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (6, 2))
+    kw = dict(t_final=0.25, dt=0.004, delays=delays, theta_hat0=theta0, v0=v0)
+    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
+    ref = simulate_reference(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
+    for name in ("q", "v", "z", "tau"):
+        np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
+    for i in range(6):
+        np.testing.assert_allclose(fast.theta_hat_of(i), ref["theta_hat"][i], atol=1e-9)
+    assert np.abs(fast.q[-1] - fast.q[0]).max() > 1e-3  # the robots did move
+
+
+def test_derivative_with_external_torque_matches_per_robot_formula(mixed_fleet):
+    """x' of a mixed fleet with an external torque equals the paper's equations robot by robot."""
+    ctrl = _mixed_gains(mixed_fleet)
+    gains = ctrl.bind([2] * 6, [r.n_parameters for r in mixed_fleet])
+    graph = lagcons.paper_graphs()[1]
+
+    def push(t, i, q, v):
+        return np.array([np.sin(t + i), 0.5 * q[1] - v[0]])
+
+    dyn = lagcons.NetworkDynamics(mixed_fleet, gains, [graph], external_torque=push)
+    rng = np.random.default_rng(8)
+    x = rng.standard_normal(dyn.size)
+    dx = dyn.derivative(0.7, x, 0)
+    q, v, z, theta = dyn.split(x)
+    dq, dv, dz, dtheta = dyn.split(dx)
+    W = np.asarray(graph.adjacency)
+    xi = v + 3.0 * q
+    for i, r in enumerate(mixed_fleet):
+        th = theta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]]
+        zdot = -3.0 * v[i] - sum(W[i, j] * (xi[i] - xi[j]) for j in range(6))
+        s = v[i] - z[i]
+        Y = r.regressor(q[i], v[i], z[i], zdot)
+        tau = -gains.K[i] @ s + Y @ th
+        np.testing.assert_allclose(dz[i], zdot, atol=1e-12)
+        np.testing.assert_allclose(dyn.tau[i], tau, atol=1e-10)
+        np.testing.assert_allclose(
+            dtheta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]],
+            -gains.Gamma[i] @ (Y.T @ s),
+            atol=1e-10,
+        )
+        expected = r.forward_dynamics(q[i], v[i], tau + push(0.7, i, q[i], v[i]))
+        np.testing.assert_allclose(dv[i], expected, rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(dq, v)
+
+
+def test_recorded_energy_is_half_s_M_s(mixed_fleet):
+    """The recorded s_energy is 0.5 s^T M(q) s per robot (batched crba, continuous joints too)."""
+    ctrl = _mixed_gains(mixed_fleet)
+    traj = lagcons.simulate(mixed_fleet, ctrl, ring(6), PAPER_Q0, t_final=0.04, dt=0.004)
+    for k in (0, -1):
+        for i, r in enumerate(mixed_fleet):
+            s = traj.s[k, i]
+            expected = 0.5 * s @ r.mass_matrix(traj.q[k, i]) @ s
+            np.testing.assert_allclose(traj.s_energy[k, i], expected, rtol=1e-12, atol=1e-15)
+
+
+def test_step_limit_includes_damping_and_coulomb_slope(fleet):
+    """The RK4 limit uses lambda_max(K + D + F_c / v_f): joint damping shortens it."""
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    damped = _modified_arm(0, "damped", damping=4.0, friction=0.1)
+    gains = ctrl.bind([2, 2], [fleet[0].n_parameters, damped.n_parameters])
+    plain_limit, damped_limit = lagcons.stability_step_limit([fleet[0], damped], gains)
+    lam_m = damped.mass_matrix_min_eigenvalue()
+    slope = 4.0 + 0.1 / damped.friction_velocity  # 14 N m s/rad on each joint
+    assert damped_limit == pytest.approx(2.785 * lam_m / (30.0 + slope), rel=1e-12)
+    assert plain_limit == pytest.approx(2.785 * fleet[0].mass_matrix_min_eigenvalue() / 30.0)
+    assert damped_limit < 0.75 * plain_limit
+
+
+def test_history_memory_is_bounded_by_the_delay(fleet):
+    """A 10x longer delayed run holds the same history buffer: memory is bounded by the delay."""
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    gains = ctrl.bind([2] * 6, [r.n_parameters for r in fleet])
+    sizes = []
+    for t_final in (1.0, 10.0):
+        dyn = lagcons.NetworkDynamics(fleet, gains, [ring(6)], delays=0.1 * (1 - np.eye(6)))
+        hist = dyn.history
+        hist.start(np.zeros((6, 2)))
+        for k in range(int(t_final / 0.005)):
+            hist.push(k * 0.005, np.full((6, 2), k), np.zeros((6, 2)), np.zeros((6, 2)))
+        sizes.append(hist.nbytes)
+        out = np.empty(12)
+        hist.interpolate_into(t_final - 0.005 - 0.1, out)  # 20 steps back, still held
+        np.testing.assert_allclose(out, k - 20, atol=1e-9)
+    assert sizes[1] == sizes[0]

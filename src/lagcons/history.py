@@ -118,7 +118,7 @@ class XiHistory:
     @property
     def nbytes(self) -> int:
         """Memory held by the buffers [bytes]."""
-        return int(self._rows.nbytes) + 8 * len(self._times)
+        return int(self._rows.nbytes) + 8 * (self._rows.shape[0] // 3)  # rows + times
 
     @property
     def count(self) -> int:

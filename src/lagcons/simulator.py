@@ -44,7 +44,7 @@ __all__ = [
     "RK4_STABILITY_CONSTANT",
 ]
 
-#: RK4 is stable on the fast mode s' = -M^-1 K s for h < this * lambda_min(M) / lambda_max(K).
+#: RK4 is stable on s' = -M^-1 K_eff s for h < this * lambda_min(M) / lambda_max(K_eff).
 RK4_STABILITY_CONSTANT = 2.785
 
 ExternalTorque = Callable[[float, int, np.ndarray, np.ndarray], Any]
@@ -616,13 +616,25 @@ def rk4_step(
 def stability_step_limit(robots: Sequence[Any], gains: BoundGains) -> np.ndarray:
     """Per-robot estimate of the explicit RK4 step limit [s], shape (n,).
 
-    h_max,i = 2.785 * lambda_min(M_i) / lambda_max(K_i), with lambda_min(M_i)
-    estimated over the joint range (see ``Robot.mass_matrix_min_eigenvalue``).
-    It bounds the fast mode s' = -M^-1 K s; other modes are slower for the
+    h_max,i = 2.785 * lambda_min(M_i) / lambda_max(K_i + D_i + F_c,i / v_f,i): the
+    fast mode is s' = -M^-1 (K + D + F_c / v_f) s, where D is the joint damping
+    and the smoothed Coulomb friction F_c tanh(v / v_f) acts near v = 0 like a
+    damping of slope F_c / v_f (both diagonal). lambda_min(M_i) is estimated
+    over the joint range (see ``Robot.mass_matrix_min_eigenvalue``); a robot
+    object listed several times is sampled once. Other modes are slower for the
     usual gains.
     """
-    lam_k = gains.K_max_eigenvalue()
-    lam_m = np.array([float(r.mass_matrix_min_eigenvalue()) for r in robots])
+    cache: dict[int, float] = {}
+    lam_m = np.empty(len(robots))
+    lam_k = np.empty(len(robots))
+    for i, (r, K) in enumerate(zip(robots, gains.K)):
+        key = id(r)
+        if key not in cache:
+            cache[key] = float(r.mass_matrix_min_eigenvalue())
+        lam_m[i] = cache[key]
+        damping = np.asarray(r.damping, dtype=float)
+        coulomb = np.asarray(r.coulomb_friction, dtype=float) / float(r.friction_velocity)
+        lam_k[i] = np.linalg.eigvalsh(np.asarray(K) + np.diag(damping + coulomb))[-1]
     return RK4_STABILITY_CONSTANT * lam_m / lam_k
 
 
@@ -893,7 +905,8 @@ def simulate(
         msg = (
             f"dt = {dt:.6g} s is above the estimated explicit RK4 stability limit "
             f"{limits[worst]:.4g} s of robot {worst} ({robots[worst].name}): "
-            f"2.785 * lambda_min(M) / lambda_max(K). Choose dt <= {0.8 * limits[worst]:.3g} s"
+            f"2.785 * lambda_min(M) / lambda_max(K + D + F_c / v_f). "
+            f"Choose dt <= {0.8 * limits[worst]:.3g} s"
         )
         if step_check == "error":
             raise StepSizeError(msg, value=dt, valid=f"dt <= {limits[worst]:.4g}")
