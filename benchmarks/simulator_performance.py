@@ -1,0 +1,233 @@
+"""Simulator performance (issue 7): paper run, scaling, Pinocchio-call floor, memory, delays.
+
+Run: python benchmarks/simulator_performance.py [--quick] [--only paper,scaling,memory,delay]
+Each case runs in its own subprocess (peak RSS from resource.getrusage). Numbers vary with
+machine load; run it alone on the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+import lagcons  # noqa: E402
+
+PAPER_Q0 = np.array(
+    [
+        [np.pi / 6, np.pi / 3],
+        [-np.pi / 6, np.pi / 6],
+        [-np.pi / 2, np.pi / 2],
+        [np.pi / 3, -np.pi / 6],
+        [-2 * np.pi / 3, -2 * np.pi / 3],
+        [np.pi / 2, -np.pi / 2],
+    ]
+)
+
+
+def ring_with_chords(n: int, seed: int) -> lagcons.Digraph:
+    """A directed ring plus n // 3 random chords (bounded degree)."""
+    rng = np.random.default_rng(seed)
+    edges = {(i, (i + 1) % n) for i in range(n)}
+    while len(edges) < n + n // 3:
+        i, j = (int(a) for a in rng.integers(0, n, 2))
+        if i != j:
+            edges.add((i, j))
+    return lagcons.Digraph.from_edges(n, sorted(edges))
+
+
+def fleet(kind: str, n: int) -> list[lagcons.Robot]:
+    """n UR5 arms (nominal and perturbed copies) or n of the six paper arms, cycled."""
+    if kind == "ur5":
+        ur5 = lagcons.Robot.from_example_robot_data("ur5", load_geometry=False)
+        return [ur5] * n
+    arms = lagcons.load_paper_fleet()
+    return [arms[i % 6] for i in range(n)]
+
+
+def floor_per_step(robots: list[lagcons.Robot], repeats: int = 5) -> float:
+    """Time [s] of the Pinocchio calls one RK4 step makes (4 stages x n robots x two
+    regressor calls and one aba), from Python, preallocated inputs, best of ``repeats``."""
+    import pinocchio as pin
+
+    m = robots[0].dof
+    rng = np.random.default_rng(1)
+    args = [
+        (r.model, r.data, r._model0, r._data0, *rng.standard_normal((4, m)) * 0.3, np.zeros(m))
+        for r in robots
+    ]
+    reg, aba = pin.computeJointTorqueRegressor, pin.aba
+    loops = max(3, 2000 // len(robots))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(loops):
+            for _stage in range(4):
+                for M, D, M0, D0, q, a, b, c, z in args:
+                    reg(M, D, q, a, b)
+                    reg(M0, D0, q, c, z)
+                    aba(M, D, q, a, b)
+        best = min(best, (time.perf_counter() - t0) / loops)
+    return best
+
+
+def run_case(spec: dict) -> dict:
+    """One simulation; returns wall time, steps, floor and peak RSS."""
+    kind, n, dt, t_final = spec["kind"], spec["n"], spec["dt"], spec["t_final"]
+    robots = fleet(kind, n)
+    if kind == "paper":
+        topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+        q0 = PAPER_Q0
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    else:
+        graphs = [ring_with_chords(n, 1), ring_with_chords(n, 2)]
+        topo = lagcons.RandomSwitching(graphs, period=0.05, seed=0)
+        q0 = np.random.default_rng(0).uniform(-1, 1, (n, robots[0].dof))
+        gains = (2.0, 20.0, 2.0) if kind == "ur5" else (3.0, 30.0, 6.0)
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=gains[0], K=gains[1], Gamma=gains[2])
+    t0 = time.perf_counter()
+    traj = lagcons.simulate(
+        robots,
+        ctrl,
+        topo,
+        q0,
+        t_final=t_final,
+        dt=dt,
+        delays=spec.get("delays"),
+        record_every=spec.get("record_every", 1),
+        progress=False,
+    )
+    total = time.perf_counter() - t0
+    steps = int(traj.settings["n_steps"])
+    out = {
+        "wall": traj.settings["wall_time"],
+        "total": total,
+        "steps": steps,
+        "samples": int(traj.t.shape[0]),
+        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    if spec.get("floor"):
+        out["floor"] = floor_per_step(robots)
+    return out
+
+
+def in_subprocess(spec: dict) -> dict:
+    """Run a case in a fresh interpreter (its own peak RSS)."""
+    proc = subprocess.run(
+        [sys.executable, __file__, "--case", json.dumps(spec)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def machine() -> str:
+    """Cores, CPU model and library versions."""
+    import pinocchio
+    import scipy
+
+    model = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    return (
+        f"machine: {os.cpu_count()} cores, {model}, load {load:.2f}; python "
+        f"{platform.python_version()}, lagcons {lagcons.__version__}, pinocchio "
+        f"{pinocchio.__version__}, numpy {np.__version__}, scipy {scipy.__version__}"
+    )
+
+
+def main() -> None:
+    """Print the table."""
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="short horizons (about a minute)")
+    parser.add_argument("--only", default="paper,scaling,memory,delay")
+    parser.add_argument("--case", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.case:
+        print(json.dumps(run_case(json.loads(args.case))))
+        return
+    only = set(args.only.split(","))
+    quick = args.quick
+    print(machine())
+    if "paper" in only:
+        print("\n1. paper Simulation 1 (6 two-link arms, 20 s, switching every 50 ms)")
+        print(f"{'dt [ms]':>8} {'wall [s]':>9} {'us/step':>8} {'real-time x':>12}")
+        for dt in (0.005, 0.001):
+            r = in_subprocess({"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0})
+            print(
+                f"{dt * 1e3:8.0f} {r['wall']:9.3f} {r['wall'] / r['steps'] * 1e6:8.1f} "
+                f"{20.0 / r['wall']:12.2f}"
+            )
+    if "scaling" in only:
+        print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = Pinocchio")
+        print("     calls alone (4 stages x n x [2 regressor + aba]), same run")
+        print(
+            f"{'robots':>12} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
+            f"{'floor us':>9} {'ratio':>6}"
+        )
+        cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100)]
+        cases.append(("2link", 1000))
+        for kind, n in cases:
+            t_final = (
+                (0.05 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
+            )
+            t_final = max(round(t_final, 3), 0.02)
+            r = in_subprocess(
+                {
+                    "kind": kind,
+                    "n": n,
+                    "dt": 0.001,
+                    "t_final": t_final,
+                    "floor": True,
+                    "record_every": 10,
+                }
+            )
+            per = r["wall"] / r["steps"]
+            print(
+                f"{f'{n} {kind}':>12} {per * 1e6:9.0f} {per / n * 1e6:9.2f} {1e-3 / per:12.3f} "
+                f"{r['floor'] * 1e6:9.0f} {per / r['floor']:6.2f}"
+            )
+    if "memory" in only:
+        print("\n4. peak RSS, 100 UR5 at dt = 1 ms, recording every 100 steps")
+        horizons = (0.5, 2.0) if quick else (2.0, 60.0)
+        for t_final in horizons:
+            r = in_subprocess(
+                {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": t_final, "record_every": 100}
+            )
+            print(
+                f"  {t_final:5.1f} s simulated ({r['steps']} steps, {r['samples']} samples): "
+                f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
+            )
+    if "delay" in only:
+        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge")
+        t_final = 5.0 if quick else 20.0
+        base = in_subprocess({"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final})
+        late = in_subprocess(
+            {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "delays": 1.0}
+        )
+        print(
+            f"  undelayed {base['wall']:.3f} s, delayed {late['wall']:.3f} s: overhead "
+            f"{100 * (late['wall'] / base['wall'] - 1):.1f} %"
+        )
+
+
+if __name__ == "__main__":
+    main()
