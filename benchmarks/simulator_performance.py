@@ -96,23 +96,26 @@ def run_case(spec: dict) -> dict:
         q0 = np.random.default_rng(0).uniform(-1, 1, (n, robots[0].dof))
         gains = (2.0, 20.0, 2.0) if kind == "ur5" else (3.0, 30.0, 6.0)
         ctrl = lagcons.DynamicFeedbackConsensus(alpha=gains[0], K=gains[1], Gamma=gains[2])
-    t0 = time.perf_counter()
-    traj = lagcons.simulate(
-        robots,
-        ctrl,
-        topo,
-        q0,
-        t_final=t_final,
-        dt=dt,
-        delays=spec.get("delays"),
-        record_every=spec.get("record_every", 1),
-        progress=False,
-    )
-    total = time.perf_counter() - t0
+    walls, cpus = [], []
+    for _ in range(int(spec.get("repeats", 1))):
+        c0 = time.process_time()
+        traj = lagcons.simulate(
+            robots,
+            ctrl,
+            topo,
+            q0,
+            t_final=t_final,
+            dt=dt,
+            delays=spec.get("delays"),
+            record_every=spec.get("record_every", 1),
+            progress=False,
+        )
+        cpus.append(time.process_time() - c0)
+        walls.append(traj.settings["wall_time"])
     steps = int(traj.settings["n_steps"])
     out = {
-        "wall": traj.settings["wall_time"],
-        "total": total,
+        "wall": min(walls),
+        "cpu": min(cpus),
         "steps": steps,
         "samples": int(traj.t.shape[0]),
         "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -167,14 +170,15 @@ def main() -> None:
     only = set(args.only.split(","))
     quick = args.quick
     print(machine())
+    print("times are the best of the repeats; wall = simulate's loop, cpu = process CPU time")
     if "paper" in only:
         print("\n1. paper Simulation 1 (6 two-link arms, 20 s, switching every 50 ms)")
-        print(f"{'dt [ms]':>8} {'wall [s]':>9} {'us/step':>8} {'real-time x':>12}")
+        print(f"{'dt [ms]':>8} {'wall [s]':>9} {'cpu [s]':>8} {'us/step':>8} {'real-time x':>12}")
         for dt in (0.005, 0.001):
-            r = in_subprocess({"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0})
+            r = in_subprocess({"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0, "repeats": 2})
             print(
-                f"{dt * 1e3:8.0f} {r['wall']:9.3f} {r['wall'] / r['steps'] * 1e6:8.1f} "
-                f"{20.0 / r['wall']:12.2f}"
+                f"{dt * 1e3:8.0f} {r['wall']:9.3f} {r['cpu']:8.3f} "
+                f"{r['wall'] / r['steps'] * 1e6:8.1f} {20.0 / r['wall']:12.2f}"
             )
     if "scaling" in only:
         print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = Pinocchio")
@@ -219,14 +223,14 @@ def main() -> None:
     if "delay" in only:
         print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge")
         t_final = 5.0 if quick else 20.0
-        base = in_subprocess({"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final})
-        late = in_subprocess(
-            {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "delays": 1.0}
-        )
-        print(
-            f"  undelayed {base['wall']:.3f} s, delayed {late['wall']:.3f} s: overhead "
-            f"{100 * (late['wall'] / base['wall'] - 1):.1f} %"
-        )
+        spec = {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "repeats": 3}
+        base = in_subprocess(spec)
+        late = in_subprocess({**spec, "delays": 1.0})
+        for what in ("wall", "cpu"):
+            print(
+                f"  {what}: undelayed {base[what]:.3f} s, delayed {late[what]:.3f} s: overhead "
+                f"{100 * (late[what] / base[what] - 1):.1f} %"
+            )
 
 
 if __name__ == "__main__":

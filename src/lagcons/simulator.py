@@ -200,6 +200,20 @@ class NetworkDynamics:
             (r.model, r.data, q_pin[i], v[i], tau_in[i]) for i, r in enumerate(self.robots)
         ]
         self._out_views: dict[int, tuple[np.ndarray, ...]] = {}
+        self._energy_columns = tuple(zip(*[args[:3] for args in self._aba_args]))
+        self._s_rows = [self.s[i] for i in range(n)]
+        # the rotor term 0.5 armature s^2, where Pinocchio's kinetic energy leaves it out
+        # (versions differ: checked once per robot with armature)
+        armature = np.zeros((n, m))
+        for i, r in enumerate(self.robots):
+            if np.any(r.armature):
+                q_test = r.to_pinocchio_q(np.zeros(m))
+                ones = np.ones(m)
+                links_only = _pin_kinetic_energy(r.model, r.data, q_test, ones)
+                full = 0.5 * ones @ r.mass_matrix(np.zeros(m)) @ ones
+                if abs(full - links_only) > 1e-9 * max(1.0, abs(full)):
+                    armature[i] = r.armature
+        self._armature = armature if np.any(armature) else None
         self._evaluate = self._build_kernel()
 
     def _prepare_graph(self, graph: Any) -> dict[str, Any]:
@@ -345,7 +359,9 @@ class NetworkDynamics:
         eff, tmp, inv_vf, Fc, D = self._tau_eff, self._tmp, self._inv_vf, self._Fc, self._D
         external = self.external_torque is not None
         add_external = self._add_external
-        aba_args = self._aba_args
+        # per-robot calls as map() over columns of arguments: no Python frame per robot
+        aba_columns = tuple(zip(*self._aba_args))
+        list_, map_ = list, map
         plans = []
         for grp in self._groups:
             rows = grp.rows
@@ -354,7 +370,7 @@ class NetworkDynamics:
             plans.append(
                 (
                     grp,
-                    list(zip(grp.args_g, grp.args_0, grp.out)),
+                    (tuple(zip(*grp.args_g)), tuple(zip(*grp.args_0)), tuple(grp.out)),
                     rows,
                     s_g,
                     None if s_g is None else s_g[:, None, :],
@@ -378,8 +394,9 @@ class NetworkDynamics:
             for grp, calls, rows, s_g, s_g3, tau_out, contiguous, nkd, nk in plans:
                 if grp.continuous:
                     grp.fill_q_pin(X[:nm].reshape(n, m))
-                for args_g, args_0, y in calls:
-                    np_subtract(reg(*args_g), reg(*args_0), out=y)
+                columns_g, columns_0, outs = calls
+                # Y_body = R_g(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0)
+                list_(map_(np_subtract, map_(reg, *columns_g), map_(reg, *columns_0), outs))
                 if grp.has_terms:
                     grp.fill_terms(v_flat, zd_flat)
                 if s_g is None:
@@ -416,7 +433,7 @@ class NetworkDynamics:
                 np_copyto(eff, tau)
             if external:
                 add_external(t, X)
-            np_concatenate([aba(*args) for args in aba_args], out=dv)
+            np_concatenate(list_(map_(aba, *aba_columns)), out=dv)
             np_copyto(dq, v_flat)
             np_copyto(dz, zd_flat)
 
@@ -444,24 +461,30 @@ class NetworkDynamics:
         return dv + self.alpha * v
 
     def s_energy(self, x: np.ndarray) -> np.ndarray:
-        """0.5 s_i^T M_i(q_i) s_i for each robot, shape (n,), with s from the last stage."""
-        q, _, _, _ = self.split(x)
-        upper = np.array(
-            [_pin_crba(r.model, r.data, r._to_pin(q[i])) for i, r in enumerate(self.robots)]
-        )
-        s = self.s
-        # M = U + U^T - diag(U) from the upper triangle U that crba fills
-        us = np.einsum("nij,nj->ni", upper * self._upper_mask, s)
-        return np.einsum("ni,ni->n", s, us) - 0.5 * np.einsum("nii,ni->n", upper, s * s)
+        """0.5 s_i^T M_i(q_i) s_i for each robot [J], shape (n,), with q from ``x`` and s from
+        the last evaluated stage (:attr:`s`).
 
-    @property
-    def _upper_mask(self) -> np.ndarray:
-        return np.triu(np.ones((self.m, self.m)))
+        It is the kinetic energy at velocity s (one Pinocchio call per robot), plus the
+        rotor term 0.5 armature s^2 where Pinocchio's kinetic energy leaves it out.
+        """
+        if x is not self._x:
+            np.copyto(self._x, x)
+        nm = self.n * self.m
+        for grp in self._groups:
+            if grp.continuous:
+                grp.fill_q_pin(self._x[:nm].reshape(self.n, self.m))
+        models, datas, q_pin = self._energy_columns
+        energy = np.fromiter(
+            map(_pin_kinetic_energy, models, datas, q_pin, self._s_rows), float, self.n
+        )
+        if self._armature is not None:
+            energy += 0.5 * np.einsum("ni,ni->n", self._armature, self.s * self.s)
+        return energy
 
 
 _pin_regressor = pin.computeJointTorqueRegressor
 _pin_aba = pin.aba
-_pin_crba = pin.crba
+_pin_kinetic_energy = pin.computeKineticEnergy
 
 
 def _as_index(idx: np.ndarray) -> slice | np.ndarray:
@@ -993,7 +1016,8 @@ def simulate(
             rk4_step(dyn, a, x, b - a, g, k1=k1, out=x_next)
             x, x_next = x_next, x
             g_prev = g
-        if not (np.dot(x, x) < 1e20) and not (np.abs(x).max() < 1e10):
+        # min/max are plain reductions (np.dot would wake BLAS threads on large fleets)
+        if not (-1e10 < x.min() and x.max() < 1e10) and not (np.abs(x).max() < 1e10):
             _raise_diverged(dyn, x, t_end)
         if callback is not None:
             callback(t_end, t_final)
