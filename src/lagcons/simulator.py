@@ -362,6 +362,8 @@ class NetworkDynamics:
         # per-robot calls as map() over columns of arguments: no Python frame per robot
         aba_columns = tuple(zip(*self._aba_args))
         list_, map_ = list, map
+        np_add = np.add
+        s3_col, tau3_col = s[:, :, None], tau[:, :, None]
         plans = []
         for grp in self._groups:
             rows = grp.rows
@@ -374,10 +376,8 @@ class NetworkDynamics:
                     rows,
                     s_g,
                     None if s_g is None else s_g[:, None, :],
-                    tau[rows][:, :, None] if contiguous else grp.Y_theta,
-                    contiguous,
-                    None if neg_k_diag is None else neg_k_diag[rows],
-                    None if neg_k is None else neg_k[rows],
+                    tau[rows] if contiguous else None,
+                    grp.Y_theta[:, :, 0],
                 )
             )
 
@@ -391,7 +391,13 @@ class NetworkDynamics:
         ) -> None:
             np_dot(A, X3, out=W_lin)
             z_rate(t, graph_index)
-            for grp, calls, rows, s_g, s_g3, tau_out, contiguous, nkd, nk in plans:
+            if k_scalar is not None:
+                np_multiply(s, -k_scalar, out=tau)
+            elif neg_k_diag is not None:
+                np_multiply(s, neg_k_diag, out=tau)
+            else:
+                np_matmul(neg_k, s3_col, out=tau3_col)
+            for grp, calls, rows, s_g, s_g3, tau_g, y_theta in plans:
                 if grp.continuous:
                     grp.fill_q_pin(X[:nm].reshape(n, m))
                 columns_g, columns_0, outs = calls
@@ -402,17 +408,13 @@ class NetworkDynamics:
                 if s_g is None:
                     s_g = s[rows]
                     s_g3 = s_g[:, None, :]
-                # theta_aug = [theta_full; -K s]: Y_aug theta_aug = Y theta - K s
+                # tau = -K s + Y_full theta_full (theta_hat embedded in the full columns)
                 grp.theta_full_flat[grp.full_pos] = theta[grp.theta_pos]
-                if k_scalar is not None:
-                    np_multiply(s_g, -k_scalar, out=grp.theta_k)
-                elif nkd is not None:
-                    np_multiply(s_g, nkd, out=grp.theta_k)
+                np_matmul(grp.Y, grp.theta_full_col, out=grp.Y_theta)
+                if tau_g is not None:
+                    np_add(tau_g, y_theta, out=tau_g)
                 else:
-                    np_matmul(nk, s_g[:, :, None], out=grp.theta_k[:, :, None])
-                np_matmul(grp.Y, grp.theta_full_col, out=tau_out)
-                if not contiguous:
-                    tau[rows] = tau_out[:, :, 0]
+                    tau[rows] += y_theta
                 np_matmul(s_g3, grp.Y, out=grp.Ys)
                 ys_base[grp.theta_pos] = grp.Ys_flat[grp.full_pos]
             if g_scalar is not None:
@@ -511,18 +513,17 @@ class _Group:
         self.rows = _as_index(np.array(members))
         self.n_body = int(first._n_body)
         self.p_full = int(first._full.shape[1])
-        # Y_aug = [Y_full, I_m]: the last m columns multiply -K s in theta_aug
-        p_aug = self.p_full + m
-        self.Y = np.zeros((ng, m, p_aug))
-        self.Y[:, :, self.p_full :] = np.eye(m)
+        # pinocchio's body columns first (contiguous when there are no joint terms: a
+        # subtract into a strided row block costs 2-3x more)
+        p_full = self.p_full
+        self.Y = np.zeros((ng, m, p_full))
         self.Y_body = self.Y[:, :, : self.n_body]
         self.Y_flat = self.Y.reshape(-1)
-        self.theta_full = np.zeros((ng, p_aug))
+        self.theta_full = np.zeros((ng, p_full))
         self.theta_full_flat = self.theta_full.reshape(-1)
         self.theta_full_col = self.theta_full[:, :, None]
-        self.theta_k = self.theta_full[:, self.p_full :]
         self.Y_theta = np.zeros((ng, m, 1))
-        self.Ys = np.zeros((ng, 1, p_aug))
+        self.Ys = np.zeros((ng, 1, p_full))
         self.Ys_flat = self.Ys.reshape(-1)
         self.args_g: list[tuple[Any, ...]] = []
         self.args_0: list[tuple[Any, ...]] = []
@@ -532,20 +533,15 @@ class _Group:
         }
         for a, i in enumerate(members):
             r = robots[i]
-            base = a * m * p_aug
-
-            def restride(flat: np.ndarray) -> np.ndarray:
-                # the robot's flat (row * p_full + col) positions in a row of stride p_aug
-                return (flat // self.p_full) * p_aug + flat % self.p_full
-
+            base = a * m * p_full
             parts["th"].append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
-            parts["fu"].append(a * p_aug + np.asarray(r._columns))
-            parts["dp"].append(base + restride(r._damping_flat))
+            parts["fu"].append(a * p_full + np.asarray(r._columns))
+            parts["dp"].append(base + r._damping_flat)
             parts["ds"].append(i * m + r._damping_rows)
-            parts["cp"].append(base + restride(r._coulomb_flat))
+            parts["cp"].append(base + r._coulomb_flat)
             parts["cs"].append(i * m + r._coulomb_rows)
             parts["cv"].append(np.full(r._coulomb_rows.size, 1.0 / r.friction_velocity))
-            parts["ap"].append(base + restride(r._armature_flat))
+            parts["ap"].append(base + r._armature_flat)
             parts["as"].append(i * m + r._armature_rows)
         cat = {k: np.concatenate(v) for k, v in parts.items()}
         self.theta_pos = _as_index(cat["th"])
