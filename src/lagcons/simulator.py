@@ -378,6 +378,7 @@ class NetworkDynamics:
                     None if s_g is None else s_g[:, None, :],
                     tau[rows] if contiguous else None,
                     grp.Y_theta[:, :, 0],
+                    theta[grp.theta_pos] if isinstance(grp.theta_pos, slice) else None,
                 )
             )
 
@@ -397,7 +398,7 @@ class NetworkDynamics:
                 np_multiply(s, neg_k_diag, out=tau)
             else:
                 np_matmul(neg_k, s3_col, out=tau3_col)
-            for grp, calls, rows, s_g, s_g3, tau_g, y_theta in plans:
+            for grp, calls, rows, s_g, s_g3, tau_g, y_theta, theta_g in plans:
                 if grp.continuous:
                     grp.fill_q_pin(X[:nm].reshape(n, m))
                 columns_g, columns_0, outs = calls
@@ -409,7 +410,9 @@ class NetworkDynamics:
                     s_g = s[rows]
                     s_g3 = s_g[:, None, :]
                 # tau = -K s + Y_full theta_full (theta_hat embedded in the full columns)
-                grp.theta_full_flat[grp.full_pos] = theta[grp.theta_pos]
+                grp.theta_full_flat[grp.full_pos] = (
+                    theta_g if theta_g is not None else theta[grp.theta_pos]
+                )
                 np_matmul(grp.Y, grp.theta_full_col, out=grp.Y_theta)
                 if tau_g is not None:
                     np_add(tau_g, y_theta, out=tau_g)
