@@ -191,7 +191,7 @@ def main() -> None:
         cases.append(("2link", 1000))
         for kind, n in cases:
             t_final = (
-                (0.05 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
+                (0.1 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
             )
             t_final = max(round(t_final, 3), 0.02)
             r = in_subprocess(
