@@ -118,6 +118,11 @@ def run_case(spec: dict) -> dict:
         "cpu": min(cpus),
         "steps": steps,
         "samples": int(traj.t.shape[0]),
+        "recorded_mb": sum(
+            np.asarray(getattr(traj, name)).nbytes
+            for name in ("t", "q", "v", "z", "s", "tau", "theta_hat", "graph_index", "s_energy")
+        )
+        / 2**20,
         "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
     if spec.get("floor"):
@@ -210,14 +215,18 @@ def main() -> None:
                 f"{r['floor'] * 1e6:9.0f} {per / r['floor']:6.2f}"
             )
     if "memory" in only:
-        print("\n4. peak RSS, 100 UR5 at dt = 1 ms, recording every 100 steps")
-        horizons = (0.5, 2.0) if quick else (2.0, 60.0)
-        for t_final in horizons:
+        print("\n4. peak RSS, 100 UR5 at dt = 1 ms (fresh process per run)")
+        if quick:
+            runs = [(0.5, 100), (2.0, 400), (2.0, 100)]
+        else:
+            runs = [(2.0, 100), (20.0, 1000), (60.0, 100)]
+        for t_final, every in runs:
             r = in_subprocess(
-                {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": t_final, "record_every": 100}
+                {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": t_final, "record_every": every}
             )
             print(
-                f"  {t_final:5.1f} s simulated ({r['steps']} steps, {r['samples']} samples): "
+                f"  {t_final:5.1f} s ({r['steps']:6d} steps), recording every {every:4d}: "
+                f"{r['samples']:4d} samples = {r['recorded_mb']:6.2f} MB recorded; "
                 f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
             )
     if "delay" in only:

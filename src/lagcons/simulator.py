@@ -77,12 +77,14 @@ class NetworkDynamics:
 
     How a stage is evaluated (all buffers preallocated): one (5, 3) product
     gives s, (v + z)/2, (v - z)/2, -alpha v and xi for the whole fleet; one
-    product with a stacked Laplacian gives the coupling (delayed copies of xi
-    are stacked under xi, one per distinct delay value); robots that share a
-    regressor layout form a group whose regressors Y_i fill one
-    (n_g, m, p_full) buffer, on which Y theta and Y^T s are two batched
-    products (the base-parameter column selection is a flat gather of the
-    whole group); the per-robot Python loop is reduced to the Pinocchio calls.
+    product with a stacked matrix [I, -L_0, -L_1, ...] gives z' = -alpha v -
+    coupling (delayed copies of xi, one per distinct delay value, are stacked
+    under xi); robots that share a regressor layout form a group whose
+    regressors Y_i fill one (n_g, m, p_full) buffer, on which Y theta and
+    Y^T s are two batched products (theta_hat is scattered into the full
+    columns and Y^T s gathered back with one flat index per group); what is
+    left per robot is the three Pinocchio calls and one subtract, made through
+    ``map`` (no Python frame per robot).
     """
 
     #: With more distinct delay values than this, delayed xi is interpolated per edge.
@@ -139,7 +141,6 @@ class NetworkDynamics:
         self._zd_stack = self._W[3:].reshape((2 + n_delayed) * n, m)
         self._xi_delayed = [self._W[5 + k] for k in range(n_delayed)]
         self._zd = np.zeros((n, m))
-        self._coupling_out = np.zeros((n, m))
         self.tau = np.zeros((n, m))
         self._coupling = [self._prepare_graph(g) for g in graphs]
         self.history: XiHistory | None = None
@@ -1102,20 +1103,28 @@ class _Recorder:
         settings: dict[str, Any],
     ) -> Trajectory:
         k = self.k
+        full = k == self.t.shape[0]
+
+        def take(a: np.ndarray) -> np.ndarray:
+            # the buffers are sized exactly: hand them out without a second copy
+            return a[:k] if full else a[:k].copy()
+
         off = dyn.theta_offsets
-        thetas = [self.theta[:k, off[i] : off[i + 1]].copy() for i in range(dyn.n)]
-        theta_hat: Any = np.stack(thetas, axis=1) if len(set(dyn.p)) == 1 else thetas
+        if len(set(dyn.p)) == 1:
+            theta_hat: Any = take(self.theta).reshape(k, dyn.n, dyn.p[0])
+        else:
+            theta_hat = [self.theta[:k, off[i] : off[i + 1]].copy() for i in range(dyn.n)]
         return Trajectory(
-            t=self.t[:k].copy(),
-            q=self.q[:k].copy(),
-            v=self.v[:k].copy(),
-            z=self.z[:k].copy(),
-            s=self.s[:k].copy(),
-            tau=self.tau[:k].copy(),
+            t=take(self.t),
+            q=take(self.q),
+            v=take(self.v),
+            z=take(self.z),
+            s=take(self.s),
+            tau=take(self.tau),
             theta_hat=theta_hat,
-            graph_index=self.g[:k].copy(),
+            graph_index=take(self.g),
             graph_adjacency=np.stack([np.asarray(g.adjacency) for g in topology.graphs]),
-            s_energy=self.energy[:k].copy(),
+            s_energy=take(self.energy),
             theta_true=[np.array(r.parameters, dtype=float) for r in robots],
             gamma_inverse=list(gains.Gamma_inverse()),
             robot_names=[str(getattr(r, "name", f"robot{i}")) for i, r in enumerate(robots)],
