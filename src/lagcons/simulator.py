@@ -201,6 +201,10 @@ class NetworkDynamics:
             (r.model, r.data, q_pin[i], v[i], tau_in[i]) for i, r in enumerate(self.robots)
         ]
         self._out_views: dict[int, tuple[np.ndarray, ...]] = {}
+        self._rk4_buffers = tuple(np.zeros(self.size) for _ in range(4))
+        self._rk4_views = [
+            (b[:nm], b[nm : 2 * nm], b[2 * nm : 3 * nm], b[3 * nm :]) for b in self._rk4_buffers
+        ]
         self._energy_columns = tuple(zip(*[args[:3] for args in self._aba_args]))
         self._s_rows = [self.s[i] for i in range(n)]
         # the rotor term 0.5 armature s^2, where Pinocchio's kinetic energy leaves it out
@@ -350,6 +354,13 @@ class NetworkDynamics:
         zd_flat = zd.reshape(-1)
         s, tau = self.s, self.tau
         z_rate = self._z_rate
+        zd_stack = self._zd_stack
+        # without delays and with dense matrices, z' is one product (no method call)
+        dense_direct = (
+            [g["zd_matrix"] for g in self._coupling]
+            if self.delays is None and all(g["dense"] for g in self._coupling)
+            else None
+        )
         reg, aba = _pin_regressor, _pin_aba
         np_dot, np_matmul, np_multiply, np_subtract = np.dot, np.matmul, np.multiply, np.subtract
         np_copyto, np_concatenate = np.copyto, np.concatenate
@@ -392,7 +403,10 @@ class NetworkDynamics:
             dtheta: np.ndarray,
         ) -> None:
             np_dot(A, X3, out=W_lin)
-            z_rate(t, graph_index)
+            if dense_direct is not None:
+                np_dot(dense_direct[graph_index], zd_stack, out=zd)
+            else:
+                z_rate(t, graph_index)
             if k_scalar is not None:
                 np_multiply(s, -k_scalar, out=tau)
             elif neg_k_diag is not None:
@@ -473,12 +487,12 @@ class NetworkDynamics:
         It is the kinetic energy at velocity s (one Pinocchio call per robot), plus the
         rotor term 0.5 armature s^2 where Pinocchio's kinetic energy leaves it out.
         """
-        if x is not self._x:
+        if x is not self._x and not np.array_equal(x, self._x):
             np.copyto(self._x, x)
-        nm = self.n * self.m
-        for grp in self._groups:
-            if grp.continuous:
-                grp.fill_q_pin(self._x[:nm].reshape(self.n, self.m))
+            nm = self.n * self.m
+            for grp in self._groups:
+                if grp.continuous:
+                    grp.fill_q_pin(self._x[:nm].reshape(self.n, self.m))
         models, datas, q_pin = self._energy_columns
         energy = np.fromiter(
             map(_pin_kinetic_energy, models, datas, q_pin, self._s_rows), float, self.n
@@ -606,25 +620,23 @@ def rk4_step(
     written into ``out`` (which must not be ``x``) when given, else returned new.
     The stages use buffers preallocated on ``dynamics``.
     """
-    f = dynamics.derivative
-    buffers = getattr(dynamics, "_rk4_buffers", None)
-    if buffers is None:
-        buffers = tuple(np.zeros(dynamics.size) for _ in range(4))
-        dynamics._rk4_buffers = buffers  # type: ignore[attr-defined]
-    kb1, k2, k3, k4 = buffers
+    buffers = dynamics._rk4_buffers
+    views = dynamics._rk4_views
     if k1 is None:
-        k1 = f(t, x, graph_index, out=kb1)
+        k1 = dynamics.derivative(t, x, graph_index, out=buffers[0])
+    _, k2, k3, k4 = buffers
+    evaluate = dynamics._evaluate  # the stage state is written straight into its buffer
     stage = dynamics._x
     half = 0.5 * h
     np.multiply(k1, half, out=stage)
     stage += x
-    f(t + half, stage, graph_index, out=k2)
+    evaluate(t + half, graph_index, *views[1])
     np.multiply(k2, half, out=stage)
     stage += x
-    f(t + half, stage, graph_index, out=k3)
+    evaluate(t + half, graph_index, *views[2])
     np.multiply(k3, h, out=stage)
     stage += x
-    f(t + h, stage, graph_index, out=k4)
+    evaluate(t + h, graph_index, *views[3])
     # x + h/6 (k1 + 2 (k2 + k3) + k4), accumulated in k2
     k2 += k3
     k2 *= 2.0
