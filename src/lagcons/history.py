@@ -66,13 +66,16 @@ class XiHistory:
         self._times: list[float] = []
         self._xi0: np.ndarray | None = None
         self._weights = np.zeros(4)
+        #: Incremented whenever recorded values may change (start, set_right_derivative), so
+        #: callers may cache xi(t) between increments: a recorded sample is never rewritten.
+        self.generation = 0
 
     # -- filling -------------------------------------------------------------
     def start(self, xi0: np.ndarray) -> None:
         """Set xi(0), the default history for t < 0, before the first stage is evaluated."""
         self._xi0 = np.array(xi0, dtype=float).reshape(self.n, self.m)
-        self._xi0_flat = self._xi0.reshape(-1)
         self._times = []
+        self.generation += 1
 
     def next_slot(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Append a sample at step boundary ``t`` (times must increase) and return its
@@ -100,6 +103,7 @@ class XiHistory:
         """Replace the right derivative of the newest sample (after a switch)."""
         k = len(self._times) - 1
         self._rows[3 * k + 2] = np.reshape(d_right, -1)
+        self.generation += 1
 
     def _make_room(self, t_now: float) -> None:
         horizon = t_now - self.max_delay

@@ -140,6 +140,7 @@ class NetworkDynamics:
         self._xi = self._W[4].reshape(n, m)
         self._zd_stack = self._W[3:].reshape((2 + n_delayed) * n, m)
         self._xi_delayed = [self._W[5 + k] for k in range(n_delayed)]
+        self._delayed_at: tuple[int, float] | None = None  # (history generation, t) of those rows
         self._zd = np.zeros((n, m))
         self.tau = np.zeros((n, m))
         self._coupling = [self._prepare_graph(g) for g in graphs]
@@ -304,9 +305,16 @@ class NetworkDynamics:
         """z' = -alpha v - coupling into the stage buffer, from -alpha v and xi held in W."""
         g = self._coupling[graph_index]
         hist = self.history
-        for d, row in zip(self._delay_values, self._xi_delayed):
+        if self._delay_values:
             assert hist is not None
-            hist.interpolate_into(t - d, row)
+            # a recorded xi never changes, so a row already interpolated at this time is
+            # kept: RK4's two midpoint stages share t, and so do a step's last stage and
+            # the next step's first (2 interpolations per step instead of 4)
+            key = (hist.generation, t)
+            if key != self._delayed_at:
+                for d, row in zip(self._delay_values, self._xi_delayed):
+                    hist.interpolate_into(t - d, row)
+                self._delayed_at = key
         zd = self._zd
         if self._per_edge:
             xi = self._xi
