@@ -456,3 +456,26 @@ def test_history_memory_is_bounded_by_the_delay(fleet):
         hist.interpolate_into(t_final - 0.005 - 0.1, out)  # 20 steps back, still held
         np.testing.assert_allclose(out, k - 20, atol=1e-9)
     assert sizes[1] == sizes[0]
+
+
+@pytest.mark.parametrize("delays", [None, 0.01])
+def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays):
+    """Above 48 robots the coupling is a sparse product; it agrees with the reference too."""
+    n = 50
+    robots = [fleet[i % 6] for i in range(n)]
+    rng = np.random.default_rng(4)
+    edges = {(i, (i + 1) % n) for i in range(n)} | {
+        (int(i), int((i + 7) % n)) for i in range(0, n, 3)
+    }
+    graphs = [lagcons.Digraph.from_edges(n, sorted(edges)), ring(n)]
+    topo = lagcons.SwitchingTopology(graphs, [0.02], [0, 1])
+    q0 = rng.uniform(-1, 1, (n, 2))
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    kw = dict(t_final=0.04, dt=0.005, delays=delays)
+    fast = lagcons.simulate(robots, ctrl, topo, q0, **kw)
+    assert not lagcons.NetworkDynamics(
+        robots, ctrl.bind([2] * n, [r.n_parameters for r in robots]), graphs
+    )._coupling[0]["dense"]
+    ref = simulate_reference(robots, ctrl, topo, q0, **kw)
+    for name in ("q", "v", "z", "tau"):
+        np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
