@@ -479,3 +479,31 @@ def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays):
     ref = simulate_reference(robots, ctrl, topo, q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("parallel", [True, False], ids=["abaInParallel", "per-robot aba"])
+def test_same_model_fleet_agrees_with_reference(fleet, parallel, monkeypatch):
+    """One model shared by every robot (one abaInParallel call per stage), with friction and
+    an external torque; and the per-robot path: both equal the per-robot formulas."""
+    monkeypatch.setattr(lagcons.NetworkDynamics, "USE_ABA_IN_PARALLEL", parallel)
+    arm = _modified_arm(0, "damped", damping=0.3, friction=0.2)
+    robots = [arm] * 6
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=3)
+    kw = dict(t_final=0.2, dt=0.004, delays=0.02)
+    fast = lagcons.simulate(robots, ctrl, topo, PAPER_Q0, **kw)
+    ref = simulate_reference(robots, ctrl, topo, PAPER_Q0, **kw)
+    for name in ("q", "v", "z", "tau"):
+        np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
+    gains = ctrl.bind([2] * 6, [arm.n_parameters] * 6)
+
+    def push(t, i, q, v):
+        return np.array([0.5 * i, -v[1]])
+
+    dyn = lagcons.NetworkDynamics(robots, gains, [ring(6)], external_torque=push)
+    x = np.random.default_rng(2).standard_normal(dyn.size)
+    _, dv, _, _ = dyn.split(dyn.derivative(0.1, x, 0))
+    q, v, _, _ = dyn.split(x)
+    for i in range(6):
+        expected = arm.forward_dynamics(q[i], v[i], dyn.tau[i] + push(0.1, i, q[i], v[i]))
+        np.testing.assert_allclose(dv[i], expected, rtol=1e-10, atol=1e-10)

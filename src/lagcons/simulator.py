@@ -89,6 +89,8 @@ class NetworkDynamics:
 
     #: With more distinct delay values than this, delayed xi is interpolated per edge.
     MAX_DELAY_GROUPS = 8
+    #: Use one ``pin.abaInParallel`` call (one thread) when every robot is the same model.
+    USE_ABA_IN_PARALLEL = True
 
     def __init__(
         self,
@@ -381,6 +383,17 @@ class NetworkDynamics:
         add_external = self._add_external
         # per-robot calls as map() over columns of arguments: no Python frame per robot
         aba_columns = tuple(zip(*self._aba_args))
+        # robots that are one and the same model: one abaInParallel call for the fleet (it
+        # writes a into the transposed (m, n) view of dv; saves the per-call binding cost)
+        first = self.robots[0]
+        pool = None
+        if self.USE_ABA_IN_PARALLEL and not first._has_continuous:
+            if all(r.model is first.model for r in self.robots):
+                pool = pin.ModelPool(first.model, 1)
+                aba_parallel = pin.abaInParallel
+                q_t = X[:nm].reshape(n, m).T
+                v_t = v_flat.reshape(n, m).T
+                tau_t = (eff if (friction or external) else tau).T
         list_, map_ = list, map
         np_add = np.add
         s3_col, tau3_col = s[:, :, None], tau[:, :, None]
@@ -461,7 +474,10 @@ class NetworkDynamics:
                 np_copyto(eff, tau)
             if external:
                 add_external(t, X)
-            np_concatenate(list_(map_(aba, *aba_columns)), out=dv)
+            if pool is not None:
+                aba_parallel(1, pool, q_t, v_t, tau_t, dv.reshape(n, m).T)
+            else:
+                np_concatenate(list_(map_(aba, *aba_columns)), out=dv)
             np_copyto(dq, v_flat)
             np_copyto(dz, zd_flat)
 
