@@ -65,7 +65,7 @@ def test_memory_is_bounded_by_the_largest_delay():
     hist.start(x)
     for k in range(20000):
         hist.push(k * 1e-3, x, x, x)
-    assert hist._t.shape[0] <= 512
-    assert hist.nbytes < 512 * (8 + 3 * 3 * 2 * 8)
+    assert hist.count <= 512
+    assert hist.nbytes <= 3 * 512 * 3 * 2 * 8
     # the oldest sample still covers t - max_delay
-    assert hist._t[0] <= 19.999 - 0.1
+    assert hist._times[0] <= 19.999 - 0.1
