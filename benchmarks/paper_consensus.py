@@ -13,16 +13,7 @@ import numpy as np
 
 import lagcons
 
-PAPER_Q0 = np.array(
-    [
-        [np.pi / 6, np.pi / 3],
-        [-np.pi / 6, np.pi / 6],
-        [-np.pi / 2, np.pi / 2],
-        [np.pi / 3, -np.pi / 6],
-        [-2 * np.pi / 3, -2 * np.pi / 3],
-        [np.pi / 2, -np.pi / 2],
-    ]
-)
+PAPER_Q0 = lagcons.paper_initial_positions()
 
 
 def run(delays: float | None, t_final: float, dt: float) -> tuple[lagcons.Trajectory, float]:

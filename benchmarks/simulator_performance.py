@@ -24,16 +24,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import lagcons  # noqa: E402
 
-PAPER_Q0 = np.array(
-    [
-        [np.pi / 6, np.pi / 3],
-        [-np.pi / 6, np.pi / 6],
-        [-np.pi / 2, np.pi / 2],
-        [np.pi / 3, -np.pi / 6],
-        [-2 * np.pi / 3, -2 * np.pi / 3],
-        [np.pi / 2, -np.pi / 2],
-    ]
-)
+PAPER_Q0 = lagcons.paper_initial_positions()
 
 
 def ring_with_chords(n: int, seed: int) -> lagcons.Digraph:

@@ -5,21 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 import lagcons
 
-# The paper's initial positions q_i(0) [rad] (its robot k is robot k - 1 here).
-PAPER_Q0 = np.array(
-    [
-        [np.pi / 6, np.pi / 3],
-        [-np.pi / 6, np.pi / 6],
-        [-np.pi / 2, np.pi / 2],
-        [np.pi / 3, -np.pi / 6],
-        [-2 * np.pi / 3, -2 * np.pi / 3],
-        [np.pi / 2, -np.pi / 2],
-    ]
-)
+PAPER_Q0 = lagcons.paper_initial_positions()  # q_i(0) [rad]; the paper's robot k is k - 1
 
 
 def run(t_final: float, delays: float | None = None) -> lagcons.Trajectory:

@@ -8,16 +8,7 @@ import pytest
 import lagcons
 from lagcons.reference import simulate_reference
 
-PAPER_Q0 = np.array(
-    [
-        [np.pi / 6, np.pi / 3],
-        [-np.pi / 6, np.pi / 6],
-        [-np.pi / 2, np.pi / 2],
-        [np.pi / 3, -np.pi / 6],
-        [-2 * np.pi / 3, -2 * np.pi / 3],
-        [np.pi / 2, -np.pi / 2],
-    ]
-)
+PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
 
 

@@ -28,7 +28,7 @@ __all__ = ["__version__", *_errors_all]
 # --- robot layer (issue 2) ---
 from .base_parameters import BaseParameters, find_base_parameters
 from .example_robots import EXAMPLE_ROBOTS, example_robot
-from .paper_arms import load_paper_fleet, paper_arm_paths, robots_dir
+from .paper_arms import load_paper_fleet, paper_arm_paths, paper_initial_positions, robots_dir
 from .robot import BODY_PARAMETER_NAMES, Robot
 
 __all__ += [
@@ -40,6 +40,7 @@ __all__ += [
     "find_base_parameters",
     "load_paper_fleet",
     "paper_arm_paths",
+    "paper_initial_positions",
     "robots_dir",
 ]
 # --- graph layer (issue 3) ---

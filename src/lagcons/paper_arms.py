@@ -12,9 +12,17 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Literal
 
+import numpy as np
+
 from .robot import Robot
 
-__all__ = ["N_PAPER_ARMS", "robots_dir", "paper_arm_paths", "load_paper_fleet"]
+__all__ = [
+    "N_PAPER_ARMS",
+    "robots_dir",
+    "paper_arm_paths",
+    "load_paper_fleet",
+    "paper_initial_positions",
+]
 
 N_PAPER_ARMS = 6
 
@@ -50,3 +58,25 @@ def load_paper_fleet(
         )
         for k, path in enumerate(paper_arm_paths())
     ]
+
+
+def paper_initial_positions() -> np.ndarray:
+    """The paper's initial joint positions q_i(0) [rad], shape (6, 2), read-only.
+
+    Row k is robot k (the paper's robot k + 1): q_1(0) = [pi/6, pi/3],
+    q_2(0) = [-pi/6, pi/6], q_3(0) = [-pi/2, pi/2], q_4(0) = [pi/3, -pi/6],
+    q_5(0) = [-2pi/3, -2pi/3], q_6(0) = [pi/2, -pi/2].
+    """
+    pi = np.pi
+    q0 = np.array(
+        [
+            [pi / 6, pi / 3],
+            [-pi / 6, pi / 6],
+            [-pi / 2, pi / 2],
+            [pi / 3, -pi / 6],
+            [-2 * pi / 3, -2 * pi / 3],
+            [pi / 2, -pi / 2],
+        ]
+    )
+    q0.setflags(write=False)
+    return q0
