@@ -55,7 +55,7 @@ from .errors import (
 from .example_robots import example_robot
 from .urdf_info import UrdfJoint, UrdfSource, read_urdf
 
-__all__ = ["Robot", "BODY_PARAMETER_NAMES"]
+__all__ = ["Robot", "RegressorLayout", "BODY_PARAMETER_NAMES"]
 
 BODY_PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 _PARAMETERIZATIONS = ("base", "full")
@@ -90,6 +90,59 @@ def _finite_vector(value: object, name: str, size: int) -> np.ndarray:
             f"{name}={array.tolist()} has non-finite entries", value=array, valid="finite numbers"
         )
     return array
+
+
+@dataclasses.dataclass(frozen=True)
+class RegressorLayout:
+    """How a robot's regressor is assembled: what a batched simulator needs to build it.
+
+    The full regressor (m, p_full) is ``R(q, (v + zeta)/2, zeta_dot)`` on
+    :attr:`model` minus ``R(q, (v - zeta)/2, 0)`` on :attr:`model0` (gravity
+    off) in its first ``n_body`` columns (10 per body, Pinocchio's order),
+    followed by the joint-term columns: entry ``flat`` of the row-major
+    (m, p_full) array is ``v[rows]`` (damping), ``tanh(v[rows] / v_f)``
+    (Coulomb) or ``zeta_dot[rows]`` (armature). The robot's own
+    parameterisation keeps the full columns ``columns``.
+
+    Pinocchio configuration: ``q_pin[plain_q] = q[plain_v]``;
+    ``q_pin[cos_q], q_pin[sin_q] = cos(q[cont_v]), sin(q[cont_v])`` for the
+    continuous joints. All index arrays are read-only ``intp``.
+    """
+
+    model: pin.Model
+    data: pin.Data
+    model0: pin.Model
+    data0: pin.Data
+    n_body: int
+    p_full: int
+    columns: np.ndarray
+    damping_rows: np.ndarray
+    damping_flat: np.ndarray
+    coulomb_rows: np.ndarray
+    coulomb_flat: np.ndarray
+    armature_rows: np.ndarray
+    armature_flat: np.ndarray
+    friction_velocity: float
+    plain_q: np.ndarray
+    plain_v: np.ndarray
+    cos_q: np.ndarray
+    sin_q: np.ndarray
+    cont_v: np.ndarray
+
+    @property
+    def has_continuous(self) -> bool:
+        """Whether some joint is continuous (stored as cos, sin by Pinocchio)."""
+        return bool(self.cos_q.size)
+
+    def group_key(self) -> tuple[object, ...]:
+        """Robots with equal keys have regressors of one shape and one coordinate layout."""
+        return (
+            self.p_full,
+            self.n_body,
+            int(self.model.nq),
+            tuple(self.plain_q.tolist()),
+            tuple(self.cos_q.tolist()),
+        )
 
 
 class Robot:
@@ -256,6 +309,34 @@ class Robot:
         self._take_columns = parameterization == "base"
         self._shape = (m, self.n_parameters)
         self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
+        idx = {
+            key: _read_only(np.asarray(getattr(self, f"_{key}"), dtype=np.intp))
+            for key in (
+                "columns",
+                "damping_rows",
+                "damping_flat",
+                "coulomb_rows",
+                "coulomb_flat",
+                "armature_rows",
+                "armature_flat",
+                "plain_q",
+                "plain_v",
+                "cos_q",
+                "sin_q",
+                "cont_v",
+            )
+        }
+        #: The regressor's assembly, for batched evaluation (:class:`RegressorLayout`).
+        self.layout = RegressorLayout(
+            model=model,
+            data=self.data,
+            model0=self._model0,
+            data0=self._data0,
+            n_body=int(self._n_body),
+            p_full=int(p_full),
+            friction_velocity=float(self.friction_velocity),
+            **idx,
+        )
 
     # ------------------------------------------------------------------ constructors
     @classmethod

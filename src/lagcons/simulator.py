@@ -173,9 +173,9 @@ class NetworkDynamics:
         self._ys_base = np.zeros(n_theta)
 
         # joint friction of the plant (D v + F_c tanh(v / v_f))
-        self._friction = any(r._has_friction for r in self.robots)
         self._D = np.array([r.damping for r in self.robots], dtype=float)
         self._Fc = np.array([r.coulomb_friction for r in self.robots], dtype=float)
+        self._friction = bool(np.any(self._D != 0.0) or np.any(self._Fc != 0.0))
         self._inv_vf = np.array([[1.0 / r.friction_velocity] * m for r in self.robots])
         self._tau_eff = np.zeros((n, m))
         self._tmp = np.zeros((n, m))
@@ -198,7 +198,7 @@ class NetworkDynamics:
                 if grp.continuous:
                     q_pin[i] = grp.q_pin[a_]
                 grp.args_g.append((r.model, r.data, q_pin[i], self._hs[i], self._zd[i]))
-                grp.args_0.append((r._model0, r._data0, q_pin[i], self._hd[i], zeros))
+                grp.args_0.append((r.layout.model0, r.layout.data0, q_pin[i], self._hd[i], zeros))
                 grp.out.append(grp.Y_body[a_])
         self._aba_args = [
             (r.model, r.data, q_pin[i], v[i], tau_in[i]) for i, r in enumerate(self.robots)
@@ -387,7 +387,7 @@ class NetworkDynamics:
         # writes a into the transposed (m, n) view of dv; saves the per-call binding cost)
         first = self.robots[0]
         pool = None
-        if self.USE_ABA_IN_PARALLEL and not first._has_continuous:
+        if self.USE_ABA_IN_PARALLEL and not first.layout.has_continuous:
             if all(r.model is first.model for r in self.robots):
                 pool = pin.ModelPool(first.model, 1)
                 aba_parallel = pin.abaInParallel
@@ -553,8 +553,8 @@ class _Group:
         ng = len(members)
         self.members = members
         self.rows = _as_index(np.array(members))
-        self.n_body = int(first._n_body)
-        self.p_full = int(first._full.shape[1])
+        self.n_body = first.layout.n_body
+        self.p_full = first.layout.p_full
         # pinocchio's body columns first (contiguous when there are no joint terms: a
         # subtract into a strided row block costs 2-3x more)
         p_full = self.p_full
@@ -574,17 +574,17 @@ class _Group:
             k: [] for k in ("th", "fu", "dp", "ds", "cp", "cs", "cv", "ap", "as")
         }
         for a, i in enumerate(members):
-            r = robots[i]
+            r = robots[i].layout
             base = a * m * p_full
             parts["th"].append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
-            parts["fu"].append(a * p_full + np.asarray(r._columns))
-            parts["dp"].append(base + r._damping_flat)
-            parts["ds"].append(i * m + r._damping_rows)
-            parts["cp"].append(base + r._coulomb_flat)
-            parts["cs"].append(i * m + r._coulomb_rows)
-            parts["cv"].append(np.full(r._coulomb_rows.size, 1.0 / r.friction_velocity))
-            parts["ap"].append(base + r._armature_flat)
-            parts["as"].append(i * m + r._armature_rows)
+            parts["fu"].append(a * p_full + r.columns)
+            parts["dp"].append(base + r.damping_flat)
+            parts["ds"].append(i * m + r.damping_rows)
+            parts["cp"].append(base + r.coulomb_flat)
+            parts["cs"].append(i * m + r.coulomb_rows)
+            parts["cv"].append(np.full(r.coulomb_rows.size, 1.0 / r.friction_velocity))
+            parts["ap"].append(base + r.armature_flat)
+            parts["as"].append(i * m + r.armature_rows)
         cat = {k: np.concatenate(v) for k, v in parts.items()}
         self.theta_pos = _as_index(cat["th"])
         self.full_pos = cat["fu"].astype(np.intp)
@@ -593,22 +593,17 @@ class _Group:
         self.coulomb_inv_vf = cat["cv"]
         self.armature_pos, self.armature_src = cat["ap"].astype(np.intp), cat["as"].astype(np.intp)
         self.has_terms = self.p_full > self.n_body
-        self.continuous = bool(first._has_continuous)
+        self.continuous = bool(first.layout.has_continuous)
         if self.continuous:
             self.q_pin = np.zeros((ng, int(first.model.nq)))
-            self._plain_q, self._plain_v = first._plain_q, first._plain_v
-            self._cos_q, self._sin_q, self._cont_v = first._cos_q, first._sin_q, first._cont_v
+            lay = first.layout
+            self._plain_q, self._plain_v = lay.plain_q, lay.plain_v
+            self._cos_q, self._sin_q, self._cont_v = lay.cos_q, lay.sin_q, lay.cont_v
 
     @staticmethod
     def key(robot: Any) -> tuple[Any, ...]:
         """Robots with equal keys can share a group."""
-        return (
-            int(robot._full.shape[1]),
-            int(robot._n_body),
-            int(robot.model.nq),
-            tuple(robot._plain_q.tolist()),
-            tuple(robot._cos_q.tolist()),
-        )
+        return robot.layout.group_key()
 
     def fill_q_pin(self, q: np.ndarray) -> None:
         """Pinocchio configurations of the members from joint positions q (n, m) of the fleet."""
