@@ -64,6 +64,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from .errors import DofMismatchError, InvalidArgumentError, PlaybackError, ShapeError
 
@@ -478,12 +479,15 @@ def _primitive_parts(model: Any) -> list[_Part]:
     for k in range(1, model.njoints):
         parts.append(_Part(k, np.eye(4), dict(sphere), np.eye(4), None))
         vec = np.asarray(model.jointPlacements[k].translation, dtype=float)
-        links[(model.parents[k], *np.round(vec, 9))] = (model.parents[k], vec)
+        # the key built apart: mypy reads d[(a, *b)] as 3.11-only d[a, *b]
+        key = (model.parents[k], *np.round(vec, 9))
+        links[key] = (model.parents[k], vec)
     # links to frames (tips, tools) too; a frame at a joint origin adds nothing new
     for frame in model.frames:
         vec = np.asarray(frame.placement.translation, dtype=float)
         if frame.parentJoint > 0:
-            links[(frame.parentJoint, *np.round(vec, 9))] = (frame.parentJoint, vec)
+            key = (frame.parentJoint, *np.round(vec, 9))
+            links[key] = (frame.parentJoint, vec)
     for joint, vec in links.values():
         if np.linalg.norm(vec) > 1e-9:
             parts.append(_link_cylinder(joint, np.zeros(3), vec, radius))
@@ -725,7 +729,7 @@ def _build_scene(
     return _Scene(commands, manifest)
 
 
-def _translation(p: np.ndarray) -> np.ndarray:
+def _translation(p: npt.ArrayLike) -> np.ndarray:
     m = np.eye(4)
     m[:3, 3] = p
     return m
@@ -743,7 +747,7 @@ def _edge_scene(
     n = adj.shape[1]
     present = adj > 0
     present[:, np.arange(n), np.arange(n)] = False
-    union = present.any(axis=0)
+    union = np.any(present, axis=0)
     edges = [(int(i), int(j)) for i, j in zip(*np.nonzero(union), strict=False)]
     shaft_r, head_r = 0.018 * reach, 0.05 * reach
     commands: list[dict] = []
@@ -1177,7 +1181,7 @@ class LiveViewer:
                 )
         self.zmq_url: str = urls["zmq_url"]
         self.web_url: str = urls["web_url"]
-        self._socket = zmq.Context.instance().socket(zmq.REQ)
+        self._socket: zmq.Socket[bytes] | None = zmq.Context.instance().socket(zmq.REQ)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(self.zmq_url)
 
@@ -1185,10 +1189,15 @@ class LiveViewer:
         """Send one lowered MeshCat command (a dict with ``type`` and ``path``)."""
         import umsgpack
 
-        self._socket.send_multipart(
+        sock = self._socket
+        if sock is None:
+            raise PlaybackError(
+                "the viewer is closed", value="closed", valid="a LiveViewer before close()"
+            )
+        sock.send_multipart(
             [command["type"].encode(), command["path"].encode(), umsgpack.packb(command)]
         )
-        self._socket.recv()
+        sock.recv()
 
     def open(self) -> None:
         """Open :attr:`web_url` in the default web browser."""

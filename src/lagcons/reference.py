@@ -13,13 +13,13 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
 from .controller import DynamicFeedbackConsensus
 
-__all__ = ["simulate_reference"]
+__all__ = ["simulate_reference", "ReferenceRun"]
 
 
 class _RobotState:
@@ -30,6 +30,17 @@ class _RobotState:
         return _RobotState(
             self.q + h * d.q, self.v + h * d.v, self.z + h * d.z, self.theta + h * d.theta
         )
+
+
+class ReferenceRun(TypedDict):
+    """What :func:`simulate_reference` returns."""
+
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    z: np.ndarray
+    tau: np.ndarray
+    theta_hat: list[np.ndarray]
 
 
 def simulate_reference(
@@ -43,7 +54,7 @@ def simulate_reference(
     v0: np.ndarray | None = None,
     delays: Any = None,
     theta_hat0: Sequence[np.ndarray] | None = None,
-) -> dict[str, np.ndarray]:
+) -> ReferenceRun:
     """Per-robot reference run; returns ``{"t", "q", "v", "z", "theta_hat", "tau"}``.
 
     Arrays are (N, n, m) (theta_hat: list per robot of (N, p_i)), recorded at

@@ -291,8 +291,10 @@ class Robot:
             nominal_full_parameters = full_parameters
         if parameterization == "base":
             if base is None:
-                base = find_base_parameters(self._sample_full_regressors(), names)
-            self._base = base
+                base = find_base_parameters(
+                    self._sample_full_regressors(), self.full_parameter_names
+                )
+            self._base: BaseParameters | None = base
             self._columns = np.ascontiguousarray(base.columns)
             self.full_to_base = base.full_to_base
             self.parameter_names = base.names

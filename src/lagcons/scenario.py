@@ -76,7 +76,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple, NoReturn, TypedDict, cast
 
 import numpy as np
 
@@ -177,8 +177,16 @@ class RobotSpec:
     base: np.ndarray | None
     perturb: tuple[float, int] | None
     locked_joints: Any
-    parameterization: str
+    parameterization: Literal["base", "full"]
     armature: float | tuple[float, ...] | None = None
+
+
+class _FleetOptions(TypedDict):
+    """The ``Robot.from_urdf`` options every entry of ``[[robots]]`` passes."""
+
+    gravity: tuple[float, float, float]
+    parameterization: Literal["base", "full"]
+    armature: float | tuple[float, ...] | None
 
 
 @dataclass(frozen=True)
@@ -270,11 +278,11 @@ class Scenario:
         robots = []
         for spec in self.robots:
             kind, what = spec.source
-            common = dict(
-                gravity=self.gravity,
-                parameterization=spec.parameterization,
-                armature=spec.armature,
-            )
+            common: _FleetOptions = {
+                "gravity": self.gravity,
+                "parameterization": spec.parameterization,
+                "armature": spec.armature,
+            }
             try:
                 if kind == "paper_arm":
                     robot = Robot.from_urdf(
@@ -401,7 +409,9 @@ class _Reader:
     def __init__(self, file: str) -> None:
         self.file = file
 
-    def error(self, message: str, key: str | None, value: Any = None, valid: Any = None) -> None:
+    def error(
+        self, message: str, key: str | None, value: Any = None, valid: Any = None
+    ) -> NoReturn:
         raise ScenarioError(message, file=self.file, key=key, value=value, valid=valid)
 
     def table(self, value: Any, key: str, allowed: Sequence[str]) -> dict[str, Any]:
@@ -758,8 +768,12 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     locked,
                     "a list of joint names, or a table name -> position",
                 )
-        param = r.choice(
-            t.get("parameterization", "base"), f"{key}.parameterization", ("base", "full")
+        # choice() returns only one of the valid values
+        param = cast(
+            Literal["base", "full"],
+            r.choice(
+                t.get("parameterization", "base"), f"{key}.parameterization", ("base", "full")
+            ),
         )
         armature: float | tuple[float, ...] | None = None
         if "armature" in t:
@@ -769,11 +783,11 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
             if min(np.atleast_1d(armature)) < 0:
                 r.error(f"{a!r} has a negative entry", akey, a, "rotor inertias >= 0 [kg m^2]")
         for c in range(count):
-            b = None
+            placement = None
             if base is not None:
-                b = base.copy()
-                b[:3, 3] += c * spacing
-                b.setflags(write=False)
+                placement = base.copy()
+                placement[:3, 3] += c * spacing
+                placement.setflags(write=False)
             out.append(
                 RobotSpec(
                     source=(kind, what),
@@ -781,7 +795,7 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     key=key,
                     q0=q0s[c],
                     v0=v0s[c],
-                    base=b,
+                    base=placement,
                     perturb=None if perturb is None else (perturb[0], perturb[1] + c),
                     locked_joints=locked,
                     parameterization=param,

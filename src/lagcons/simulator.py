@@ -433,6 +433,7 @@ class NetworkDynamics:
             elif neg_k_diag is not None:
                 np_multiply(s, neg_k_diag, out=tau)
             else:
+                assert neg_k is not None  # full K matrices: the only case left
                 np_matmul(neg_k, s3_col, out=tau3_col)
             for grp, calls, rows, s_g, s_g3, tau_g, y_theta, theta_g in plans:
                 if grp.continuous:
@@ -442,7 +443,7 @@ class NetworkDynamics:
                 list_(map_(np_subtract, map_(reg, *columns_g), map_(reg, *columns_0), outs))
                 if grp.has_terms:
                     grp.fill_terms(v_flat, zd_flat)
-                if s_g is None:
+                if s_g3 is None:  # None exactly when s_g is (rows not a slice)
                     s_g = s[rows]
                     s_g3 = s_g[:, None, :]
                 # tau = -K s + Y_full theta_full (theta_hat embedded in the full columns)
@@ -461,6 +462,7 @@ class NetworkDynamics:
             elif neg_g_diag is not None:
                 np_multiply(ys_base, neg_g_diag, out=dtheta)
             else:
+                assert neg_g is not None  # full Gamma matrices: the only case left
                 dtheta[...] = neg_g @ ys_base
             v = v_flat.reshape(n, m)
             if friction:

@@ -160,7 +160,8 @@ class Trajectory:
         arrays["meta_json"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
 
         def write(f: Any) -> None:
-            np.savez_compressed(f, **arrays)
+            # numpy's stub types **kwds with its allow_pickle: bool keyword too
+            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
 
         atomic_write(path, write)
         return path

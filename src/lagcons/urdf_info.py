@@ -55,9 +55,9 @@ class UrdfSource:
 
 
 def _float(element: ET.Element | None, attribute: str, default: float, joint: str) -> float:
-    if element is None or element.get(attribute) is None:
+    text = None if element is None else element.get(attribute)
+    if element is None or text is None:
         return default
-    text = element.get(attribute)
     try:
         return float(text)
     except ValueError:
