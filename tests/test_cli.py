@@ -12,35 +12,11 @@ import numpy as np
 import pytest
 
 import lagcons
+from conftest import SHORT_SCENARIO
 from lagcons.cli import main
 from lagcons.plots import RUN_FIGURES
 
-SHORT = """
-name = "short"
-t_final = 1.0
-dt = 0.005
-[controller]
-alpha = 3.0
-K = 30.0
-Gamma = 6.0
-[topology]
-kind = "random"
-period = 0.05
-seed = 1
-[[topology.graphs]]
-edges = [[1, 0], [2, 1]]
-[[topology.graphs]]
-edges = [[0, 2]]
-[[robots]]
-paper_arm = 0
-q0 = [0.5, -0.5]
-[[robots]]
-paper_arm = 1
-q0 = [-0.5, 0.5]
-[[robots]]
-paper_arm = 2
-q0 = [0.0, 1.0]
-"""
+SHORT = SHORT_SCENARIO
 
 
 def scenario(tmp_path: Path, text: str = SHORT) -> Path:
@@ -57,7 +33,10 @@ def test_run_writes_outputs_with_sane_summary(tmp_path, capsys):
     assert "joint connectivity on [0, 1) s" in printed
     assert "final consensus error" in printed
     names = {p.name for p in out.iterdir()}
-    assert names == {"trajectory.npz", "summary.json", "summary.txt", "scenario.toml", *RUN_FIGURES}
+    outputs = {"trajectory.npz", "summary.json", "summary.txt", "scenario.toml", *RUN_FIGURES}
+    assert names == {*outputs, ".lagcons-manifest.json"}
+    manifest = json.loads((out / ".lagcons-manifest.json").read_text())
+    assert set(manifest["files"]) == outputs
     summary = json.loads((out / "summary.json").read_text())
     traj = lagcons.Trajectory.load(out / "trajectory.npz")
     assert summary["steps"] == 200 and summary["dt"] == 0.005 and summary["t_final"] == 1.0

@@ -61,7 +61,18 @@ def test_convergence_figure_is_log_scale_with_switching(traj):
     assert len(v_ax.lines) == 3
 
 
-def test_bad_inputs_raise_lagcons_errors(traj, tmp_path):
-    """A missing folder is an InvalidArgumentError naming it."""
-    with pytest.raises(lagcons.InvalidArgumentError, match="does not exist"):
-        plots.save_run_figures(traj, tmp_path / "absent")
+def test_output_folder_rules(traj, tmp_path):
+    """A missing folder is made; a file, or a folder of someone else's files, is refused."""
+    paths = plots.save_run_figures(traj, tmp_path / "absent" / "deeper")
+    assert all(p.is_file() for p in paths)
+    again = plots.save_run_figures(traj, tmp_path / "absent" / "deeper")  # lagcons's own files
+    assert again == paths
+    (tmp_path / "theirs").mkdir()
+    (tmp_path / "theirs" / "graphs.png").write_bytes(b"a user's picture")
+    with pytest.raises(lagcons.OutputError, match="did not write.*graphs.png"):
+        plots.save_run_figures(traj, tmp_path / "theirs")
+    assert (tmp_path / "theirs" / "graphs.png").read_bytes() == b"a user's picture"
+    assert sorted(p.name for p in (tmp_path / "theirs").iterdir()) == ["graphs.png"]
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(lagcons.OutputError, match="is a file"):
+        plots.save_run_figures(traj, tmp_path / "file")

@@ -1,22 +1,40 @@
 """The ``lagcons`` command: run scenario files, the paper's demo, checks and 3D playback.
 
-``main(argv)`` returns the exit code: 0 on success, 1 when a run or check
-fails on a lagcons error (one line on stderr, no traceback), 2 on a command
-line error (argparse), 130 on Ctrl-C (nothing half-written is left behind).
+``main(argv)`` returns the exit code (:data:`EXIT_CODES`): 0 on success; 1 on
+an error (one line on stderr, no traceback: a bad file or value, a refused
+output folder, a failed ``check``, a diverged run); 2 on a command-line error
+(argparse); 128 + the signal's number when stopped by SIGINT (130), SIGTERM
+(143) or SIGHUP (129): outputs are then complete or untouched, and no
+temporary file is left. ``lagcons play`` exits 0 when stopped with Ctrl-C,
+its documented way to stop. ``--debug`` shows the traceback of an error.
 """
 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import time
-from collections.abc import Sequence
+import traceback
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
+from types import FrameType
 
 from . import __version__
 from .errors import LagconsError
 
-__all__ = ["main", "DEMO_SCENARIOS"]
+__all__ = ["main", "DEMO_SCENARIOS", "EXIT_CODES"]
+
+EXIT_CODES = {
+    0: "success",
+    1: "an error (one line on stderr): bad input, refused output, failed check, diverged run",
+    2: "a command-line error",
+    129: "stopped by SIGHUP",
+    130: "stopped by SIGINT (Ctrl-C)",
+    143: "stopped by SIGTERM",
+}
+"""What each exit code of ``lagcons`` means."""
 
 DEMO_SCENARIOS = ("paper_switching", "paper_switching_delays")
 """The shipped scenarios ``lagcons demo`` runs: the paper's Simulations 1 and 2."""
@@ -32,6 +50,15 @@ examples:
   lagcons run my.toml --out runs/my --html   # a scenario, with a 3D playback page
   lagcons check my.toml                      # only the joint-connectivity check
   lagcons play runs/my                       # a finished run in the live MeshCat viewer
+
+output folders: --out must name a new folder, an empty one, or one lagcons
+wrote (it keeps a manifest, .lagcons-manifest.json, of its files); only the
+files lagcons wrote are replaced, nothing else in the folder is touched. Any
+other folder is refused unless --force (adds the outputs beside what is there).
+
+exit codes: 0 success; 1 error (one line on stderr; --debug for the
+traceback); 2 bad command line; 130/143/129 stopped by SIGINT/SIGTERM/SIGHUP
+(outputs complete or untouched, no temporary files left).
 """
 
 
@@ -48,6 +75,7 @@ def _parser() -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--version", action="version", version=f"lagcons {__version__}")
+    p.add_argument("--debug", action="store_true", help="show the traceback of an error")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
     run = sub.add_parser(
@@ -58,8 +86,11 @@ def _parser() -> argparse.ArgumentParser:
             "into the output folder: trajectory.npz, summary.json, summary.txt, "
             "scenario.toml (a copy), graphs.png, positions.png, torques.png, "
             "convergence.png and, with --html, playback.html. Outputs are written into a "
-            "temporary folder and moved into place only when complete; an existing output "
-            "folder is replaced."
+            "temporary folder and moved into place only when complete. An existing output "
+            "folder must be an earlier lagcons output (only its lagcons files are replaced) "
+            "unless --force. When the topology fails the joint-connectivity condition a "
+            "warning goes to stderr (even with --quiet) and the run proceeds. Exit codes: "
+            "0 done, 1 error, 2 usage, 130/143/129 stopped by SIGINT/SIGTERM/SIGHUP."
         ),
     )
     run.add_argument("scenario", type=Path, help="the scenario file (.toml)")
@@ -90,6 +121,8 @@ def _parser() -> argparse.ArgumentParser:
     demo.add_argument(
         "--no-html", dest="html", action="store_false", help="do not write playback.html"
     )
+    _force_option(demo)
+    _debug_option(demo)
     demo.add_argument("--quiet", action="store_true", help="no progress bar, no tables")
     demo.add_argument(
         "--t-final",
@@ -110,14 +143,16 @@ def _parser() -> argparse.ArgumentParser:
     )
     check.add_argument("scenario", type=Path, help="the scenario file (.toml)")
     check.add_argument("--t-final", type=float, default=None, metavar="T", help="horizon [s]")
+    _debug_option(check)
 
     play = sub.add_parser(
         "play",
         help="open a finished run in the live MeshCat viewer",
         description=(
             "Load DIR/trajectory.npz and DIR/scenario.toml (written by 'lagcons run') and "
-            "replay the run in a MeshCat viewer served on 127.0.0.1 only; Ctrl-C stops the "
-            "server."
+            "replay the run in a MeshCat viewer served on 127.0.0.1 only. Ctrl-C stops the "
+            "server (exit code 0); so do SIGTERM and SIGHUP (exit codes 143, 129) and the "
+            "death of this process (the server watches it): no listener is left behind."
         ),
     )
     play.add_argument("dir", type=Path, help="a folder written by 'lagcons run' or 'lagcons demo'")
@@ -131,7 +166,24 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="stop the viewer after this many seconds (default: wait for Ctrl-C)",
     )
+    _debug_option(play)
     return p
+
+
+def _debug_option(p: argparse.ArgumentParser) -> None:
+    # SUPPRESS: `lagcons --debug run ...` and `lagcons run ... --debug` both work
+    p.add_argument(
+        "--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks"
+    )
+
+
+def _force_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an output folder lagcons did not write (files of the same names "
+        "are replaced; nothing else is touched)",
+    )
 
 
 def _common_run_options(p: argparse.ArgumentParser) -> None:
@@ -142,6 +194,8 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--t-final", type=float, default=None, metavar="T", help="override the horizon [s]"
     )
+    _force_option(p)
+    _debug_option(p)
 
 
 def _load(path: Path, t_final: float | None):  # noqa: ANN202 - returns a Scenario
@@ -156,18 +210,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _load(args.scenario, args.t_final)
     out = args.out if args.out is not None else Path("lagcons-runs") / scenario.name
-    run_scenario(scenario, out, html=args.html, quiet=args.quiet)
+    run_scenario(scenario, out, html=args.html, quiet=args.quiet, force=args.force)
     return 0
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
+    from ._io import OutputFolder
     from .scenario import load_scenario, run_scenario, shipped_scenario
 
+    scenarios = []
     for name in DEMO_SCENARIOS:
         scenario = load_scenario(shipped_scenario(name))
         if args.t_final is not None:
             scenario = scenario.with_t_final(args.t_final)
-        run_scenario(scenario, args.out / name, html=args.html, quiet=args.quiet)
+        # refuse a bad output folder before the first simulation, not after it
+        OutputFolder(args.out / name, force=args.force, hint="another --out", force_hint="--force")
+        scenarios.append((name, scenario))
+    for name, scenario in scenarios:
+        run_scenario(scenario, args.out / name, html=args.html, quiet=args.quiet, force=args.force)
     if not args.quiet:
         print(f"demo: both simulations written under {args.out.absolute()}")
     return 0
@@ -185,7 +245,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
 def _cmd_play(args: argparse.Namespace) -> int:
     import json
 
-    from .playback import play
+    from .playback import LiveViewer, play
     from .scenario import load_scenario
     from .trajectory import Trajectory
 
@@ -197,35 +257,100 @@ def _cmd_play(args: argparse.Namespace) -> int:
         base_dir = json.loads(summary_path.read_text(encoding="utf-8")).get("scenario_dir")
     scenario = load_scenario(folder / "scenario.toml", base_dir=base_dir)
     built = scenario.build()
-    viewer = play(
-        traj,
-        built.robots,
-        fps=args.fps,
-        base_placements=built.base_placements,
-        open_browser=args.browser,
-    )
-    with viewer:
+    # the server first, its address printed at once; then the scene (seconds for big fleets)
+    with LiveViewer() as viewer:
         print(f"lagcons play: {scenario.name} at {viewer.web_url} (Ctrl-C to stop)", flush=True)
-        deadline = None if args.seconds is None else time.monotonic() + args.seconds
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.2)
+        try:
+            play(
+                traj,
+                built.robots,
+                fps=args.fps,
+                base_placements=built.base_placements,
+                open_browser=args.browser,
+                viewer=viewer,
+            )
+            deadline = None if args.seconds is None else time.monotonic() + args.seconds
+            while deadline is None or time.monotonic() < deadline:
+                time.sleep(0.2)
+        except KeyboardInterrupt:
+            # Ctrl-C is the documented way to stop the viewer: not an error
+            print("lagcons play: stopped; the viewer is closed", file=sys.stderr, flush=True)
     return 0
 
 
 _COMMANDS = {"run": _cmd_run, "demo": _cmd_demo, "check": _cmd_check, "play": _cmd_play}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``lagcons`` console script; returns the exit code."""
-    args = _parser().parse_args(argv)
+class _Stopped(BaseException):
+    """SIGTERM or SIGHUP, raised in the main thread so that cleanup code runs."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+def _raise_stopped(signum: int, frame: FrameType | None) -> None:
+    raise _Stopped(signum)
+
+
+@contextmanager
+def _stop_on_signals() -> Iterator[None]:
+    """Turn SIGTERM and SIGHUP into :class:`_Stopped` for the block (then restore)."""
+    old = {}
+    for sig in (signal.SIGTERM, signal.SIGHUP):
+        try:
+            old[sig] = signal.signal(sig, _raise_stopped)
+        except (ValueError, OSError):  # not the main thread, or no such signal
+            pass
     try:
-        return _COMMANDS[args.command](args)
-    except LagconsError as exc:
-        print(f"lagcons {args.command}: error: {exc}", file=sys.stderr)
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``lagcons`` console script; returns the exit code (:data:`EXIT_CODES`)."""
+    args = _parser().parse_args(argv)
+    debug = bool(getattr(args, "debug", False))
+    name = f"lagcons {args.command}"
+    after = (
+        "the viewer is closed"
+        if args.command == "play"
+        else "outputs are complete or untouched; no partial output was kept"
+    )
+
+    def fail(text: str) -> int:
+        if debug:
+            traceback.print_exc()
+        print(f"{name}: error: {text}", file=sys.stderr, flush=True)
         return 1
+
+    try:
+        with _stop_on_signals():
+            return _COMMANDS[args.command](args)
+    except LagconsError as exc:
+        return fail(" ".join(str(exc).split()))
     except KeyboardInterrupt:
-        print(f"lagcons {args.command}: interrupted; no partial output was kept", file=sys.stderr)
-        return 130
+        print(f"{name}: interrupted (SIGINT); {after}", file=sys.stderr)
+        return 128 + signal.SIGINT
+    except _Stopped as exc:
+        sig = signal.Signals(exc.signum).name
+        print(f"{name}: stopped by {sig}; {after}", file=sys.stderr)
+        return 128 + exc.signum
+    except MemoryError:
+        return fail(
+            "out of memory; record fewer samples (record_every), shorten t_final or run "
+            "fewer robots"
+        )
+    except OSError as exc:
+        where = f" {exc.filename!r}" if exc.filename else ""
+        return fail(f"{exc.strerror or exc}{where}")
+    except Exception as exc:  # a bug: still one line, with a way to see more
+        return fail(
+            f"internal error {type(exc).__name__}: {exc} (a bug in lagcons; rerun with "
+            "--debug for the traceback)"
+        )
 
 
 if __name__ == "__main__":  # pragma: no cover

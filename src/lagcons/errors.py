@@ -35,6 +35,7 @@ __all__ = [
     "ScenarioError",
     "TrajectoryFileError",
     "PlaybackError",
+    "OutputError",
 ]
 
 
@@ -156,3 +157,8 @@ class TrajectoryFileError(LagconsError, ValueError):
 
 class PlaybackError(LagconsError, RuntimeError):
     """3D playback failed at run time: no browser found, or a viewer server that did not start."""
+
+
+class OutputError(LagconsError, ValueError):
+    """An output path cannot be written: it is a file, a link or under a file, a folder
+    holding files lagcons did not write (without ``force``), or not writable."""

@@ -55,7 +55,6 @@ import re
 import signal
 import subprocess
 import sys
-import tempfile
 import time as _time
 import weakref
 from collections.abc import Sequence
@@ -91,6 +90,11 @@ _MESH_REF = "lagcons-mesh:"
 # ----------------------------------------------------------------------------
 # input checking
 # ----------------------------------------------------------------------------
+
+
+def _count(k: int, word: str) -> str:
+    """``"1 robot"``, ``"6 robots"``."""
+    return f"{k} {word}" if k == 1 else f"{k} {word}s"
 
 
 def _check_inputs(trajectory: Any, robots: Sequence[Any], fps: float) -> tuple[np.ndarray, ...]:
@@ -1067,7 +1071,9 @@ def export_html(
         n robots with ``name``, ``dof``, ``model``, ``visual_model``,
         ``collision_model`` and ``to_pinocchio_q``.
     path:
-        Output file; written atomically (temporary file, then rename).
+        Output file; written atomically (temporary file, then rename): an
+        existing file is replaced, a folder, a link or a path under a file is
+        refused (:class:`~lagcons.errors.OutputError`); missing folders are made.
     fps:
         Animation frame rate [1/s]; frame k shows the sample at or before t[0] + k / fps.
     base_placements:
@@ -1089,6 +1095,9 @@ def export_html(
     -------
     The absolute path of the page.
     """
+    from ._io import atomic_write_text, check_file_target
+
+    check_file_target(path)  # before the scene is built: a bad path fails fast
     scene = _build_scene(
         trajectory,
         robots,
@@ -1098,25 +1107,9 @@ def export_html(
         colors=colors,
         edge_height=edge_height,
     )
-    title = title if title is not None else f"lagcons: {len(robots)} robots"
+    title = title if title is not None else f"lagcons: {_count(len(robots), 'robot')}"
     html, _ = _page(scene, title)
-    out = Path(path).absolute()
-    if not out.parent.is_dir():
-        raise InvalidArgumentError(
-            f"directory {str(out.parent)!r} does not exist",
-            value=str(out),
-            valid="an existing directory",
-        )
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(html)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return out
+    return atomic_write_text(path, html)
 
 
 # ----------------------------------------------------------------------------
@@ -1124,8 +1117,18 @@ def export_html(
 # ----------------------------------------------------------------------------
 
 _SERVER_CODE = r"""
-import sys
+import os, sys, threading, time
 import meshcat.servers.zmqserver as z
+
+# the server dies with the process that started it (even when that one is killed)
+parent = int(sys.argv[1])
+
+def watch_parent():
+    while os.getppid() == parent:
+        time.sleep(0.25)
+    os._exit(0)
+
+threading.Thread(target=watch_parent, daemon=True).start()
 
 class LoopbackBridge(z.ZMQWebSocketBridge):
     def make_app(self):
@@ -1145,7 +1148,9 @@ class LiveViewer:
     """A MeshCat server on 127.0.0.1 (HTTP and ZeroMQ), in its own process group.
 
     Use as a context manager, or call :meth:`close`; the server is also
-    terminated when the object is garbage-collected or the interpreter exits.
+    terminated when the object is garbage-collected or the interpreter exits,
+    and it exits by itself within a second when the process that started it
+    dies (it watches its parent), so no listener outlives its owner.
 
     Attributes: ``web_url`` (open it in a browser), ``zmq_url``, ``pid``.
     """
@@ -1155,7 +1160,7 @@ class LiveViewer:
 
         env = dict(os.environ)
         self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_CODE],
+            [sys.executable, "-u", "-c", _SERVER_CODE, str(os.getpid())],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
             stdin=subprocess.DEVNULL,

@@ -214,27 +214,37 @@ def plot_convergence(trajectory: Any) -> Figure:
 
 
 def save_run_figures(
-    trajectory: Any, out_dir: str | os.PathLike[str], *, title: str | None = None
+    trajectory: Any,
+    out_dir: str | os.PathLike[str],
+    *,
+    title: str | None = None,
+    force: bool = False,
 ) -> list[Path]:
-    """Write :data:`RUN_FIGURES` (PNG, 150 dpi) into ``out_dir``; return their paths.
+    """Write :data:`RUN_FIGURES` (PNG, 150 dpi) into the folder ``out_dir``; return their paths.
 
     ``title``, when given, is added above each figure (the scenario's name).
+    The folder is created when missing. It follows the folder rule of
+    :mod:`lagcons._io`: in a folder lagcons did not write (no manifest) that
+    is not empty, nothing is written unless ``force=True`` (then only files of
+    the same names are replaced); the figures are drawn first and move into
+    place together.
     """
-    out = Path(out_dir)
-    if not out.is_dir():
-        raise InvalidArgumentError(
-            f"directory {str(out)!r} does not exist", value=str(out), valid="an existing directory"
-        )
+    from ._io import OutputFolder
+
+    _check(trajectory)
+    folder = OutputFolder(out_dir, force=force)
     makers = (plot_graphs, plot_positions, plot_torques, plot_convergence)
-    paths = []
-    for name, make in zip(RUN_FIGURES, makers):
-        fig = make(trajectory)
-        try:
-            if title:
-                fig.text(0.01, 0.995, title, ha="left", va="top", fontsize=8, color="0.4")
-            path = out / name
-            fig.savefig(path, dpi=_DPI)
-            paths.append(path)
-        finally:
-            plt.close(fig)
-    return paths
+
+    def writer(make: Any) -> Any:
+        def write(path: Path) -> None:
+            fig = make(trajectory)
+            try:
+                if title:
+                    fig.text(0.01, 0.995, title, ha="left", va="top", fontsize=8, color="0.4")
+                fig.savefig(path, dpi=_DPI)
+            finally:
+                plt.close(fig)
+
+        return write
+
+    return folder.write_files({name: writer(make) for name, make in zip(RUN_FIGURES, makers)})

@@ -69,9 +69,7 @@ import difflib
 import json
 import math
 import os
-import shutil
 import sys
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -80,7 +78,7 @@ from typing import Any, Literal, NamedTuple, NoReturn, TypedDict, cast
 
 import numpy as np
 
-from .errors import LagconsError, ScenarioError
+from .errors import LagconsError, OutputError, ScenarioError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -945,91 +943,102 @@ def run_scenario(
     html: bool = False,
     quiet: bool = False,
     figures: bool = True,
+    force: bool = False,
 ) -> RunResult:
-    """Run a scenario and write its outputs into ``out_dir``.
+    """Run a scenario and write its outputs into the folder ``out_dir``.
 
     Prints the joint-connectivity check, runs with a progress bar (unless
     ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
     ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
-    ``figures=False``) and, with ``html``, ``playback.html``. Everything is
-    written into a temporary folder beside ``out_dir`` and moved into place
-    only when complete: on any error (or KeyboardInterrupt) ``out_dir`` is left
-    as it was. An existing ``out_dir`` is replaced.
+    ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
+    manifest (:mod:`lagcons._io`). When the joint-connectivity condition fails,
+    a warning goes to stderr even with ``quiet`` (the run still proceeds: a
+    failing network is a legitimate experiment).
+
+    ``out_dir`` must be new, empty, or an earlier lagcons output (its manifest
+    lists what lagcons wrote): then only the files lagcons wrote are replaced,
+    and anything else in it is kept. Any other folder, a file, a link or a path
+    under a file is refused before the run (:class:`~lagcons.errors.OutputError`)
+    unless ``force=True``, which adds the outputs beside what is there
+    (replacing only files of the same names). Everything is written into a
+    temporary folder beside ``out_dir`` and moved into place only when
+    complete: on any error, Ctrl-C or SIGTERM, ``out_dir`` is left as it was
+    and no temporary file remains.
     """
+    from ._io import OutputFolder
     from .connectivity import check_joint_connectivity
     from .simulator import simulate
     from .summary import format_summary, summarize
 
-    out = Path(out_dir).absolute()
-    built = scenario.build()
-    report = check_joint_connectivity(built.topology, scenario.t_final)
-    _say(quiet, f"{scenario.name}: {scenario.n_robots} robots, t_final = {scenario.t_final:g} s")
-    _say(quiet, str(report))
-    wall0 = time.perf_counter()
-    traj = simulate(
-        built.robots,
-        built.controller,
-        built.topology,
-        progress=False if quiet else None,
-        **built.simulate_kwargs,
+    folder = OutputFolder(
+        out_dir, force=force, hint="another folder (--out NEW)", force_hint="--force"
     )
-    wall = time.perf_counter() - wall0
-    summary = summarize(traj, wall_time=wall)
-    summary["scenario"] = scenario.name
-    summary["scenario_dir"] = str(scenario.path.parent.resolve())
-    summary["connectivity_ok"] = bool(report.ok)
-    text = format_summary(summary)
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    staging = folder.staging()  # proves the location writable before the run
     try:
-        traj.save(tmp / "trajectory.npz")
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-        (tmp / "summary.txt").write_text(text + "\n", encoding="utf-8")
-        (tmp / "scenario.toml").write_text(scenario.text, encoding="utf-8")
+        built = scenario.build()
+        report = check_joint_connectivity(built.topology, scenario.t_final)
+        robots_word = "robot" if scenario.n_robots == 1 else "robots"
+        _say(
+            quiet,
+            f"{scenario.name}: {scenario.n_robots} {robots_word}, t_final = {scenario.t_final:g} s",
+        )
+        _say(quiet, str(report))
+        if not report.ok:
+            print(
+                f"warning: {scenario.name}: the joint-connectivity condition of Theorem 1 fails "
+                f"on [0, {scenario.t_final:g}) s: consensus is not guaranteed (running anyway)",
+                file=sys.stderr,
+                flush=True,
+            )
+        wall0 = time.perf_counter()
+        traj = simulate(
+            built.robots,
+            built.controller,
+            built.topology,
+            progress=False if quiet else None,
+            **built.simulate_kwargs,
+        )
+        wall = time.perf_counter() - wall0
+        summary = summarize(traj, wall_time=wall)
+        summary["scenario"] = scenario.name
+        summary["scenario_dir"] = str(scenario.path.parent.resolve())
+        summary["connectivity_ok"] = bool(report.ok)
+        text = format_summary(summary)
+
+        traj.save(staging / "trajectory.npz")
+        (staging / "summary.json").write_text(
+            json.dumps(summary, indent=2) + "\n", encoding="utf-8"
+        )
+        (staging / "summary.txt").write_text(text + "\n", encoding="utf-8")
+        (staging / "scenario.toml").write_text(scenario.text, encoding="utf-8")
         if figures:
             from .plots import save_run_figures
 
-            save_run_figures(traj, tmp, title=scenario.name)
+            _say(quiet, "writing figures ...")
+            save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
         if html:
             from .playback import export_html
 
+            _say(quiet, "writing playback.html ...")
             export_html(
                 traj,
                 built.robots,
-                tmp / "playback.html",
+                staging / "playback.html",
                 base_placements=built.base_placements,
                 title=f"lagcons: {scenario.name}",
             )
-        _replace_dir(tmp, out)
+        files = folder.commit(staging)
+    except OSError as exc:
+        folder.discard(staging)
+        raise OutputError(
+            f"cannot write the outputs of {scenario.name!r} beside {str(folder.path)!r}: "
+            f"{exc.strerror or exc}; nothing was written",
+            value=str(folder.path),
+            valid="a writable folder with free space",
+        ) from exc
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        folder.discard(staging)
         raise
     _say(quiet, text)
-    _say(quiet, f"wrote {out}")
-    files = tuple(sorted(p.name for p in out.iterdir()))
-    return RunResult(out, traj, summary, files)
-
-
-def _replace_dir(src: Path, dst: Path) -> None:
-    """Move the complete folder ``src`` to ``dst``, replacing ``dst`` if it exists.
-
-    ``src`` (made by mkdtemp/mkstemp, owner-only) gets the usual permissions first.
-    """
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(src, 0o777 & ~umask)
-    for f in src.iterdir():
-        os.chmod(f, 0o666 & ~umask)
-    if dst.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{dst.name}.", suffix=".old", dir=dst.parent))
-        os.rmdir(old)
-        os.replace(dst, old)
-        try:
-            os.replace(src, dst)
-        except BaseException:
-            os.replace(old, dst)
-            raise
-        shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(src, dst)
+    _say(quiet, f"wrote {folder.path}")
+    return RunResult(folder.path, traj, summary, tuple(files))

@@ -8,16 +8,16 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ._io import atomic_write
 from .errors import InvalidArgumentError, TrajectoryFileError
 
-__all__ = ["Trajectory", "atomic_write_bytes"]
+__all__ = ["Trajectory"]
 
 _FORMAT = "lagcons-trajectory"
 _FORMAT_VERSION = 1
@@ -131,10 +131,12 @@ class Trajectory:
 
     # -- files ---------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the trajectory to ``path`` (.npz), atomically.
+        """Write the trajectory to ``path`` (.npz), atomically; return the absolute path.
 
         The file appears complete or not at all: it is written to a temporary
-        file in the same folder, flushed, then renamed over ``path``.
+        file in the same folder, flushed, then renamed over ``path`` (an existing
+        file is replaced; a folder, a link or a path under a file is refused with
+        :class:`~lagcons.errors.OutputError`). Missing parent folders are created.
         """
         path = Path(path)
         if path.suffix != ".npz":
@@ -163,8 +165,7 @@ class Trajectory:
             # numpy's stub types **kwds with its allow_pickle: bool keyword too
             np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
 
-        atomic_write(path, write)
-        return path
+        return atomic_write(path, write)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:
@@ -205,26 +206,3 @@ class Trajectory:
             settings=meta["settings"],
             **arrays,
         )
-
-
-def atomic_write(path: Path, write: Any) -> None:
-    """Call ``write(file)`` on a temporary file beside ``path``, then rename it to ``path``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file + rename)."""
-    p = Path(path)
-    atomic_write(p, lambda f: f.write(data))
-    return p
