@@ -9,13 +9,14 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from .errors import InvalidArgumentError, TrajectoryFileError
+from .errors import InvalidArgumentError, ShapeError, TrajectoryFileError
 
 __all__ = ["Trajectory", "atomic_write_bytes"]
 
@@ -73,6 +74,32 @@ class Trajectory:
         else:
             for a in self.theta_hat:
                 a.setflags(write=False)
+        self._check_shapes()
+
+    def _check_shapes(self) -> None:
+        """Each array's shape agrees with N (t), n (robot_names) and m (q); else ShapeError."""
+        (N,) = _shape("t", self.t, (None,), "N")
+        n = len(self.robot_names)
+        m = _shape("q", self.q, (N, n, None), "N n m")[2]
+        for name in ("v", "z", "s", "tau"):
+            _shape(name, getattr(self, name), (N, n, m), "N n m")
+        if isinstance(self.theta_hat, np.ndarray):
+            p = _shape("theta_hat", self.theta_hat, (N, n, None), "N n p")[2]
+            ps = [p] * n
+        else:
+            _count("theta_hat", self.theta_hat, n)
+            ps = [
+                _shape(f"theta_hat[{i}]", a, (N, None), "N p_i")[1]
+                for i, a in enumerate(self.theta_hat)
+            ]
+        _shape("graph_index", self.graph_index, (N,), "N")
+        _shape("graph_adjacency", self.graph_adjacency, (None, n, n), "K n n")
+        _shape("s_energy", self.s_energy, (N, n), "N n")
+        _count("theta_true", self.theta_true, n)
+        _count("gamma_inverse", self.gamma_inverse, n)
+        for i, (p_i, th, gi) in enumerate(zip(ps, self.theta_true, self.gamma_inverse)):
+            _shape(f"theta_true[{i}]", th, (p_i,), "p_i")
+            _shape(f"gamma_inverse[{i}]", gi, (p_i, p_i), "p_i p_i")
 
     # -- sizes ---------------------------------------------------------------
     @property
@@ -137,6 +164,12 @@ class Trajectory:
         file in the same folder, flushed, then renamed over ``path``.
         """
         path = Path(path)
+        if path.is_dir():
+            raise InvalidArgumentError(
+                f"cannot save a trajectory to {str(path)!r}: it is a directory",
+                value=str(path),
+                valid="a file path ending in .npz",
+            )
         if path.suffix != ".npz":
             raise InvalidArgumentError(
                 f"trajectory files end in .npz, got {path.name!r}", value=str(path), valid="*.npz"
@@ -228,3 +261,28 @@ def atomic_write_bytes(path: str | os.PathLike[str], data: bytes) -> Path:
     p = Path(path)
     atomic_write(p, lambda f: f.write(data))
     return p
+
+
+def _shape(
+    name: str, array: Any, expected: tuple[int | None, ...], symbols: str
+) -> tuple[int, ...]:
+    """``array``'s shape, when it matches ``expected`` (None: any size); else ShapeError."""
+    shape = tuple(int(d) for d in np.shape(array))
+    if len(shape) != len(expected) or any(e not in (None, d) for d, e in zip(shape, expected)):
+        want = ", ".join(sym if e is None else str(e) for sym, e in zip(symbols.split(), expected))
+        raise ShapeError(
+            f"{name} has shape {shape}, expected ({symbols.replace(' ', ', ')}) = ({want})",
+            value=shape,
+            valid=expected,
+        )
+    return shape
+
+
+def _count(name: str, items: Sequence[Any], n: int) -> None:
+    """``items`` holds one entry per robot; else ShapeError."""
+    if len(items) != n:
+        raise ShapeError(
+            f"{name} has {len(items)} per-robot arrays, expected n = {n} (one per robot name)",
+            value=len(items),
+            valid=n,
+        )
