@@ -6,13 +6,21 @@ Axis order, everywhere: time first, then robot, then joint.
 
 from __future__ import annotations
 
+import io
 import json
+import math
 import os
+import re
+import stat
+import struct
 import tempfile
+import tokenize
+import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -22,7 +30,13 @@ __all__ = ["Trajectory", "atomic_write_bytes"]
 
 _FORMAT = "lagcons-trajectory"
 _FORMAT_VERSION = 1
+_READABLE_VERSIONS = range(1, _FORMAT_VERSION + 1)
 _ARRAYS = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
+_META_KEYS = ("format", "version", "robot_names", "theta_hat_stacked", "settings")
+# the members of a trajectory .npz (without .npy); any other member is never read
+_MEMBER = re.compile(
+    "|".join(_ARRAYS) + r"|meta_json|(theta_hat|theta_true|gamma_inverse)_\d+|theta_hat"
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -201,43 +215,50 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:
-        """Read a file written by :meth:`save`."""
-        path = Path(path)
-        if not path.is_file():
-            raise TrajectoryFileError(
-                f"no trajectory file at {str(path)!r}", value=str(path), valid="an existing .npz"
-            )
+        """Read a file written by :meth:`save`, checking everything it reads.
+
+        Raises
+        ------
+        TrajectoryFileError
+            Naming the file and the problem, when the path is missing, a folder
+            or unreadable; the file is not a complete .npz (truncated, bad CRC,
+            corrupted zip); it is not a lagcons trajectory or its format
+            version is newer than this library reads; an array is missing, has
+            the wrong dtype or a shape inconsistent with ``t``, ``robot_names``
+            and ``q``; a value is not finite; ``t`` does not strictly increase;
+            or a graph index is outside the recorded graphs.
+        """
+        file = _TrajectoryFile(Path(path))
+        members = file.members()
+        meta = file.meta(members)
+        n = len(meta["robot_names"])
+        stacked = meta["theta_hat_stacked"]
+        theta_hat_keys = ["theta_hat"] if stacked else [f"theta_hat_{i}" for i in range(n)]
+        true_keys = [f"theta_true_{i}" for i in range(n)]
+        gamma_keys = [f"gamma_inverse_{i}" for i in range(n)]
+        floats = [k for k in _ARRAYS if k != "graph_index"]
+        floats += theta_hat_keys + true_keys + gamma_keys
+        a = {key: file.array(members, key) for key in [*floats, "graph_index"]}
+        for key in floats:
+            file.dtype(key, a[key], np.floating)
+            file.nowhere(~np.isfinite(a[key]), f"{key} is not finite", a[key])
+        file.dtype("graph_index", a["graph_index"], np.integer)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(bytes(data["meta_json"]).decode())
-                if meta.get("format") != _FORMAT:
-                    raise TrajectoryFileError(
-                        f"{str(path)!r} is not a lagcons trajectory",
-                        value=meta.get("format"),
-                        valid=_FORMAT,
-                    )
-                n = len(meta["robot_names"])
-                arrays = {name: data[name] for name in _ARRAYS}
-                if meta["theta_hat_stacked"]:
-                    theta_hat: Any = data["theta_hat"]
-                else:
-                    theta_hat = [data[f"theta_hat_{i}"] for i in range(n)]
-                theta_true = [data[f"theta_true_{i}"] for i in range(n)]
-                gamma_inverse = [data[f"gamma_inverse_{i}"] for i in range(n)]
-        except (KeyError, ValueError, OSError) as exc:
-            raise TrajectoryFileError(
-                f"cannot read trajectory {str(path)!r}: {exc}",
-                value=str(path),
-                valid="a file written by Trajectory.save",
-            ) from exc
-        return cls(
-            theta_hat=theta_hat,
-            theta_true=theta_true,
-            gamma_inverse=gamma_inverse,
-            robot_names=list(meta["robot_names"]),
-            settings=meta["settings"],
-            **arrays,
-        )
+            traj = cls(
+                theta_hat=a["theta_hat"] if stacked else [a[k] for k in theta_hat_keys],
+                theta_true=[a[k] for k in true_keys],
+                gamma_inverse=[a[k] for k in gamma_keys],
+                robot_names=list(meta["robot_names"]),
+                settings=meta["settings"],
+                **{k: a[k] for k in _ARRAYS},
+            )
+        except ShapeError as exc:
+            file.fail(exc.message, exc.value, exc.valid)
+        gi, K = traj.graph_index, traj.graph_adjacency.shape[0]
+        file.check(min(traj.q.shape) >= 1, f"it is empty: q has shape {traj.q.shape}", "q")
+        file.nowhere(np.diff(traj.t) <= 0, "t does not strictly increase: t[k + 1] <= t[k]")
+        file.nowhere((gi < 0) | (gi >= K), f"graph_index is not in [0, K = {K})", gi)
+        return traj
 
 
 def atomic_write(path: Path, write: Any) -> None:
@@ -286,3 +307,146 @@ def _count(name: str, items: Sequence[Any], n: int) -> None:
             value=len(items),
             valid=n,
         )
+
+
+def _npy_array(raw: bytes) -> np.ndarray:
+    """The array held in the bytes of one .npy file, never unpickling anything.
+
+    Raises ValueError when the bytes are not exactly one .npy array of plain data.
+    """
+    fp = io.BytesIO(raw)
+    version = np.lib.format.read_magic(fp)
+    if version not in ((1, 0), (2, 0)):
+        raise ValueError(f".npy format version {version} (this lagcons reads 1.0 and 2.0)")
+    read_header = (
+        np.lib.format.read_array_header_1_0
+        if version == (1, 0)
+        else np.lib.format.read_array_header_2_0
+    )
+    try:
+        shape, fortran_order, dtype = read_header(fp)
+    # numpy parses the header with ast.literal_eval (and, on a SyntaxError, tokenize):
+    # what these raise on a corrupted header
+    except (TypeError, SyntaxError, tokenize.TokenError, RecursionError, MemoryError) as exc:
+        raise ValueError(f"corrupted .npy header ({type(exc).__name__}: {exc})") from exc
+    if dtype.hasobject:
+        raise ValueError("it holds Python objects (pickles), which are never read")
+    if any(d < 0 for d in shape):
+        raise ValueError(f"negative size in shape {shape}")
+    body = memoryview(raw)[fp.tell() :]
+    if len(body) != math.prod(shape) * dtype.itemsize:
+        raise ValueError(f"{len(body)} bytes of data for an array {shape} of {dtype}")
+    return np.ndarray(shape, dtype=dtype, buffer=body, order="F" if fortran_order else "C")
+
+
+class _TrajectoryFile:
+    """Reads one trajectory file; each check is one line, a failed one a TrajectoryFileError."""
+
+    VALID = "a .npz file written by Trajectory.save"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def fail(self, problem: str, value: Any = None, valid: Any = VALID) -> NoReturn:
+        """Raise TrajectoryFileError naming the file and ``problem``."""
+        problem = problem.replace("\n", " ")  # numpy's messages can span lines
+        raise TrajectoryFileError(
+            f"cannot read trajectory {str(self.path)!r}: {problem}", value=value, valid=valid
+        )
+
+    def check(self, ok: bool, problem: str, value: Any = None, valid: Any = VALID) -> None:
+        """Fail with ``problem`` unless ``ok``."""
+        if not ok:
+            self.fail(problem, value, valid)
+
+    def nowhere(self, bad: np.ndarray, problem: str, values: np.ndarray | None = None) -> None:
+        """Fail with ``problem`` at the first True entry of ``bad``, if there is one."""
+        if bad.any():
+            k = tuple(int(i) for i in np.unravel_index(int(np.argmax(bad)), bad.shape))
+            at = k[0] if len(k) == 1 else k
+            shown = "" if values is None else f" (value {values[k]})"
+            self.fail(f"{problem} at index {at}{shown}", at)
+
+    def dtype(self, key: str, array: np.ndarray, kind: type[Any]) -> None:
+        """Fail unless ``array``'s dtype is of ``kind`` (np.floating or np.integer)."""
+        want = "a real floating" if kind is np.floating else "an integer"
+        ok = np.issubdtype(array.dtype, kind)
+        self.check(ok, f"{key} has dtype {array.dtype}, expected {want} dtype", str(array.dtype))
+
+    def members(self) -> dict[str, bytes]:
+        """The bytes of each trajectory array in the .npz by name, read whole (CRC-checked)."""
+        try:
+            mode = self.path.stat().st_mode
+        except FileNotFoundError:
+            raise TrajectoryFileError(
+                f"no trajectory file at {str(self.path)!r}",
+                value=str(self.path),
+                valid="an existing .npz",
+            ) from None
+        except (OSError, ValueError) as exc:  # ValueError: an embedded NUL
+            self.fail(f"cannot access it: {exc}", str(self.path))
+        self.check(not stat.S_ISDIR(mode), "it is a directory", str(self.path))
+        self.check(stat.S_ISREG(mode), "it is not a regular file", str(self.path))
+        names: list[str] = []
+        out: dict[str, bytes] = {}
+        try:
+            with self.path.open("rb") as f, zipfile.ZipFile(f) as zf:
+                for info in zf.infolist():
+                    name = info.filename.removesuffix(".npy")
+                    if _MEMBER.fullmatch(name):
+                        names.append(name)
+                        out[name] = zf.read(info)
+        except PermissionError as exc:
+            self.fail(f"permission denied ({exc.strerror})", str(self.path))
+        except OSError as exc:
+            self.fail(f"cannot read it: {exc}", str(self.path))
+        # what zipfile raises on a truncated or corrupted file: a bad header or CRC
+        # (BadZipFile), a corrupted deflate stream (zlib.error, EOFError), a flipped
+        # compression method (NotImplementedError) or encryption flag (RuntimeError),
+        # offsets out of range (ValueError, OverflowError), an undecodable name
+        # (UnicodeDecodeError, a ValueError)
+        except (
+            zipfile.BadZipFile,
+            zlib.error,
+            EOFError,
+            RuntimeError,
+            ValueError,
+            OverflowError,
+            struct.error,
+        ) as exc:
+            self.fail(f"not a valid .npz: truncated or corrupted ({type(exc).__name__}: {exc})")
+        self.check(len(set(names)) == len(names), "an array appears twice in the .npz", names)
+        return out
+
+    def array(self, members: dict[str, bytes], key: str) -> np.ndarray:
+        """Member ``key`` parsed as an array."""
+        self.check(key in members, f"array {key!r} is missing", key, sorted(members))
+        try:
+            return _npy_array(members[key])
+        except ValueError as exc:
+            self.fail(f"array {key!r} is not a valid .npy: {exc}", key)
+
+    def meta(self, members: dict[str, bytes]) -> dict[str, Any]:
+        """The file's metadata (meta_json), checked."""
+        raw = self.array(members, "meta_json")
+        self.check(raw.dtype == np.uint8 and raw.ndim == 1, "meta_json is not bytes", "meta_json")
+        try:
+            meta = json.loads(raw.tobytes().decode("utf-8"))
+        # UnicodeDecodeError, JSONDecodeError and an int of > 4300 digits are ValueErrors
+        except (ValueError, RecursionError) as exc:
+            self.fail(f"meta_json is not UTF-8 JSON ({type(exc).__name__}: {exc})", "meta_json")
+        self.check(isinstance(meta, dict), "meta_json is not a JSON object", type(meta).__name__)
+        fmt = meta.get("format")
+        self.check(fmt == _FORMAT, f"not a lagcons trajectory (format {fmt!r})", fmt, _FORMAT)
+        for key in _META_KEYS:
+            self.check(key in meta, f"meta_json has no {key!r}", key, list(_META_KEYS))
+        v, readable = meta["version"], f"this lagcons reads versions {list(_READABLE_VERSIONS)}"
+        self.check(type(v) is int, f"format version {v!r} is not an integer; {readable}", v)
+        self.check(v <= _FORMAT_VERSION, f"format version {v} is newer: {readable}", v, readable)
+        self.check(v in _READABLE_VERSIONS, f"format version {v} does not exist; {readable}", v)
+        names = meta["robot_names"]
+        ok = isinstance(names, list) and all(isinstance(x, str) for x in names)
+        self.check(ok, "robot_names is not a list of strings", names, "a list of strings")
+        self.check(isinstance(meta["theta_hat_stacked"], bool), "theta_hat_stacked is not bool")
+        self.check(isinstance(meta["settings"], dict), "settings is not a JSON object")
+        return meta
