@@ -414,7 +414,9 @@ class _TrajectoryFile:
             OverflowError,
             struct.error,
         ) as exc:
-            self.fail(f"not a valid .npz: truncated or corrupted ({type(exc).__name__}: {exc})")
+            self.fail(
+                f"not a valid .npz: truncated or corrupted ({str(exc) or type(exc).__name__})"
+            )
         self.check(len(set(names)) == len(names), "an array appears twice in the .npz", names)
         return out
 
@@ -434,7 +436,7 @@ class _TrajectoryFile:
             meta = json.loads(raw.tobytes().decode("utf-8"))
         # UnicodeDecodeError, JSONDecodeError and an int of > 4300 digits are ValueErrors
         except (ValueError, RecursionError) as exc:
-            self.fail(f"meta_json is not UTF-8 JSON ({type(exc).__name__}: {exc})", "meta_json")
+            self.fail(f"meta_json is not UTF-8 JSON ({exc})", "meta_json")
         self.check(isinstance(meta, dict), "meta_json is not a JSON object", type(meta).__name__)
         fmt = meta.get("format")
         self.check(fmt == _FORMAT, f"not a lagcons trajectory (format {fmt!r})", fmt, _FORMAT)
