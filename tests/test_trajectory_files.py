@@ -14,6 +14,7 @@ import pytest
 
 import lagcons
 from lagcons import InvalidArgumentError, ShapeError, Trajectory, TrajectoryFileError
+from lagcons.cli import main
 
 ARRAYS = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
 CASES = 400  # random corruptions per property test run
@@ -372,3 +373,55 @@ def test_inconsistent_trajectory_is_a_shape_error(run, name, cut):
     named = "q" if name == "robot_names" else name  # n comes from robot_names: q disagrees
     with pytest.raises(ShapeError, match=rf"^{named}\b"):
         Trajectory(**fields)
+
+
+# -- lagcons play on a damaged run folder -------------------------------------------------
+def _run_folder(run: Trajectory, folder: Path) -> Path:
+    """trajectory.npz and summary.json as 'lagcons run' writes them (no scenario.toml)."""
+    run.save(folder / "trajectory.npz")
+    (folder / "summary.json").write_text(json.dumps({"scenario_dir": str(folder)}))
+    return folder
+
+
+def _play_fails_in_one_line(folder: Path, capsys, expected: str) -> None:
+    assert main(["play", str(folder), "--no-browser", "--seconds", "0"]) == 1
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and "Traceback" not in captured.err, captured.err
+    assert captured.err.startswith("lagcons play: error: ") and expected in captured.err
+    assert "http://" not in captured.out  # the viewer never started
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        lambda p: p.write_bytes(p.read_bytes()[:1000]),
+        lambda p: p.write_bytes(p.read_bytes()[:500] + b"\0" * 64 + p.read_bytes()[564:]),
+    ],
+    ids=["truncated", "zeroed"],
+)
+def test_play_on_a_corrupted_trajectory_is_one_line(run, tmp_path, capsys, damage):
+    """`lagcons play` on a damaged trajectory.npz exits 1 with one line, no traceback."""
+    folder = _run_folder(run, tmp_path)
+    damage(folder / "trajectory.npz")
+    _play_fails_in_one_line(folder, capsys, str(folder / "trajectory.npz"))
+
+
+@pytest.mark.parametrize(
+    "summary",
+    [b'{"scenario_dir": ', b"\xff\xfe{}", b"[1, 2]", b'{"scenario_dir": 3}', b"[" * 100_000],
+    ids=["cut", "not-utf8", "list", "dir-not-a-string", "deep"],
+)
+def test_play_on_a_corrupted_summary_is_one_line(run, tmp_path, capsys, summary):
+    """`lagcons play` with a bad summary.json exits 1 with one line naming it."""
+    folder = _run_folder(run, tmp_path)
+    (folder / "summary.json").write_bytes(summary)
+    _play_fails_in_one_line(folder, capsys, str(folder / "summary.json"))
+
+
+@pytest.mark.parametrize("scenario", [None, b"t_final = \xff"], ids=["missing", "not-utf8"])
+def test_play_without_a_readable_scenario_is_one_line(run, tmp_path, capsys, scenario):
+    """`lagcons play` with scenario.toml missing or not UTF-8 exits 1 with one line naming it."""
+    folder = _run_folder(run, tmp_path)
+    if scenario is not None:
+        (folder / "scenario.toml").write_bytes(scenario)
+    _play_fails_in_one_line(folder, capsys, str(folder / "scenario.toml"))

@@ -182,20 +182,48 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
-def _cmd_play(args: argparse.Namespace) -> int:
+def _recorded_scenario_dir(summary_path: Path) -> str | None:
+    """The ``scenario_dir`` a run's summary.json records (None without a summary)."""
     import json
 
+    from .errors import InvalidArgumentError
+
+    if not summary_path.exists():
+        return None
+    valid = "a summary.json written by 'lagcons run'"
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    # UnicodeDecodeError and JSONDecodeError are ValueErrors
+    except (OSError, ValueError, RecursionError) as exc:
+        raise InvalidArgumentError(
+            f"cannot read {str(summary_path)!r}: {exc}", value=str(summary_path), valid=valid
+        ) from exc
+    base_dir = summary.get("scenario_dir") if isinstance(summary, dict) else None
+    if not isinstance(summary, dict) or not isinstance(base_dir, (str, type(None))):
+        raise InvalidArgumentError(
+            f"{str(summary_path)!r} is not a run summary (a JSON object whose scenario_dir "
+            "is a folder)",
+            value=str(summary_path),
+            valid=valid,
+        )
+    return base_dir
+
+
+def _cmd_play(args: argparse.Namespace) -> int:
+    from .errors import ScenarioError
     from .playback import play
     from .scenario import load_scenario
     from .trajectory import Trajectory
 
+    # every file of the run is read and checked before the viewer starts
     folder: Path = args.dir
     traj = Trajectory.load(folder / "trajectory.npz")
-    base_dir = None
-    summary_path = folder / "summary.json"
-    if summary_path.is_file():
-        base_dir = json.loads(summary_path.read_text(encoding="utf-8")).get("scenario_dir")
-    scenario = load_scenario(folder / "scenario.toml", base_dir=base_dir)
+    base_dir = _recorded_scenario_dir(folder / "summary.json")
+    scenario_path = folder / "scenario.toml"
+    try:
+        scenario = load_scenario(scenario_path, base_dir=base_dir)
+    except (OSError, UnicodeDecodeError) as exc:  # load_scenario lets these through
+        raise ScenarioError(f"cannot read it: {exc}", file=str(scenario_path)) from exc
     built = scenario.build()
     viewer = play(
         traj,
