@@ -159,6 +159,6 @@ class PlaybackError(LagconsError, RuntimeError):
     """3D playback failed at run time: no browser found, or a viewer server that did not start."""
 
 
-class OutputError(LagconsError, ValueError):
+class OutputError(InvalidArgumentError):
     """An output path cannot be written: it is a file, a link or under a file, a folder
     holding files lagcons did not write (without ``force``), or not writable."""
