@@ -21,7 +21,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "src"))
 
 import lagcons  # noqa: E402
-from lagcons.playback import export_html  # noqa: E402
+from lagcons.viz.playback import export_html  # noqa: E402
 
 DURATION = 20.0  # [s]
 FPS = 50.0  # [1/s]

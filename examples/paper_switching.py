@@ -25,7 +25,7 @@ def report(traj: lagcons.Trajectory, out: Path | None) -> None:
     """Print the summary table; with ``out``, write the figures there."""
     print(lagcons.format_summary(lagcons.summarize(traj)))
     if out is not None:
-        from lagcons.plots import save_run_figures
+        from lagcons.viz.plots import save_run_figures
 
         out.mkdir(parents=True, exist_ok=True)
         for path in save_run_figures(traj, out):

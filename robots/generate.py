@@ -17,7 +17,7 @@ consistent (a slender rod along x). Joints are revolute with limits
 effort 200 N m, velocity 10 rad/s, no friction.
 
 Run ``python robots/generate.py``: it writes ``robots/*.urdf`` (next to this
-script) and identical copies in ``src/lagcons/robots/`` (package data), and
+script) and identical copies in ``src/lagcons/models/robots/`` (package data), and
 prints the parameter table of ``robots/README.md``.
 """
 
@@ -32,7 +32,7 @@ import numpy as np
 import yourdfpy as ud
 
 HERE = Path(__file__).resolve().parent
-OUTPUT_DIRS = (HERE, HERE.parent / "src" / "lagcons" / "robots")
+OUTPUT_DIRS = (HERE, HERE.parent / "src" / "lagcons" / "models" / "robots")
 
 LINK_RADIUS = 0.03  # m, visual only
 PEDESTAL_SIDE = 0.12  # m, visual only

@@ -14,7 +14,7 @@ import pytest
 import lagcons
 from conftest import SHORT_SCENARIO
 from lagcons.cli import main
-from lagcons.plots import RUN_FIGURES
+from lagcons.viz.plots import RUN_FIGURES
 
 SHORT = SHORT_SCENARIO
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from lagcons.history import XiHistory
+from lagcons.sim.history import XiHistory
 
 
 def _filled(h, t_end, f, df, n=2, m=3):

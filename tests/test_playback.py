@@ -20,7 +20,7 @@ import umsgpack
 from scipy.spatial.transform import Rotation
 
 import lagcons
-from lagcons import browser, playback
+from lagcons.viz import browser, playback
 
 CHROMIUM = browser.find_chromium()
 needs_browser = pytest.mark.skipif(

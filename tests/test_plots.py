@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lagcons
-from lagcons import plots
+from lagcons.viz import plots
 
 
 @pytest.fixture(scope="module")

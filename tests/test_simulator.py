@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import lagcons
-from lagcons.reference import simulate_reference
+from lagcons.sim.reference import simulate_reference
 
 PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)

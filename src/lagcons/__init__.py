@@ -26,10 +26,15 @@ __version__ = "0.1.0"
 __all__ = ["__version__", *_errors_all]
 
 # --- robot layer (issue 2) ---
-from .base_parameters import BaseParameters, find_base_parameters
-from .example_robots import EXAMPLE_ROBOTS, example_robot
-from .paper_arms import load_paper_fleet, paper_arm_paths, paper_initial_positions, robots_dir
-from .robot import BODY_PARAMETER_NAMES, Robot
+from .models.base_parameters import BaseParameters, find_base_parameters
+from .models.example_robots import EXAMPLE_ROBOTS, example_robot
+from .models.paper_arms import (
+    load_paper_fleet,
+    paper_arm_paths,
+    paper_initial_positions,
+    robots_dir,
+)
+from .models.robot import BODY_PARAMETER_NAMES, Robot
 
 __all__ += [
     "BODY_PARAMETER_NAMES",
@@ -44,10 +49,10 @@ __all__ += [
     "robots_dir",
 ]
 # --- graph layer (issue 3) ---
-from .connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
-from .delays import max_delay, validate_delays  # noqa: E402
-from .graph import Digraph, paper_graphs, union  # noqa: E402
-from .topology import (  # noqa: E402
+from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
+from .network.delays import max_delay, validate_delays  # noqa: E402
+from .network.graph import Digraph, paper_graphs, union  # noqa: E402
+from .network.topology import (  # noqa: E402
     FixedTopology,
     RandomSwitching,
     SwitchingTopology,
@@ -70,9 +75,9 @@ __all__ += [
     "check_joint_connectivity",
 ]
 # --- controller and simulator (issue 4) ---
-from .controller import DynamicFeedbackConsensus  # noqa: E402
-from .simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
-from .trajectory import Trajectory  # noqa: E402
+from .control.dynamic_feedback import DynamicFeedbackConsensus  # noqa: E402
+from .sim.simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
+from .sim.trajectory import Trajectory  # noqa: E402
 
 __all__ += [
     "DynamicFeedbackConsensus",
@@ -84,8 +89,8 @@ __all__ += [
 ]
 # --- 3D playback (issue 6) ---
 # playback.py and browser.py import meshcat, trimesh and zmq only inside their functions.
-from .browser import page_state, render_screenshot  # noqa: E402
-from .playback import LiveViewer, export_html, play  # noqa: E402
+from .viz.browser import page_state, render_screenshot  # noqa: E402
+from .viz.playback import LiveViewer, export_html, play  # noqa: E402
 
 __all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]
 # --- scenarios, command line, figures (issue 5) ---
@@ -99,7 +104,7 @@ from .scenario import (  # noqa: E402
     scenarios_dir,
     shipped_scenario,
 )
-from .summary import format_summary, summarize  # noqa: E402
+from .sim.summary import format_summary, summarize  # noqa: E402
 
 __all__ += [
     "Scenario",

@@ -43,7 +43,7 @@ _EPILOG = """\
 conventions: robots are numbered from 0; an edge (i, j) means robot i receives
 from robot j; SI units (rad, m, s, N m). Scenario format: see the docstring of
 lagcons.scenario (python -c "import lagcons.scenario as s; help(s)") or the
-shipped files in lagcons/scenarios/.
+shipped files in lagcons/scenario/shipped/.
 
 examples:
   lagcons demo                               # the paper's two simulations -> lagcons-demo/
@@ -234,7 +234,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
-    from .connectivity import check_joint_connectivity
+    from .network.connectivity import check_joint_connectivity
 
     scenario = _load(args.scenario, args.t_final)
     report = check_joint_connectivity(scenario.build_topology(), scenario.t_final)
@@ -271,9 +271,9 @@ def _recorded_scenario_dir(summary_path: Path) -> str | None:
 
 def _cmd_play(args: argparse.Namespace) -> int:
     from .errors import ScenarioError
-    from .playback import LiveViewer, play
     from .scenario import load_scenario
-    from .trajectory import Trajectory
+    from .sim.trajectory import Trajectory
+    from .viz.playback import LiveViewer, play
 
     # every file of the run is read and checked before the viewer starts
     folder: Path = args.dir

@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from .errors import InvalidArgumentError, PlaybackError
+from ..errors import InvalidArgumentError, PlaybackError
 
 __all__ = ["find_chromium", "render_screenshot", "page_state"]
 

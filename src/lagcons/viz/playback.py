@@ -65,7 +65,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from .errors import DofMismatchError, InvalidArgumentError, PlaybackError, ShapeError
+from ..errors import DofMismatchError, InvalidArgumentError, PlaybackError, ShapeError
 
 __all__ = ["export_html", "play", "LiveViewer", "default_base_placements", "TAB10"]
 
@@ -1095,7 +1095,7 @@ def export_html(
     -------
     The absolute path of the page.
     """
-    from ._io import atomic_write_text, check_file_target
+    from .._io import atomic_write_text, check_file_target
 
     check_file_target(path)  # before the scene is built: a bad path fails fast
     scene = _build_scene(

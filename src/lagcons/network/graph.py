@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .errors import ConnectivityError, GraphError, LagconsError
+from ..errors import ConnectivityError, GraphError, LagconsError
 
 if TYPE_CHECKING:  # pragma: no cover
     import networkx

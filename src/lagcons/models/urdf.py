@@ -14,7 +14,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import RobotFileNotFoundError, UnsupportedJointError, URDFParseError
+from ..errors import RobotFileNotFoundError, UnsupportedJointError, URDFParseError
 
 __all__ = ["SUPPORTED_JOINT_TYPES", "UrdfJoint", "UrdfSource", "read_urdf"]
 

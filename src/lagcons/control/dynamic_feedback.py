@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ControllerError
+from ..errors import ControllerError
 
 __all__ = ["DynamicFeedbackConsensus", "BoundGains", "Gain"]
 

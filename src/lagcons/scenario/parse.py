@@ -1,76 +1,14 @@
-"""Scenario files: one TOML file describes one run (fleet, graphs, switching, delays, gains).
-
-A scenario is read and validated by :func:`load_scenario` before anything is
-loaded or simulated: unknown keys are refused with the nearest valid key
-suggested, and every error is a :class:`~lagcons.errors.ScenarioError` naming
-the file, the key and the value. :meth:`Scenario.build` then loads the robots
-and returns what :func:`lagcons.simulate` needs; :func:`run_scenario` (used by
-the ``lagcons`` command) runs it and writes its outputs into a folder.
-
-The format (every key optional unless marked; lengths in m, angles in rad,
-times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
-
-    name = "paper_switching"          # default: the file's stem
-    description = "..."
-    t_final = 20.0                    # required, > 0
-    dt = 0.005                        # required, > 0 (RK4 step)
-    record_every = 1                  # record one step in this many
-    step_check = "error"              # or "warn", "off" (RK4 step limit)
-    gravity = [0.0, 0.0, -9.81]       # [m/s^2], in every robot's base frame
-    delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
-
-    [controller]                      # required
-    alpha = 3.0                       # [1/s]
-    K = 30.0                          # scalar, (m, m) matrix, or one per robot
-    Gamma = 6.0                       # scalar, (p, p) matrix, or one per robot
-    theta_hat0 = "zeros"              # or "nominal"
-
-    [[robots]]                        # one table per robot (or per `count` copies)
-    paper_arm = 0                     # exactly one of paper_arm, example, urdf
-    # example = "ur5"                 #   an example-robot-data name
-    # urdf = "arm.urdf"               #   a path relative to this file
-    name = "arm0"
-    q0 = ["pi/6", "pi/3"]             # default zeros; with count > 1, one list per copy
-    v0 = [0.0, 0.0]
-    base = { xyz = [0, 0, 0], rpy = [0, 0, 0] }   # placement in the 3D scene
-    count = 1                         # copies of this robot
-    spacing = [1.0, 0, 0]             # copy k's base is xyz + k * spacing
-    perturb = { spread = 0.1, seed = 1 }          # link masses/inertias scaled (copy k: seed + k)
-    locked_joints = ["finger"]        # or a table name -> position
-    parameterization = "base"         # or "full"
-    armature = 0.05                   # rotor inertia per joint [kg m^2], scalar or one per joint
-
-    [topology]                        # required
-    kind = "random"                   # "fixed", "schedule" or "random"
-    paper = true                      # the paper's three graphs (lagcons.paper_graphs())
-    period = 0.05                     # random: interval length [s] ...
-    dwell = [0.02, 0.08]              # ... or random dwell times in [T_D, T_0)
-    seed = 0
-    switch_times = [1.0, 2.0]         # schedule: t_1 < t_2 < ...
-    sequence = [0, 1, 2]              # schedule: graph on [t_k, t_k+1), t_0 = 0
-
-    [[topology.graphs]]               # when paper is not set; fixed: exactly one
-    edges = [[1, 0], [2, 0]]          # (i, j): robot i receives from robot j (0-based)
-    weights = 1.0                     # or one per edge
-    # adjacency = [[0, 0], [1, 0]]    # instead of edges
-
-    [[pushes]]                        # external torques on the plant
-    robot = 0
-    start = 5.0
-    stop = 6.0
-    torque = [2.0, 0.0]               # [N m], shape (m,)
-"""
+"""Reading and validating scenario files, and building what a run needs (see
+:mod:`lagcons.scenario` for the format)."""
 
 from __future__ import annotations
 
 import ast
 import dataclasses
 import difflib
-import json
 import math
 import os
 import sys
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,7 +16,7 @@ from typing import Any, Literal, NamedTuple, NoReturn, TypedDict, cast
 
 import numpy as np
 
-from .errors import LagconsError, OutputError, ScenarioError
+from ..errors import LagconsError, ScenarioError
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -93,8 +31,6 @@ __all__ = [
     "load_scenario",
     "scenarios_dir",
     "shipped_scenario",
-    "run_scenario",
-    "RunResult",
 ]
 
 _TOP_KEYS = (
@@ -136,8 +72,8 @@ _KINDS = ("fixed", "schedule", "random")
 
 
 def scenarios_dir() -> Path:
-    """The folder of the scenario files shipped with the package (``lagcons/scenarios``)."""
-    return Path(__file__).resolve().parent / "scenarios"
+    """The folder of the scenario files shipped with the package (``lagcons/scenario/shipped``)."""
+    return Path(__file__).resolve().parent / "shipped"
 
 
 def shipped_scenario(name: str) -> Path:
@@ -250,7 +186,7 @@ class Scenario:
 
     def build_topology(self) -> Any:
         """The topology (``FixedTopology``, ``SwitchingTopology`` or ``RandomSwitching``)."""
-        from .topology import FixedTopology, RandomSwitching, SwitchingTopology
+        from ..network.topology import FixedTopology, RandomSwitching, SwitchingTopology
 
         opts = self.topology_options
         try:
@@ -270,8 +206,8 @@ class Scenario:
 
     def build_robots(self) -> list[Any]:
         """Load the fleet (``lagcons.Robot``), in file order, copies expanded."""
-        from .paper_arms import paper_arm_paths
-        from .robot import Robot
+        from ..models.paper_arms import paper_arm_paths
+        from ..models.robot import Robot
 
         robots = []
         for spec in self.robots:
@@ -340,8 +276,8 @@ class Scenario:
         ``lagcons.simulate(robots, controller, topology, **simulate_kwargs)`` runs it.
         ``base_placements`` is (n, 4, 4) [m], or None when no robot gives ``base``.
         """
-        from .controller import DynamicFeedbackConsensus
-        from .delays import validate_delays
+        from ..control.dynamic_feedback import DynamicFeedbackConsensus
+        from ..network.delays import validate_delays
 
         robots = self.build_robots()
         topology = self.build_topology()
@@ -372,7 +308,7 @@ class Scenario:
         if all(s.base is None for s in self.robots):
             bases = None
         else:
-            from .playback import default_base_placements
+            from ..viz.playback import default_base_placements
 
             default = default_base_placements(robots)
             bases = np.array(
@@ -680,8 +616,8 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
 
 
 def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
-    from .example_robots import EXAMPLE_ROBOTS
-    from .paper_arms import N_PAPER_ARMS
+    from ..models.example_robots import EXAMPLE_ROBOTS
+    from ..models.paper_arms import N_PAPER_ARMS
 
     if not isinstance(raw, list) or not raw:
         r.error(
@@ -823,7 +759,7 @@ def _per_copy(
 
 
 def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...], dict[str, Any]]:
-    from .graph import Digraph, paper_graphs
+    from ..network.graph import Digraph, paper_graphs
 
     t = r.table(raw, "topology", _TOPOLOGY_KEYS)
     kind = r.choice(t.get("kind", "random"), "topology.kind", _KINDS)
@@ -914,131 +850,3 @@ def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...],
     if extra:
         r.error(f"not used by kind = '{kind}'", f"topology.{extra[0]}", t[extra[0]], "remove it")
     return kind, graphs, options
-
-
-# ----------------------------------------------------------------------------
-# running
-# ----------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """What :func:`run_scenario` produced: the output folder, trajectory, summary and files."""
-
-    out_dir: Path
-    trajectory: Any
-    summary: dict[str, Any]
-    files: tuple[str, ...]
-
-
-def _say(quiet: bool, text: str) -> None:
-    if not quiet:
-        print(text, flush=True)
-
-
-def run_scenario(
-    scenario: Scenario,
-    out_dir: str | os.PathLike[str],
-    *,
-    html: bool = False,
-    quiet: bool = False,
-    figures: bool = True,
-    force: bool = False,
-) -> RunResult:
-    """Run a scenario and write its outputs into the folder ``out_dir``.
-
-    Prints the joint-connectivity check, runs with a progress bar (unless
-    ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
-    ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
-    ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
-    manifest (:mod:`lagcons._io`). When the joint-connectivity condition fails,
-    a warning goes to stderr even with ``quiet`` (the run still proceeds: a
-    failing network is a legitimate experiment).
-
-    ``out_dir`` must be new, empty, or an earlier lagcons output (its manifest
-    lists what lagcons wrote): then only the files lagcons wrote are replaced,
-    and anything else in it is kept. Any other folder, a file, a link or a path
-    under a file is refused before the run (:class:`~lagcons.errors.OutputError`)
-    unless ``force=True``, which adds the outputs beside what is there
-    (replacing only files of the same names). Everything is written into a
-    temporary folder beside ``out_dir`` and moved into place only when
-    complete: on any error, Ctrl-C or SIGTERM, ``out_dir`` is left as it was
-    and no temporary file remains.
-    """
-    from ._io import OutputFolder
-    from .connectivity import check_joint_connectivity
-    from .simulator import simulate
-    from .summary import format_summary, summarize
-
-    folder = OutputFolder(
-        out_dir, force=force, hint="another folder (--out NEW)", force_hint="--force"
-    )
-    staging = folder.staging()  # proves the location writable before the run
-    try:
-        built = scenario.build()
-        report = check_joint_connectivity(built.topology, scenario.t_final)
-        robots_word = "robot" if scenario.n_robots == 1 else "robots"
-        _say(
-            quiet,
-            f"{scenario.name}: {scenario.n_robots} {robots_word}, t_final = {scenario.t_final:g} s",
-        )
-        _say(quiet, str(report))
-        if not report.ok:
-            print(
-                f"warning: {scenario.name}: the joint-connectivity condition of Theorem 1 fails "
-                f"on [0, {scenario.t_final:g}) s: consensus is not guaranteed (running anyway)",
-                file=sys.stderr,
-                flush=True,
-            )
-        wall0 = time.perf_counter()
-        traj = simulate(
-            built.robots,
-            built.controller,
-            built.topology,
-            progress=False if quiet else None,
-            **built.simulate_kwargs,
-        )
-        wall = time.perf_counter() - wall0
-        summary = summarize(traj, wall_time=wall)
-        summary["scenario"] = scenario.name
-        summary["scenario_dir"] = str(scenario.path.parent.resolve())
-        summary["connectivity_ok"] = bool(report.ok)
-        text = format_summary(summary)
-
-        traj.save(staging / "trajectory.npz")
-        (staging / "summary.json").write_text(
-            json.dumps(summary, indent=2) + "\n", encoding="utf-8"
-        )
-        (staging / "summary.txt").write_text(text + "\n", encoding="utf-8")
-        (staging / "scenario.toml").write_text(scenario.text, encoding="utf-8")
-        if figures:
-            from .plots import save_run_figures
-
-            _say(quiet, "writing figures ...")
-            save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
-        if html:
-            from .playback import export_html
-
-            _say(quiet, "writing playback.html ...")
-            export_html(
-                traj,
-                built.robots,
-                staging / "playback.html",
-                base_placements=built.base_placements,
-                title=f"lagcons: {scenario.name}",
-            )
-        files = folder.commit(staging)
-    except OSError as exc:
-        folder.discard(staging)
-        raise OutputError(
-            f"cannot write the outputs of {scenario.name!r} beside {str(folder.path)!r}: "
-            f"{exc.strerror or exc}; nothing was written",
-            value=str(folder.path),
-            valid="a writable folder with free space",
-        ) from exc
-    except BaseException:
-        folder.discard(staging)
-        raise
-    _say(quiet, text)
-    _say(quiet, f"wrote {folder.path}")
-    return RunResult(folder.path, traj, summary, tuple(files))

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import DelayError
+from ..errors import DelayError
 from .graph import Digraph, first_index
 from .topology import Topology
 

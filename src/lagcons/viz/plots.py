@@ -24,7 +24,7 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
-from .errors import InvalidArgumentError  # noqa: E402
+from ..errors import InvalidArgumentError  # noqa: E402
 
 __all__ = [
     "plot_graphs",
@@ -229,7 +229,7 @@ def save_run_figures(
     the same names are replaced); the figures are drawn first and move into
     place together.
     """
-    from ._io import OutputFolder
+    from .._io import OutputFolder
 
     _check(trajectory)
     folder = OutputFolder(out_dir, force=force)

@@ -17,7 +17,7 @@ from typing import Any, TypedDict
 
 import numpy as np
 
-from .controller import DynamicFeedbackConsensus
+from ..control.dynamic_feedback import DynamicFeedbackConsensus
 
 __all__ = ["simulate_reference", "ReferenceRun"]
 
@@ -60,9 +60,9 @@ def simulate_reference(
     Arrays are (N, n, m) (theta_hat: list per robot of (N, p_i)), recorded at
     every step boundary and at t_final.
     """
-    from .delays import validate_delays
-    from .graph import Digraph
-    from .topology import FixedTopology
+    from ..network.delays import validate_delays
+    from ..network.graph import Digraph
+    from ..network.topology import FixedTopology
 
     if isinstance(topology, Digraph):
         topology = FixedTopology(topology)

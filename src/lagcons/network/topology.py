@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import TopologyError
+from ..errors import TopologyError
 from .graph import Digraph, same_size_graphs, union
 
 __all__ = [

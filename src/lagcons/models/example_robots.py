@@ -14,7 +14,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from .errors import RobotFileNotFoundError, UnknownRobotError
+from ..errors import RobotFileNotFoundError, UnknownRobotError
 
 __all__ = ["EXAMPLE_ROBOTS", "ExampleRobot", "example_robot_data_share", "example_robot"]
 

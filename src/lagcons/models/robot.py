@@ -42,8 +42,7 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from .base_parameters import BaseParameters, find_base_parameters
-from .errors import (
+from ..errors import (
     InertiaError,
     InvalidArgumentError,
     JointNotFoundError,
@@ -52,8 +51,9 @@ from .errors import (
     UnsupportedJointError,
     URDFParseError,
 )
+from .base_parameters import BaseParameters, find_base_parameters
 from .example_robots import example_robot
-from .urdf_info import UrdfJoint, UrdfSource, read_urdf
+from .urdf import UrdfJoint, UrdfSource, read_urdf
 
 __all__ = ["Robot", "RegressorLayout", "BODY_PARAMETER_NAMES"]
 

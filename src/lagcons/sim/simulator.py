@@ -23,8 +23,8 @@ from typing import Any, Literal
 import numpy as np
 import pinocchio as pin
 
-from .controller import BoundGains, DynamicFeedbackConsensus
-from .errors import (
+from ..control.dynamic_feedback import BoundGains, DynamicFeedbackConsensus
+from ..errors import (
     DelayError,
     DofMismatchError,
     InvalidArgumentError,
@@ -805,7 +805,7 @@ def _check_positive(name: str, value: Any) -> float:
 def _versions() -> dict[str, str]:
     import pinocchio
 
-    from . import __version__
+    from .. import __version__
 
     return {"lagcons": __version__, "pinocchio": pinocchio.__version__, "numpy": np.__version__}
 
@@ -826,8 +826,8 @@ def _fleet_dofs(robots: Sequence[Any]) -> int:
 
 
 def _as_topology(topology: Any, n: int) -> Any:
-    from .graph import Digraph
-    from .topology import FixedTopology
+    from ..network.graph import Digraph
+    from ..network.topology import FixedTopology
 
     if isinstance(topology, Digraph):
         topology = FixedTopology(topology)
@@ -943,7 +943,7 @@ def simulate(
 
     delay_matrix = None
     if delays is not None:
-        from .delays import validate_delays
+        from ..network.delays import validate_delays
 
         delay_matrix = np.array(validate_delays(delays, topology), dtype=float)
         positive = delay_matrix[delay_matrix > 0]

@@ -23,8 +23,8 @@ from typing import Any, NoReturn
 
 import numpy as np
 
-from ._io import atomic_write
-from .errors import InvalidArgumentError, ShapeError, TrajectoryFileError
+from .._io import atomic_write
+from ..errors import InvalidArgumentError, ShapeError, TrajectoryFileError
 
 __all__ = ["Trajectory"]
 

@@ -1,0 +1,1 @@
+"""Consensus controllers: the protocol, the paper's dynamic feedback and the baselines."""

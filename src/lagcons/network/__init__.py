@@ -1,0 +1,1 @@
+"""The communication network: directed graphs, switching topologies, connectivity, delays."""

@@ -1,0 +1,85 @@
+"""Scenario files: one TOML file describes one run (fleet, graphs, switching, delays, gains).
+
+A scenario is read and validated by :func:`load_scenario` before anything is
+loaded or simulated: unknown keys are refused with the nearest valid key
+suggested, and every error is a :class:`~lagcons.errors.ScenarioError` naming
+the file, the key and the value. :meth:`Scenario.build` then loads the robots
+and returns what :func:`lagcons.simulate` needs; :func:`run_scenario` (used by
+the ``lagcons`` command) runs it and writes its outputs into a folder.
+
+The format (every key optional unless marked; lengths in m, angles in rad,
+times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
+
+    name = "paper_switching"          # default: the file's stem
+    description = "..."
+    t_final = 20.0                    # required, > 0
+    dt = 0.005                        # required, > 0 (RK4 step)
+    record_every = 1                  # record one step in this many
+    step_check = "error"              # or "warn", "off" (RK4 step limit)
+    gravity = [0.0, 0.0, -9.81]       # [m/s^2], in every robot's base frame
+    delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
+
+    [controller]                      # required
+    alpha = 3.0                       # [1/s]
+    K = 30.0                          # scalar, (m, m) matrix, or one per robot
+    Gamma = 6.0                       # scalar, (p, p) matrix, or one per robot
+    theta_hat0 = "zeros"              # or "nominal"
+
+    [[robots]]                        # one table per robot (or per `count` copies)
+    paper_arm = 0                     # exactly one of paper_arm, example, urdf
+    # example = "ur5"                 #   an example-robot-data name
+    # urdf = "arm.urdf"               #   a path relative to this file
+    name = "arm0"
+    q0 = ["pi/6", "pi/3"]             # default zeros; with count > 1, one list per copy
+    v0 = [0.0, 0.0]
+    base = { xyz = [0, 0, 0], rpy = [0, 0, 0] }   # placement in the 3D scene
+    count = 1                         # copies of this robot
+    spacing = [1.0, 0, 0]             # copy k's base is xyz + k * spacing
+    perturb = { spread = 0.1, seed = 1 }          # link masses/inertias scaled (copy k: seed + k)
+    locked_joints = ["finger"]        # or a table name -> position
+    parameterization = "base"         # or "full"
+    armature = 0.05                   # rotor inertia per joint [kg m^2], scalar or one per joint
+
+    [topology]                        # required
+    kind = "random"                   # "fixed", "schedule" or "random"
+    paper = true                      # the paper's three graphs (lagcons.paper_graphs())
+    period = 0.05                     # random: interval length [s] ...
+    dwell = [0.02, 0.08]              # ... or random dwell times in [T_D, T_0)
+    seed = 0
+    switch_times = [1.0, 2.0]         # schedule: t_1 < t_2 < ...
+    sequence = [0, 1, 2]              # schedule: graph on [t_k, t_k+1), t_0 = 0
+
+    [[topology.graphs]]               # when paper is not set; fixed: exactly one
+    edges = [[1, 0], [2, 0]]          # (i, j): robot i receives from robot j (0-based)
+    weights = 1.0                     # or one per edge
+    # adjacency = [[0, 0], [1, 0]]    # instead of edges
+
+    [[pushes]]                        # external torques on the plant
+    robot = 0
+    start = 5.0
+    stop = 6.0
+    torque = [2.0, 0.0]               # [N m], shape (m,)
+"""
+
+from .parse import (
+    BuiltScenario,
+    Push,
+    RobotSpec,
+    Scenario,
+    load_scenario,
+    scenarios_dir,
+    shipped_scenario,
+)
+from .run import RunResult, run_scenario
+
+__all__ = [
+    "Scenario",
+    "RobotSpec",
+    "Push",
+    "BuiltScenario",
+    "load_scenario",
+    "scenarios_dir",
+    "shipped_scenario",
+    "run_scenario",
+    "RunResult",
+]

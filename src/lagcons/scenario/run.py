@@ -1,0 +1,139 @@
+"""Running a scenario into an output folder (the ``lagcons run`` command)."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import OutputError
+from .parse import Scenario
+
+__all__ = ["RunResult", "run_scenario"]
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What :func:`run_scenario` produced: the output folder, trajectory, summary and files."""
+
+    out_dir: Path
+    trajectory: Any
+    summary: dict[str, Any]
+    files: tuple[str, ...]
+
+
+def _say(quiet: bool, text: str) -> None:
+    if not quiet:
+        print(text, flush=True)
+
+
+def run_scenario(
+    scenario: Scenario,
+    out_dir: str | os.PathLike[str],
+    *,
+    html: bool = False,
+    quiet: bool = False,
+    figures: bool = True,
+    force: bool = False,
+) -> RunResult:
+    """Run a scenario and write its outputs into the folder ``out_dir``.
+
+    Prints the joint-connectivity check, runs with a progress bar (unless
+    ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
+    ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
+    ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
+    manifest (:mod:`lagcons._io`). When the joint-connectivity condition fails,
+    a warning goes to stderr even with ``quiet`` (the run still proceeds: a
+    failing network is a legitimate experiment).
+
+    ``out_dir`` must be new, empty, or an earlier lagcons output (its manifest
+    lists what lagcons wrote): then only the files lagcons wrote are replaced,
+    and anything else in it is kept. Any other folder, a file, a link or a path
+    under a file is refused before the run (:class:`~lagcons.errors.OutputError`)
+    unless ``force=True``, which adds the outputs beside what is there
+    (replacing only files of the same names). Everything is written into a
+    temporary folder beside ``out_dir`` and moved into place only when
+    complete: on any error, Ctrl-C or SIGTERM, ``out_dir`` is left as it was
+    and no temporary file remains.
+    """
+    from .._io import OutputFolder
+    from ..network.connectivity import check_joint_connectivity
+    from ..sim.simulator import simulate
+    from ..sim.summary import format_summary, summarize
+
+    folder = OutputFolder(
+        out_dir, force=force, hint="another folder (--out NEW)", force_hint="--force"
+    )
+    staging = folder.staging()  # proves the location writable before the run
+    try:
+        built = scenario.build()
+        report = check_joint_connectivity(built.topology, scenario.t_final)
+        robots_word = "robot" if scenario.n_robots == 1 else "robots"
+        _say(
+            quiet,
+            f"{scenario.name}: {scenario.n_robots} {robots_word}, t_final = {scenario.t_final:g} s",
+        )
+        _say(quiet, str(report))
+        if not report.ok:
+            print(
+                f"warning: {scenario.name}: the joint-connectivity condition of Theorem 1 fails "
+                f"on [0, {scenario.t_final:g}) s: consensus is not guaranteed (running anyway)",
+                file=sys.stderr,
+                flush=True,
+            )
+        wall0 = time.perf_counter()
+        traj = simulate(
+            built.robots,
+            built.controller,
+            built.topology,
+            progress=False if quiet else None,
+            **built.simulate_kwargs,
+        )
+        wall = time.perf_counter() - wall0
+        summary = summarize(traj, wall_time=wall)
+        summary["scenario"] = scenario.name
+        summary["scenario_dir"] = str(scenario.path.parent.resolve())
+        summary["connectivity_ok"] = bool(report.ok)
+        text = format_summary(summary)
+
+        traj.save(staging / "trajectory.npz")
+        (staging / "summary.json").write_text(
+            json.dumps(summary, indent=2) + "\n", encoding="utf-8"
+        )
+        (staging / "summary.txt").write_text(text + "\n", encoding="utf-8")
+        (staging / "scenario.toml").write_text(scenario.text, encoding="utf-8")
+        if figures:
+            from ..viz.plots import save_run_figures
+
+            _say(quiet, "writing figures ...")
+            save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
+        if html:
+            from ..viz.playback import export_html
+
+            _say(quiet, "writing playback.html ...")
+            export_html(
+                traj,
+                built.robots,
+                staging / "playback.html",
+                base_placements=built.base_placements,
+                title=f"lagcons: {scenario.name}",
+            )
+        files = folder.commit(staging)
+    except OSError as exc:
+        folder.discard(staging)
+        raise OutputError(
+            f"cannot write the outputs of {scenario.name!r} beside {str(folder.path)!r}: "
+            f"{exc.strerror or exc}; nothing was written",
+            value=str(folder.path),
+            valid="a writable folder with free space",
+        ) from exc
+    except BaseException:
+        folder.discard(staging)
+        raise
+    _say(quiet, text)
+    _say(quiet, f"wrote {folder.path}")
+    return RunResult(folder.path, traj, summary, tuple(files))

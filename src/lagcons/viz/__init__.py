@@ -1,0 +1,1 @@
+"""Figures (matplotlib) and 3D playback (MeshCat): they only read a finished Trajectory."""
