@@ -76,10 +76,12 @@ __all__ += [
 ]
 # --- controller and simulator (issue 4) ---
 from .control.dynamic_feedback import DynamicFeedbackConsensus  # noqa: E402
+from .control.protocol import Controller  # noqa: E402
 from .sim.simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
 from .sim.trajectory import Trajectory  # noqa: E402
 
 __all__ += [
+    "Controller",
     "DynamicFeedbackConsensus",
     "NetworkDynamics",
     "rk4_step",

@@ -66,7 +66,7 @@ class XiHistory:
         self._times: list[float] = []
         self._xi0: np.ndarray | None = None
         self._weights = np.zeros(4)
-        #: Incremented whenever recorded values may change (start, set_right_derivative), so
+        #: Incremented whenever recorded values may change (start), so
         #: callers may cache xi(t) between increments: a recorded sample is never rewritten.
         self.generation = 0
 
@@ -98,12 +98,6 @@ class XiHistory:
         y[...] = xi
         left[...] = d_left
         right[...] = d_right
-
-    def set_right_derivative(self, d_right: np.ndarray) -> None:
-        """Replace the right derivative of the newest sample (after a switch)."""
-        k = len(self._times) - 1
-        self._rows[3 * k + 2] = np.reshape(d_right, -1)
-        self.generation += 1
 
     def _make_room(self, t_now: float) -> None:
         horizon = t_now - self.max_delay

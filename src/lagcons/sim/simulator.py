@@ -500,12 +500,6 @@ class NetworkDynamics:
                 )
             self._tau_eff[i] += extra
 
-    def xi_dot(self, x: np.ndarray, dx: np.ndarray) -> np.ndarray:
-        """d xi / dt = v' + alpha v from a state and its derivative, shape (n, m)."""
-        _, v, _, _ = self.split(x)
-        _, dv, _, _ = self.split(dx)
-        return dv + self.alpha * v
-
     def s_energy(self, x: np.ndarray) -> np.ndarray:
         """0.5 s_i^T M_i(q_i) s_i for each robot [J], shape (n,), with q from ``x`` and s from
         the last evaluated stage (:attr:`s`).

@@ -1,0 +1,161 @@
+"""Gains of the consensus controllers: a scalar (times identity), a symmetric positive
+definite matrix, or one of those per robot; validated once, expanded per fleet."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..errors import ControllerError
+
+__all__ = [
+    "Gain",
+    "BoundGains",
+    "check_gain_form",
+    "expand_gain",
+    "common_scalar",
+    "gain_json",
+    "gain_repr",
+]
+
+#: A gain: a scalar (times identity), a square matrix, or one of those per robot.
+Gain = float | np.ndarray | Sequence[Any]
+
+
+@dataclass(frozen=True)
+class BoundGains:
+    """Gains expanded for one fleet: ``K[i]`` (m_i, m_i), ``Gamma[i]`` (p_i, p_i).
+
+    ``K_scalar`` / ``Gamma_scalar`` hold k when every robot's gain is k I,
+    which lets the simulator use a scalar product in its inner loop.
+    """
+
+    alpha: float
+    K: tuple[np.ndarray, ...]
+    Gamma: tuple[np.ndarray, ...]
+    K_scalar: float | None
+    Gamma_scalar: float | None
+
+    def Gamma_inverse(self) -> tuple[np.ndarray, ...]:
+        """Gamma_i^-1 for each robot (for the Lyapunov function)."""
+        return tuple(np.linalg.inv(g) for g in self.Gamma)
+
+
+def check_gain_form(name: str, gain: Gain) -> Any:
+    """Refuse gains that are malformed whatever the fleet; keep the form."""
+    if isinstance(gain, (list, tuple)):
+        if len(gain) == 0:
+            raise ControllerError(
+                f"{name}: an empty list of gains", value=gain, valid="one gain per robot"
+            )
+        return [check_gain_form(f"{name}[{i}]", g) for i, g in enumerate(gain)]
+    arr = np.asarray(gain, dtype=float) if _is_numeric(gain) else None
+    if arr is None:
+        raise ControllerError(
+            f"{name} must be a number or a matrix, got {gain!r}",
+            value=gain,
+            valid="a positive scalar, a symmetric positive definite matrix, or one per robot",
+        )
+    if arr.ndim == 0:
+        if not np.isfinite(arr) or arr <= 0:
+            raise ControllerError(
+                f"{name} must be positive, got {float(arr)!r}", value=gain, valid=f"{name} > 0"
+            )
+        return float(arr)
+    if arr.ndim == 1:
+        raise ControllerError(
+            f"{name} is a 1-D array of shape {arr.shape}: ambiguous. Use np.diag(...) for a "
+            "diagonal gain, or a list with one gain per robot",
+            value=gain,
+            valid="a scalar, a square matrix, or a list of one gain per robot",
+        )
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+        raise ControllerError(
+            f"{name} must be a square matrix, got shape {arr.shape}",
+            value=arr.shape,
+            valid="(d, d)",
+        )
+    if not np.all(np.isfinite(arr)):
+        raise ControllerError(f"{name} has non-finite entries", value=gain, valid="finite entries")
+    if not np.allclose(arr, arr.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(arr).max())):
+        raise ControllerError(
+            f"{name} must be symmetric; max |{name} - {name}^T| = {np.abs(arr - arr.T).max():.3g}",
+            value=gain,
+            valid="a symmetric positive definite matrix",
+        )
+    lam = np.linalg.eigvalsh(arr)[0]
+    if lam <= 0:
+        raise ControllerError(
+            f"{name} must be positive definite; its smallest eigenvalue is {lam:.6g}",
+            value=gain,
+            valid="a symmetric positive definite matrix",
+        )
+    arr = arr.copy()
+    arr.setflags(write=False)
+    return arr
+
+
+def _is_numeric(x: Any) -> bool:
+    try:
+        np.asarray(x, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def expand_gain(
+    name: str, gain: Any, sizes: list[int], n: int, what: str
+) -> tuple[np.ndarray, ...]:
+    if isinstance(gain, list):
+        if len(gain) != n:
+            raise ControllerError(
+                f"{name} lists {len(gain)} gains for a fleet of {n} robots",
+                value=len(gain),
+                valid=f"{n} gains (one per robot)",
+            )
+        per = gain
+    else:
+        per = [gain] * n
+    out = []
+    for i, (g, d) in enumerate(zip(per, sizes)):
+        if isinstance(g, float):
+            mat = g * np.eye(d)
+        else:
+            if g.shape != (d, d):
+                raise ControllerError(
+                    f"{name} for robot {i} has shape {g.shape}, but {what} is {d}",
+                    value=g.shape,
+                    valid=(d, d),
+                )
+            mat = np.array(g)
+        mat.setflags(write=False)
+        out.append(mat)
+    return tuple(out)
+
+
+def common_scalar(gain: Any, n: int) -> float | None:
+    if isinstance(gain, float):
+        return gain
+    if isinstance(gain, list) and all(isinstance(g, float) for g in gain):
+        if len(set(gain)) == 1:
+            return gain[0]
+    return None
+
+
+def gain_json(gain: Any) -> Any:
+    if isinstance(gain, list):
+        return [gain_json(g) for g in gain]
+    if isinstance(gain, float):
+        return gain
+    return np.asarray(gain).tolist()
+
+
+def gain_repr(gain: Any) -> str:
+    if isinstance(gain, float):
+        return repr(gain)
+    if isinstance(gain, list):
+        return f"[{len(gain)} per-robot gains]"
+    return f"<{gain.shape[0]}x{gain.shape[1]} matrix>"

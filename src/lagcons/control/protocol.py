@@ -1,0 +1,143 @@
+"""The controller protocol: what any consensus law on the network must provide.
+
+A controller runs on every robot i. It keeps its own state x_i (r_i values:
+for the paper's law, z_i and theta_hat_i), sends one signal y_i (k values; for
+the paper's law xi_i = v_i + alpha q_i, Remark 4) over the network, and gets
+back from the simulator the *disagreement*
+
+    e_i(t) = sum_j w_ij(t) [y_i(t) - y_j(t - T_ij)]
+
+(delays act on the signal only; w_ij(t) is the active graph's weight, zero
+when j is not a neighbour). From its own q_i, v_i, x_i and e_i it returns the
+torque tau_i and the rate x_i'. The simulator integrates the plant
+
+    M_i(q_i) v_i' + C_i(q_i, v_i) v_i + g_i(q_i) + D_i v_i + F_c,i tanh(v_i / v_f)
+        = tau_i + tau_ext,i
+
+together with every x_i by RK4, splits steps at switches and serves delayed
+signals from a Hermite history of y.
+
+The per-robot methods are the definition. A controller may also offer a
+batched fleet-wide implementation (:meth:`Controller.fleet_kernel`); the
+simulator prefers it, and the test suite holds it equal to the per-robot one.
+
+Writing one: subclass :class:`Controller` and implement the five abstract
+methods (``signal_size``, ``state_size``, ``initial_state``, ``signal``,
+``control``); everything else has a default. See ``examples/user_controller.py``.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
+
+__all__ = ["Controller", "StatePart"]
+
+#: One named part of a controller's state: (name, size for each robot).
+StatePart = tuple[str, int]
+
+
+class Controller(ABC):
+    """A consensus controller on the network (see the module docstring).
+
+    Shapes, for robot i with m joints: ``q``, ``v`` (m,) [rad, rad/s];
+    ``x`` (r_i,); ``e`` and ``y`` (k,); ``tau`` (m,) [N m].
+    """
+
+    #: Short name used in files, summaries and scenario files (``[controller] kind``).
+    kind: str = "custom"
+
+    # -- sizes -------------------------------------------------------------------------
+    @abstractmethod
+    def signal_size(self, robot: Robot) -> int:
+        """k, the length of the signal y_i robot i sends (the same for every robot)."""
+
+    @abstractmethod
+    def state_size(self, robot: Robot) -> int:
+        """r_i, the length of robot i's controller state x_i (may be 0)."""
+
+    def state_parts(self, robot: Robot) -> Sequence[StatePart]:
+        """The named parts of x_i, in order, with their sizes (summing to ``state_size``).
+
+        A Trajectory exposes each part by name (``traj.state("z")``). Default: one part
+        ``"x"`` holding everything.
+        """
+        r = self.state_size(robot)
+        return [("x", r)] if r else []
+
+    # -- the law -----------------------------------------------------------------------
+    @abstractmethod
+    def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """x_i(0), shape (r_i,), from the robot's initial q0, v0 (m,)."""
+
+    @abstractmethod
+    def signal(
+        self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
+    ) -> np.ndarray:
+        """y_i, shape (k,): what robot i sends to the robots that listen to it."""
+
+    @abstractmethod
+    def control(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau_i (m,), x_i' (r_i,)) at time t [s] given the disagreement e_i (k,)."""
+
+    def signal_rate(
+        self,
+        i: int,
+        robot: Robot,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        a: np.ndarray,
+        x_dot: np.ndarray,
+    ) -> np.ndarray:
+        """dy_i/dt, shape (k,), given the accelerations a = v' and x' (for the delay history).
+
+        Default: a central difference of :meth:`signal` along (v, a, x'), accurate to
+        ~1e-10 relative; controllers whose signal is linear in (q, v, x) override it with
+        the exact expression.
+        """
+        h = 1e-6 / max(1.0, float(np.max(np.abs(np.concatenate([v, a, x_dot])), initial=0.0)))
+        plus = self.signal(i, robot, q + h * v, v + h * a, x + h * x_dot)
+        minus = self.signal(i, robot, q - h * v, v - h * a, x - h * x_dot)
+        return (plus - minus) / (2.0 * h)
+
+    # -- fleet-level hooks (all optional) -----------------------------------------------
+    def bind(self, robots: Sequence[Robot]) -> None:  # noqa: B027 (optional hook)
+        """Check the controller against a fleet before a run (gain sizes, models).
+
+        Raise :class:`~lagcons.errors.ControllerError` naming the robot and the value.
+        """
+
+    def stiffness(self, i: int, robot: Robot) -> float:
+        """The largest eigenvalue of the velocity feedback gain on robot i [N m s/rad].
+
+        Used by the RK4 step-size check (the fast mode is v' ~ -M^-1 K v). Default 0:
+        the check then only accounts for the plant's own damping.
+        """
+        return 0.0
+
+    def fleet_kernel(self, robots: Sequence[Robot]) -> Any | None:
+        """A batched implementation for this fleet, or None (the per-robot path runs)."""
+        return None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The controller as JSON-able settings (kind and gains) for a run's record."""
+        return {"kind": self.kind}
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
