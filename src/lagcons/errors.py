@@ -47,7 +47,13 @@ class LagconsError(Exception):
         The offending value (may be ``None`` when there is no single value).
     valid:
         What would have been accepted, in words or as a collection.
+    argument:
+        When one call takes several inputs, the name of the one at fault
+        (``"locked_joints"``, ``"armature"``, ``"K"``...), else ``None``. Callers
+        that relay the error (scenario files) use it to name the right key.
     """
+
+    argument: str | None = None
 
     def __init__(self, message: str, *, value: Any = None, valid: Any = None) -> None:
         super().__init__(message)
