@@ -415,3 +415,143 @@ def test_missing_meshes_warn_and_keep_dynamics():
         robot = Robot.from_urdf(path, package_dirs=["/nonexistent"])
     assert robot.visual_model is None and robot.collision_model is None
     assert robot.dof == 6
+
+
+# ---------------------------------------------------------------- degenerate URDFs (issue 10)
+FIXED_ONLY = """<robot name="statue">
+  <link name="base"/>
+  <link name="body">
+    <inertial><mass value="1"/><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial>
+  </link>
+  <joint name="weld" type="fixed"><parent link="base"/><child link="body"/></joint>
+</robot>
+"""
+
+
+def write_urdf(tmp_path: Path, text: str | bytes, name: str = "arm.urdf") -> Path:
+    """Write URDF text (or raw bytes) to a file in tmp_path."""
+    path = tmp_path / name
+    if isinstance(text, bytes):
+        path.write_bytes(text)
+    else:
+        path.write_text(text)
+    return path
+
+
+def test_urdf_with_only_fixed_joints_is_refused_naming_the_file(tmp_path):
+    """A URDF without a movable joint is a RobotModelError naming the file, not an IndexError."""
+    path = write_urdf(tmp_path, FIXED_ONLY)
+    with pytest.raises(lagcons.RobotModelError, match="no movable joint") as info:
+        Robot.from_urdf(path, load_geometry=False)
+    assert str(path) in str(info.value) and "revolute/prismatic/continuous" in str(info.value)
+    link_only = '<robot name="r"><link name="a"/></robot>'
+    with pytest.raises(lagcons.RobotModelError, match=r"no movable joint \(0 joints"):
+        Robot.from_urdf(link_only, load_geometry=False)
+
+
+def test_zero_axis_is_blamed_on_the_joint_not_on_mass():
+    """<axis xyz="0 0 0"> on a revolute joint names the joint and its axis."""
+    xml = ARM_XML.replace('<axis xyz="0.0 1.0 0.0" />', '<axis xyz="0 0 0" />', 1)
+    with pytest.raises(lagcons.RobotModelError, match="joint 'joint1'.*zero axis") as info:
+        Robot.from_urdf(xml, load_geometry=False)
+    assert not isinstance(info.value, lagcons.InertiaError)
+    assert 'xyz="0 0 0"' in str(info.value)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ('<axis xyz="0.0 1.0 0.0" />', '<axis xyz="0 nan 0" />', r"joint 'joint1'.*not finite"),
+        ('<axis xyz="0.0 1.0 0.0" />', '<axis xyz="0 1" />', r"has 2 numbers, expected 3"),
+        ('<origin xyz="1.0 0.0 0.0"', '<origin xyz="nan 0.0 0.0"', r"joint 'joint2'.*origin"),
+        ('rpy="0.0 0.0 0.0" />\n    <axis', 'rpy="0 inf 0" />\n    <axis', r"joint 'joint1'.*rpy"),
+        ('<mass value="2.0" />', '<mass value="nan" />', r"link 'link2'.*mass.*not finite"),
+        ('ixx="0.0125"', 'ixx="inf"', r"link 'link2'.*ixx=\"inf\""),
+        ('<origin xyz="0.5 0.0 0.0" rpy="0.0 0.0 0.0" />', '<origin xyz="nan 0 0" />', "link1"),
+        ('upper="6.283185307179586"', 'upper="nan"', r"joint 'joint1'.*upper"),
+        ('lower="-6.283185307179586"', 'lower="-inf"', r"joint 'joint1'.*lower=\"-inf\""),
+        ('velocity="10.0"', 'velocity="abc"', r"velocity=\"abc\"> is not a number"),
+    ],
+)
+def test_non_finite_or_malformed_numbers_name_the_element(old, new, match):
+    """NaN/inf or malformed numbers (axes, origins, inertias, limits) name the element and value."""
+    xml = ARM_XML.replace(old, new, 1)
+    assert xml != ARM_XML
+    with pytest.raises(lagcons.URDFParseError, match=match):
+        Robot.from_urdf(xml, load_geometry=False)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "match"),
+    [
+        ('lower="-6.283185307179586"', 'lower="7.0"', r"joint 'joint1'.*lower limit 7 > upper"),
+        ('velocity="10.0"', 'velocity="-1"', r"joint 'joint1'.*velocity=\"-1\"> is negative"),
+        ('effort="200.0"', 'effort="-5"', r"effort=\"-5\"> is negative"),
+        ("</joint>", '<dynamics damping="-0.5"/></joint>', r"damping=\"-0.5\"> is negative"),
+        ("</joint>", '<dynamics friction="-1"/></joint>', r"friction=\"-1\"> is negative"),
+    ],
+)
+def test_inconsistent_limits_and_negative_friction_are_refused(old, new, match):
+    """lower > upper, negative velocity/effort limits, damping or friction name the joint."""
+    xml = ARM_XML.replace(old, new, 1)
+    assert xml != ARM_XML
+    with pytest.raises(lagcons.RobotModelError, match=match):
+        Robot.from_urdf(xml, load_geometry=False)
+
+
+def test_locking_every_joint_is_refused():
+    """locked_joints listing every joint is refused, naming the joints and the argument."""
+    with pytest.raises(lagcons.InvalidArgumentError, match="locks every joint") as info:
+        Robot.from_urdf(ARM_XML, locked_joints=["joint1", "joint2"], load_geometry=False)
+    assert info.value.argument == "locked_joints"
+
+
+def test_bad_files_name_the_file(tmp_path):
+    """An empty file, a non-UTF-8 file, blank text and a directory each name the path."""
+    empty = write_urdf(tmp_path, "", "empty.urdf")
+    with pytest.raises(lagcons.URDFParseError, match="is empty") as info:
+        Robot.from_urdf(empty)
+    assert str(empty) in str(info.value)
+    binary = write_urdf(tmp_path, b"<robot name='x'>\xff\xfe</robot>", "binary.urdf")
+    with pytest.raises(lagcons.URDFParseError, match=r"not UTF-8 text: byte 0xff at offset 16"):
+        Robot.from_urdf(binary)
+    folder = tmp_path / "arms"
+    folder.mkdir()
+    write_urdf(folder, ARM_XML, "inside.urdf")
+    with pytest.raises(lagcons.RobotFileNotFoundError, match="is a directory.*inside.urdf"):
+        Robot.from_urdf(folder)
+    with pytest.raises(lagcons.RobotFileNotFoundError, match="empty string"):
+        Robot.from_urdf("  ")
+    with pytest.raises(lagcons.InvalidArgumentError, match="not a path nor URDF text"):
+        Robot.from_urdf(42)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize(
+    ("value", "match"),
+    [
+        (np.array([0.1, 0.2]) + 1j, "complex"),
+        ([True, False], "boolean"),
+        (["a", "b"], r"q\[0\] = 'a' is not a number"),
+        ([0.1, None], r"q\[1\] = None is not a number"),
+        ([0.1, np.nan], r"q\[1\] is nan"),
+    ],
+)
+def test_non_real_joint_vectors_are_refused(value, match):
+    """Complex, boolean, string, object or NaN q is refused naming q and its dtype or entry."""
+    robot = load("planar_2link_0.urdf")
+    with pytest.raises(lagcons.InvalidArgumentError, match=match):
+        robot.mass_matrix(value)
+
+
+def test_bad_robot_options_name_the_argument():
+    """Complex gravity, inf friction_velocity, a bad armature and a bad seed are refused."""
+    with pytest.raises(lagcons.InvalidArgumentError, match="gravity.*complex") as info:
+        Robot.from_urdf(ARM_XML, gravity=(0, 0, -9.81j), load_geometry=False)
+    assert info.value.argument == "gravity"
+    with pytest.raises(lagcons.InvalidArgumentError, match="friction_velocity = inf"):
+        Robot.from_urdf(ARM_XML, friction_velocity=float("inf"), load_geometry=False)
+    with pytest.raises(lagcons.ShapeError, match=r"armature has shape \(3,\).*joint1") as info:
+        Robot.from_urdf(ARM_XML, armature=[0.1, 0.1, 0.1], load_geometry=False)
+    assert info.value.argument == "armature"
+    with pytest.raises(lagcons.InvalidArgumentError, match="seed=-1"):
+        load("planar_2link_0.urdf").with_parameters_scaled(seed=-1)

@@ -42,13 +42,13 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
+from ._validation import blame, plural, positive_number, real_array
 from .base_parameters import BaseParameters, find_base_parameters
 from .errors import (
     InertiaError,
     InvalidArgumentError,
     JointNotFoundError,
     RobotModelError,
-    ShapeError,
     UnsupportedJointError,
     URDFParseError,
 )
@@ -77,19 +77,13 @@ def _choice(value: object, name: str, valid: tuple[str, ...]) -> None:
         )
 
 
-def _finite_vector(value: object, name: str, size: int) -> np.ndarray:
-    array = np.asarray(value, dtype=float)
-    if array.ndim == 0:
-        array = np.full(size, float(array))
-    if array.shape != (size,):
-        raise ShapeError(
-            f"{name} has shape {array.shape}, expected ({size},)", value=array.shape, valid=(size,)
-        )
-    if not np.all(np.isfinite(array)):
-        raise InvalidArgumentError(
-            f"{name}={array.tolist()} has non-finite entries", value=array, valid="finite numbers"
-        )
-    return array
+def _finite_vector(
+    value: object, name: str, size: int, unit: str = "", hint: str = ""
+) -> np.ndarray:
+    """A finite real vector of shape (size,); a scalar is repeated."""
+    return real_array(
+        value, name, shape=(size,), broadcast_scalar=True, unit=unit, hint=hint
+    ).copy()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -399,15 +393,22 @@ class Robot:
         _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
         _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
         _choice(joint_terms, "joint_terms", _JOINT_TERMS)
-        gravity_vector = _finite_vector(gravity, "gravity", 3)
-        if not (isinstance(friction_velocity, (int, float)) and friction_velocity > 0):
-            raise InvalidArgumentError(
-                f"friction_velocity={friction_velocity!r} must be a positive number [rad/s]",
-                value=friction_velocity,
-                valid="> 0",
+        with blame("gravity"):
+            gravity_vector = _finite_vector(gravity, "gravity", 3, "m/s^2", ": (g_x, g_y, g_z)")
+        with blame("friction_velocity"):
+            friction_velocity = positive_number(
+                friction_velocity, "friction_velocity", unit="rad/s or m/s"
             )
         source = read_urdf(path_or_xml)
         where = str(source.path) if source.path is not None else "the URDF string"
+        if not any(joint.type != "fixed" for joint in source.joints.values()):
+            raise RobotModelError(
+                f"{where} has no movable joint "
+                f"({plural(len(source.joints), 'joint')}, all fixed); lagcons needs a "
+                "fixed-base arm with at least one revolute/prismatic/continuous joint",
+                value=where,
+                valid="a URDF with at least one revolute, prismatic or continuous joint",
+            )
         try:
             if source.path is not None:
                 full_model = pin.buildModelFromUrdf(str(source.path))
@@ -424,7 +425,15 @@ class Robot:
         else:
             dirs = [str(Path(p).expanduser()) for p in package_dirs]
         names = list(full_model.names[1:])
-        locked = cls._locked_positions(full_model, locked_joints, names)
+        with blame("locked_joints"):
+            locked = cls._locked_positions(full_model, locked_joints, names)
+            if locked and len(locked) == len(names):
+                raise InvalidArgumentError(
+                    f"locked_joints locks every joint of {where} ({', '.join(names)}); leave at "
+                    "least one free",
+                    value=sorted(locked),
+                    valid=f"a proper subset of {names}",
+                )
         for joint_name in names:
             if source.joints[joint_name].mimic and joint_name not in locked:
                 raise UnsupportedJointError(
@@ -437,12 +446,6 @@ class Robot:
         if load_geometry:
             visual, collision = cls._load_geometry(full_model, source, dirs, where)
         if locked:
-            if len(locked) == len(names):
-                raise InvalidArgumentError(
-                    f"locked_joints locks every joint of {where}; leave at least one free",
-                    value=sorted(locked),
-                    valid=f"a proper subset of {names}",
-                )
             reference = pin.neutral(full_model)
             for joint_name, position in locked.items():
                 joint = full_model.joints[full_model.getJointId(joint_name)]
@@ -465,13 +468,21 @@ class Robot:
         model.gravity.linear = gravity_vector
         joints = [source.joints[n] for n in model.names[1:]]
         if armature is not None:
-            model.armature = _finite_vector(armature, "armature", model.nv)
-            if np.any(model.armature < 0):
-                raise InvalidArgumentError(
-                    f"armature={model.armature.tolist()} has negative entries",
-                    value=model.armature.copy(),
-                    valid=">= 0 [kg m^2]",
+            with blame("armature"):
+                rotor = _finite_vector(
+                    armature,
+                    "armature",
+                    model.nv,
+                    "kg m^2",
+                    f": one rotor inertia per joint ({', '.join(model.names[1:])}), or a scalar",
                 )
+                if np.any(rotor < 0):
+                    raise InvalidArgumentError(
+                        f"armature={rotor.tolist()} has negative entries",
+                        value=rotor,
+                        valid=">= 0 [kg m^2]",
+                    )
+            model.armature = rotor
         return cls(
             model=model,
             visual_model=visual,
@@ -610,14 +621,27 @@ class Robot:
         """
         n_links = len(self.link_names)
         if scale is None:
-            if not (isinstance(spread, (int, float)) and 0.0 <= spread < 1.0):
+            if not (
+                isinstance(spread, (int, float))
+                and not isinstance(spread, bool)
+                and 0.0 <= spread < 1.0
+            ):
                 raise InvalidArgumentError(
                     f"spread={spread!r} must be in [0, 1)", value=spread, valid="[0, 1)"
+                )
+            if seed is not None and (
+                isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+            ):
+                raise InvalidArgumentError(
+                    f"seed={seed!r} is not a non-negative integer (nor None)",
+                    value=seed,
+                    valid="None or an integer >= 0",
                 )
             rng = np.random.default_rng(seed)
             factors = 1.0 + spread * rng.uniform(-1.0, 1.0, n_links)
         else:
-            factors = _finite_vector(scale, "scale", n_links)
+            per_link = f": one factor per link ({', '.join(self.link_names)})"
+            factors = _finite_vector(scale, "scale", n_links, hint=per_link)
             if np.any(factors <= 0):
                 raise InvalidArgumentError(
                     f"scale={factors.tolist()} must be positive", value=factors, valid="> 0"
@@ -667,13 +691,7 @@ class Robot:
 
     def from_pinocchio_q(self, q_pin: np.ndarray) -> np.ndarray:
         """Joint positions q (m,) from a Pinocchio configuration (nq,) (cos, sin -> angle)."""
-        q_pin = np.asarray(q_pin, dtype=float)
-        if q_pin.shape != (self.model.nq,):
-            raise ShapeError(
-                f"q_pin has shape {q_pin.shape}, expected ({self.model.nq},) (Pinocchio's nq)",
-                value=q_pin.shape,
-                valid=(self.model.nq,),
-            )
+        q_pin = real_array(q_pin, "q_pin", shape=(self.model.nq,), hint=" (Pinocchio's nq)")
         q = np.empty(self.dof)
         q[self._plain_v] = q_pin[self._plain_q]
         q[self._cont_v] = np.arctan2(q_pin[self._sin_q], q_pin[self._cos_q])
@@ -690,15 +708,22 @@ class Robot:
         return out
 
     def _vector(self, x: object, name: str) -> np.ndarray:
-        array = np.ascontiguousarray(x, dtype=np.float64)
-        if array.shape != (self.dof,):
-            raise ShapeError(
-                f"{name} has shape {array.shape}, expected ({self.dof},): one entry per joint "
-                f"of {self.name} ({', '.join(self.joint_names)})",
-                value=array.shape,
-                valid=(self.dof,),
-            )
-        return array
+        """x as a contiguous, finite float64 vector of shape (dof,), or a clear error."""
+        if (
+            type(x) is np.ndarray
+            and x.dtype == np.float64
+            and x.shape == (self.dof,)
+            and x.flags.c_contiguous
+            and all(map(math.isfinite, x.tolist()))  # 8x cheaper than np.isfinite for m ~ 6
+        ):
+            return x
+        array = real_array(
+            x,
+            name,
+            shape=(self.dof,),
+            hint=f": one entry per joint of {self.name} ({', '.join(self.joint_names)})",
+        )
+        return np.ascontiguousarray(array)
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
