@@ -47,7 +47,7 @@ def test_schedule_accepts_a_leading_zero(graphs):
         ([2.0, 1.0], [0, 1, 2], "not increasing"),
         ([-1.0], [0, 1], r"t_1 = -1.0 s is not finite and > 0"),
         ([np.nan], [0, 1], "not finite"),
-        ([1.0], [0], r"1 graph indices for 1 switch instants"),
+        ([1.0], [0], r"1 graph index for 1 switch instant t_1"),
         ([1.0], [0, 3], r"sequence\[1\] = 3 is not a graph index 0..2"),
         ([1.0], [0, 1.5], r"sequence\[1\] = 1.5"),
     ],
@@ -200,3 +200,117 @@ def test_topology_from_dict_rejects_unknown_kind():
     g = lagcons.paper_graphs()[0].to_dict()
     with pytest.raises(lagcons.TopologyError, match="incomplete random"):
         lagcons.topology_from_dict({"kind": "random", "graphs": [g]})
+
+
+# ---------------------------------------------------------------- switching bounds (issue 10)
+def test_max_switches_and_min_dwell_bound_the_schedule(graphs):
+    """max_switches and min_dwell bound what switch_times generates, for each topology kind."""
+    fixed = FixedTopology(graphs[0])
+    assert fixed.max_switches(1e12) == 0 and fixed.min_dwell() == float("inf")
+    periodic = RandomSwitching(graphs, period=0.05)
+    assert periodic.max_switches(1.0) >= periodic.switch_times(1.0).size == 19
+    assert periodic.min_dwell() == 0.05
+    dwell = RandomSwitching(graphs, dwell=(0.02, 0.08), seed=3)
+    times = dwell.switch_times(10.0)
+    assert dwell.max_switches(10.0) >= times.size and dwell.min_dwell() == 0.02
+    assert np.diff(times).min() >= 0.02
+    schedule = SwitchingTopology(graphs, [1.0, 1.5, 4.0, 4.01], [0, 1, 2, 0, 1])
+    assert schedule.max_switches(4.0) == 2 and schedule.max_switches(100.0) == 4
+    assert schedule.min_dwell(4.0) == pytest.approx(0.5)
+    assert schedule.min_dwell() == pytest.approx(0.01)
+    assert schedule.min_dwell(0.5) == float("inf")
+
+
+def test_max_switches_is_o1_for_absurd_horizons(graphs):
+    """The bound needs no generation: 1e300 s with a 1e-300 s period gives a number at once."""
+    assert RandomSwitching(graphs, period=1e-300).max_switches(1e300) >= 10**18
+    assert RandomSwitching(graphs, period=1e-9).max_switches(0.01) == pytest.approx(1e7, abs=1)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "t_end"),
+    [({"period": 1e-9}, 1.0), ({"period": 0.05}, 1e7), ({"dwell": (0.02, 0.08)}, 1e6)],
+)
+def test_too_many_switches_raise_instead_of_hanging(graphs, kwargs, t_end):
+    """More than MAX_SWITCHES instants: switch_times, index_sequence and the check refuse."""
+    top = RandomSwitching(graphs, **kwargs)
+    for call in (top.switch_times, top.index_sequence):
+        with pytest.raises(lagcons.TopologyError, match="MAX_SWITCHES = 10,000,000") as info:
+            call(t_end)
+        assert "switch instants" in str(info.value) and "horizon of at most" in str(info.value)
+    with pytest.raises(lagcons.TopologyError, match="more than lagcons generates"):
+        lagcons.check_joint_connectivity(top, t_end)
+
+
+def test_cap_is_a_module_constant(graphs, monkeypatch):
+    """MAX_SWITCHES can be lowered; the count and a horizon that fits are in the message."""
+    monkeypatch.setattr(lagcons.topology, "MAX_SWITCHES", 100)
+    top = RandomSwitching(graphs, period=0.05)
+    assert top.switch_times(5.0).size == 99
+    with pytest.raises(lagcons.TopologyError, match=r"holds up to 200 switch.*at most 5 s"):
+        top.switch_times(10.0)
+    dwell = RandomSwitching(graphs, dwell=(0.02, 0.08))
+    with pytest.raises(lagcons.TopologyError, match="holds about"):
+        dwell.switch_times(10_000.0)  # caught when generation passes the cap
+
+
+def test_index_at_far_in_the_future(graphs):
+    """index_at(1e12) is immediate with a period and refused (not hung) with random dwell."""
+    periodic = RandomSwitching(graphs, period=0.05, seed=4)
+    k = 20_000_000_000_000  # the interval [k period, (k + 1) period) holds t = 1e12 + 0.025
+    block = np.random.default_rng(np.random.SeedSequence(4, spawn_key=(k // 4096,)))
+    assert periodic.index_at(1e12 + 0.025) == block.integers(0, 3, size=4096)[k % 4096]
+    assert periodic.index_at(1.0) == periodic.index_sequence(1.01)[-1]  # near blocks still agree
+    with pytest.raises(lagcons.TopologyError, match=r"about 2e\+13 switch"):
+        RandomSwitching(graphs, dwell=(0.02, 0.08)).index_at(1e12)
+
+
+def test_sparse_blocks_keep_the_reproducibility_contract(graphs):
+    """Asking far blocks first does not change the schedule (block b depends on seed and b)."""
+    a = RandomSwitching(graphs, dwell=(0.01, 0.03), seed=9)
+    b = RandomSwitching(graphs, dwell=(0.01, 0.03), seed=9)
+    b.index_at(150.0)  # blocks generated out of order of use
+    np.testing.assert_array_equal(a.switch_times(200.0), b.switch_times(200.0))
+    np.testing.assert_array_equal(a.index_sequence(200.0), b.index_sequence(200.0))
+    c = RandomSwitching(graphs, period=0.01, seed=9)
+    d = RandomSwitching(graphs, period=0.01, seed=9)
+    d.index_at(100.0)
+    np.testing.assert_array_equal(c.index_sequence(120.0), d.index_sequence(120.0))
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda g: SwitchingTopology(g, [1.0 + 1j], [0, 1]), "switch_times.*complex"),
+        (lambda g: SwitchingTopology(g, ["soon"], [0, 1]), "'soon' is not a number"),
+        (lambda g: RandomSwitching(g, period=True), r"period = True \(bool\)"),
+        (lambda g: RandomSwitching(g, period="0.05"), r"period = '0.05' \(str\)"),
+        (lambda g: RandomSwitching(g, dwell=(0.01, 1j)), "dwell T_0 = 1j"),
+    ],
+)
+def test_non_real_topology_arguments(graphs, make, match):
+    """Complex, boolean or string times and periods are refused, naming the argument."""
+    with pytest.raises(lagcons.TopologyError, match=match):
+        make(graphs)
+
+
+def test_errors_name_their_argument(graphs):
+    """Topology errors carry the argument at fault (scenario files report that key)."""
+    cases = [
+        (lambda: SwitchingTopology(graphs, [2.0, 1.0], [0, 1, 2]), "switch_times"),
+        (lambda: SwitchingTopology(graphs, [1.0], [0, 5]), "sequence"),
+        (lambda: RandomSwitching(graphs, dwell=(0.1, 0.05)), "dwell"),
+        (lambda: RandomSwitching(graphs, period=-1.0), "period"),
+        (lambda: RandomSwitching(graphs, seed=-2), "seed"),
+        (lambda: RandomSwitching([]), "graphs"),
+    ]
+    for make, argument in cases:
+        with pytest.raises(lagcons.TopologyError) as info:
+            make()
+        assert info.value.argument == argument
+
+
+def test_nan_time_is_not_called_negative(graphs):
+    """index_at(nan) says the time is not a number, not that it is negative."""
+    with pytest.raises(lagcons.TopologyError, match="not a number >= 0"):
+        RandomSwitching(graphs).index_at(float("nan"))
