@@ -145,7 +145,7 @@ def test_bad_adjacency_raises_graph_error(adjacency, match):
         (3, [(1, 1)], 1.0, "self-loop"),
         (3, [(0, 1), (0, 1)], 1.0, "twice"),
         (3, [(0, 1)], 0.0, "weight 0.0"),
-        (3, [(0, 1)], [1.0, 2.0], "2 weights given for 1 edges"),
+        (3, [(0, 1)], [1.0, 2.0], "2 weights given for 1 edge"),
         (3, [(0, 1.5)], 1.0, "not a pair of vertex indices"),
     ],
 )

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validation import plural, positive_number
 from .errors import InvalidArgumentError
 from .graph import closed_groups
 from .topology import Topology
@@ -84,8 +85,8 @@ class ConnectivityReport:
         lines = [f"joint connectivity on [0, {self.t_end:g}) s: {verdict} ({self.topology})"]
         if self.dwell_min is not None:
             lines.append(
-                f"  {self.switch_count} switches, dwell times {self.dwell_min:.4g}"
-                f" to {self.dwell_max:.4g} s"
+                f"  {plural(self.switch_count, 'switch', 'switches')}, dwell times "
+                f"{self.dwell_min:.4g} to {self.dwell_max:.4g} s"
             )
         else:
             lines.append("  no switch")
@@ -130,6 +131,12 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
     ConnectivityReport
         ``str(report)`` is a few lines for printing before a run.
 
+    Raises
+    ------
+    TopologyError
+        When ``[0, t_end)`` holds more switch instants than
+        :data:`lagcons.topology.MAX_SWITCHES` (with the count and a horizon that fits).
+
     Notes
     -----
     Unions are computed once per distinct set of graph indices, so the cost is
@@ -141,14 +148,7 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
             value=type(topology).__name__,
             valid="FixedTopology, SwitchingTopology or RandomSwitching",
         )
-    try:
-        t_end = float(t_end)
-    except (TypeError, ValueError):
-        t_end = float("nan")
-    if not (np.isfinite(t_end) and t_end > 0):
-        raise InvalidArgumentError(
-            f"t_end = {t_end!r} s is not finite and > 0", value=t_end, valid="finite t_end > 0"
-        )
+    t_end = positive_number(t_end, "t_end", unit="s")
     times = topology.switch_times(t_end)
     seq = topology.index_sequence(t_end).tolist()
     bounds = np.concatenate(([0.0], times, [t_end]))

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validation import blame, plural, positive_number, real_array
 from .errors import ControllerError
 
 __all__ = ["DynamicFeedbackConsensus", "BoundGains", "Gain"]
@@ -56,21 +57,12 @@ class DynamicFeedbackConsensus:
     """
 
     def __init__(self, alpha: float, K: Gain, Gamma: Gain) -> None:
-        try:
-            alpha_f = float(alpha)
-        except (TypeError, ValueError):
-            raise ControllerError(
-                f"alpha must be a positive number, got {alpha!r}", value=alpha, valid="alpha > 0"
-            ) from None
-        if not np.isfinite(alpha_f) or alpha_f <= 0:
-            raise ControllerError(
-                f"alpha must be a positive finite number, got {alpha!r}",
-                value=alpha,
-                valid="alpha > 0",
-            )
-        self.alpha = alpha_f
-        self.K = _check_gain_form("K", K)
-        self.Gamma = _check_gain_form("Gamma", Gamma)
+        with blame("alpha"):
+            self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
+        with blame("K"):
+            self.K = _check_gain_form("K", K)
+        with blame("Gamma"):
+            self.Gamma = _check_gain_form("Gamma", Gamma)
 
     def __repr__(self) -> str:
         return (
@@ -93,8 +85,10 @@ class DynamicFeedbackConsensus:
             p_i of each robot.
         """
         n = len(dofs)
-        K = _expand("K", self.K, list(dofs), n, "the robot's dof m")
-        G = _expand("Gamma", self.Gamma, list(n_parameters), n, "the robot's parameter count p")
+        with blame("K"):
+            K = _expand("K", self.K, list(dofs), n, "the robot's dof m")
+        with blame("Gamma"):
+            G = _expand("Gamma", self.Gamma, list(n_parameters), n, "the robot's parameter count p")
         return BoundGains(
             alpha=self.alpha,
             K=K,
@@ -135,13 +129,7 @@ def _check_gain_form(name: str, gain: Gain) -> Any:
                 f"{name}: an empty list of gains", value=gain, valid="one gain per robot"
             )
         return [_check_gain_form(f"{name}[{i}]", g) for i, g in enumerate(gain)]
-    arr = np.asarray(gain, dtype=float) if _is_numeric(gain) else None
-    if arr is None:
-        raise ControllerError(
-            f"{name} must be a number or a matrix, got {gain!r}",
-            value=gain,
-            valid="a positive scalar, a symmetric positive definite matrix, or one per robot",
-        )
+    arr = real_array(gain, name, finite=False, error=ControllerError)
     if arr.ndim == 0:
         if not np.isfinite(arr) or arr <= 0:
             raise ControllerError(
@@ -181,19 +169,11 @@ def _check_gain_form(name: str, gain: Gain) -> Any:
     return arr
 
 
-def _is_numeric(x: Any) -> bool:
-    try:
-        np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
 def _expand(name: str, gain: Any, sizes: list[int], n: int, what: str) -> tuple[np.ndarray, ...]:
     if isinstance(gain, list):
         if len(gain) != n:
             raise ControllerError(
-                f"{name} lists {len(gain)} gains for a fleet of {n} robots",
+                f"{name} lists {plural(len(gain), 'gain')} for a fleet of {plural(n, 'robot')}",
                 value=len(gain),
                 valid=f"{n} gains (one per robot)",
             )

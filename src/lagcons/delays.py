@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._validation import plural, real_array
 from .errors import DelayError
 from .graph import Digraph, first_index
 from .topology import Topology
@@ -64,14 +65,7 @@ def validate_delays(
     if delays is None:
         out = np.zeros((n, n))
     else:
-        try:
-            arr = np.array(delays, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise DelayError(
-                f"delays = {delays!r} is not a number or a numeric matrix",
-                value=delays,
-                valid=f"None, a scalar >= 0 or an ({n}, {n}) matrix",
-            ) from None
+        arr = real_array(delays, "delays", finite=False, error=DelayError, unit="s").copy()
         if arr.ndim == 0:
             t = float(arr)
             if not (np.isfinite(t) and t >= 0):
@@ -81,7 +75,7 @@ def validate_delays(
             out = np.where(pattern, t, 0.0)
         elif arr.shape != (n, n):
             raise DelayError(
-                f"delays have shape {arr.shape}; expected ({n}, {n}) for {n} robots",
+                f"delays have shape {arr.shape}; expected ({n}, {n}) for {plural(n, 'robot')}",
                 value=arr.shape,
                 valid=(n, n),
             )

@@ -26,6 +26,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ._validation import plural, real_array
 from .errors import ConnectivityError, GraphError, LagconsError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -83,14 +84,7 @@ class Digraph:
     """
 
     def __init__(self, adjacency: ArrayLike) -> None:
-        try:
-            w = np.array(adjacency, dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise GraphError(
-                f"adjacency cannot be read as a float matrix: {exc}",
-                value=adjacency,
-                valid="an (n, n) array of finite weights >= 0",
-            ) from None
+        w = real_array(adjacency, "adjacency", finite=False, error=GraphError).copy()
         if w.ndim != 2 or w.shape[0] != w.shape[1] or w.shape[0] == 0:
             raise GraphError(
                 f"adjacency has shape {w.shape}; expected a square (n, n) matrix with n >= 1",
@@ -143,14 +137,22 @@ class Digraph:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise GraphError(f"n = {n!r} is not a positive integer", value=n, valid="int >= 1")
         n = int(n)
-        pairs = [tuple(e) for e in edges]
-        if np.ndim(weights) == 0:
-            ws = [float(weights)] * len(pairs)  # type: ignore[arg-type]
+        try:
+            pairs = [tuple(e) for e in edges]
+        except TypeError:
+            raise GraphError(
+                f"edges = {edges!r} is not a list of pairs (i, j)",
+                value=edges,
+                valid="a list of (i, j) with integers 0 <= i, j < n",
+            ) from None
+        w_array = real_array(weights, "weights", finite=False, error=GraphError)
+        if w_array.ndim == 0:
+            ws = [float(w_array)] * len(pairs)
         else:
-            ws = [float(x) for x in weights]  # type: ignore[union-attr]
-            if len(ws) != len(pairs):
+            ws = w_array.reshape(-1).tolist()
+            if w_array.ndim != 1 or len(ws) != len(pairs):
                 raise GraphError(
-                    f"{len(ws)} weights given for {len(pairs)} edges",
+                    f"{plural(len(ws), 'weight')} given for {plural(len(pairs), 'edge')}",
                     value=len(ws),
                     valid=f"a scalar or {len(pairs)} weights",
                 )
@@ -384,7 +386,7 @@ class Digraph:
     def __repr__(self) -> str:
         edges = self.edges
         shown = ", ".join(map(str, edges[:8])) + (", ..." if len(edges) > 8 else "")
-        return f"Digraph(n={self.n}, {len(edges)} edges: [{shown}])"
+        return f"Digraph(n={self.n}, {plural(len(edges), 'edge')}: [{shown}])"
 
 
 def _import_networkx(caller: str) -> Any:
@@ -421,7 +423,7 @@ def same_size_graphs(graphs: Iterable[Digraph], error: type[LagconsError]) -> tu
             )
         if g.n != gs[0].n:
             raise error(
-                f"graphs[{k}] has {g.n} vertices but graphs[0] has {gs[0].n}",
+                f"graphs[{k}] has {plural(g.n, 'vertex', 'vertices')} but graphs[0] has {gs[0].n}",
                 value=g.n,
                 valid=gs[0].n,
             )

@@ -26,6 +26,8 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ._validation import real_array
+
 __all__ = ["XiHistory"]
 
 
@@ -200,7 +202,13 @@ class XiHistory:
 
     def _initial(self, t: float) -> np.ndarray:
         if self.initial_history is not None:
-            return np.asarray(self.initial_history(t), dtype=float)
+            return real_array(
+                self.initial_history(t),
+                f"initial_history(t={t:.6g})",
+                shape=(self.n, self.m),
+                expected=f"(n, m) = ({self.n}, {self.m})",
+                hint=": xi = v + alpha q of every robot before t = 0",
+            )
         if self._xi0 is None:
             raise RuntimeError("XiHistory.start(xi0) must be called before the first query")
         return self._xi0
