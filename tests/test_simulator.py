@@ -498,3 +498,111 @@ def test_same_model_fleet_agrees_with_reference(fleet, parallel, monkeypatch):
     for i in range(6):
         expected = arm.forward_dynamics(q[i], v[i], dyn.tau[i] + push(0.1, i, q[i], v[i]))
         np.testing.assert_allclose(dv[i], expected, rtol=1e-10, atol=1e-10)
+
+
+# ---------------------------------------------------------------- absurd inputs (issue 10)
+def _run(fleet, topology=None, q0=PAPER_Q0, **kwargs):
+    """simulate the paper fleet with the paper's gains (1 s at 5 ms unless overridden)."""
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    if topology is None:
+        topology = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+    options = dict(t_final=1.0, dt=0.005, progress=False)
+    options.update(kwargs)
+    return lagcons.simulate(fleet, ctrl, topology, q0, **options)
+
+
+@pytest.mark.parametrize(
+    ("argument", "value", "match"),
+    [
+        ("q0", PAPER_Q0 + 0.5j, r"q0 cannot be read as real numbers: it is complex"),
+        ("q0", PAPER_Q0 > 0, r"it is boolean \(dtype bool\)"),
+        ("q0", PAPER_Q0.astype(str), r"q0\[0, 0\] = '0.5235987755982988' is not a number"),
+        ("q0", [[0.0, None]] * 6, r"q0\[0, 1\] = None is not a number \(dtype object\)"),
+        ("q0", [[0.0, 1.0]] * 5 + [[0.0]], "not a rectangular array"),
+        ("v0", np.zeros((6, 2), complex), r"v0 cannot be read.*complex"),
+        ("z0", np.full((6, 2), np.inf), r"z0\[0, 0\] is inf"),
+        ("t_final", 1 + 0j, r"t_final = \(1\+0j\) \(complex\) is not a real number"),
+        ("dt", True, r"dt = True \(bool\) is not a real number"),
+        ("dt", "0.005", r"dt = '0.005' \(str\)"),
+        ("record_every", True, "record_every must be a positive integer, got True"),
+        ("theta_hat0", 3.0, r"theta_hat0 = 3.0 \(float\) is not understood"),
+    ],
+)
+def test_non_real_arguments_are_refused_naming_them(fleet, argument, value, match):
+    """Complex, boolean, string, object and ragged inputs raise InvalidArgumentError, no warning."""
+    kwargs = {argument: value}
+    with pytest.raises(lagcons.InvalidArgumentError, match=match):
+        _run(fleet, **kwargs)
+
+
+def test_theta_hat0_per_robot_checks(fleet):
+    """theta_hat0 entries are checked like q0: count, shape and dtype, naming the robot."""
+    p = fleet[0].n_parameters
+    with pytest.raises(lagcons.ShapeError, match="5 estimates for 6 robots"):
+        _run(fleet, theta_hat0=[np.zeros(p)] * 5)
+    with pytest.raises(lagcons.ShapeError, match=rf"theta_hat0\[0\].*robot 0 .*{p} parameters"):
+        _run(fleet, theta_hat0=[np.zeros(p + 1)] + [np.zeros(p)] * 5)
+    with pytest.raises(lagcons.InvalidArgumentError, match=r"theta_hat0\[2\].*complex"):
+        _run(fleet, theta_hat0=[np.zeros(p)] * 2 + [np.zeros(p, complex)] + [np.zeros(p)] * 3)
+
+
+def test_bad_callback_outputs_are_named(fleet):
+    """A complex external torque or a mis-shaped initial history names the callback and time."""
+    with pytest.raises(lagcons.InvalidArgumentError, match=r"external_torque\(t=0, i=0.*complex"):
+        _run(fleet, t_final=0.01, external_torque=lambda t, i, q, v: np.zeros(2, complex))
+    with pytest.raises(lagcons.ShapeError, match=r"initial_history\(t=-1\).*expected \(n, m\)"):
+        _run(fleet, t_final=0.01, delays=1.0, initial_history=lambda t: np.zeros(2))
+
+
+def test_too_many_steps_refused_before_anything(fleet):
+    """t_final = 1e9 s at dt = 5 ms (2e11 steps) is refused at once with the numbers."""
+    with pytest.raises(lagcons.InvalidArgumentError, match=r"2e\+11 RK4 steps.*MAX_STEPS") as info:
+        _run(fleet, t_final=1e9)
+    assert "days" in str(info.value) and "t_final <= 5e+07 s" in str(info.value)
+
+
+def test_record_too_big_is_refused_with_a_record_every_that_fits(fleet, monkeypatch):
+    """Above the memory limit the error gives the estimate and a record_every that fits."""
+    monkeypatch.setattr(lagcons.simulator, "MAX_RECORD_BYTES", 1_000_000)
+    with pytest.raises(lagcons.InvalidArgumentError, match="would record about 3.3") as info:
+        _run(fleet, t_final=20.0)
+    message = str(info.value)
+    assert "MB" in message and "limit of 1 MB" in message and "MAX_RECORD_BYTES" in message
+    every = int(message.split("record_every = ")[1].split()[0])
+    traj = _run(fleet, t_final=20.0, dt=0.005, record_every=every)  # the suggestion fits
+    arrays = (traj.t, traj.q, traj.v, traj.z, traj.s, traj.tau, traj.graph_index, traj.s_energy)
+    assert sum(a.nbytes for a in arrays) < 1_000_000
+    with pytest.raises(lagcons.InvalidArgumentError, match="of delay history"):
+        _run(fleet, t_final=20.0, delays=1.0)
+
+
+def test_record_estimate_matches_the_trajectory(fleet):
+    """The per-sample estimate is what a Trajectory holds (t, q, v, z, s, tau, g, V, theta)."""
+    traj = _run(fleet, t_final=0.1, record_every=3)
+    arrays = (traj.t, traj.q, traj.v, traj.z, traj.s, traj.tau, traj.graph_index, traj.s_energy)
+    held = sum(a.nbytes for a in arrays) + np.asarray(traj.theta_hat).nbytes
+    p_total = sum(r.n_parameters for r in fleet)
+    samples = lagcons.simulator._record_count(20, 3)
+    assert samples == traj.t.size
+    assert held == samples * lagcons.simulator._sample_bytes(6, 2, p_total)
+
+
+def test_memory_limit_follows_available_memory(fleet, monkeypatch):
+    """With MemAvailable known, the limit is MEMORY_FRACTION of it when that is smaller."""
+    monkeypatch.setattr(lagcons.simulator, "_available_memory", lambda: 2_000_000)
+    with pytest.raises(lagcons.InvalidArgumentError, match=r"50% of the 2 MB of memory available"):
+        _run(fleet, t_final=20.0)
+
+
+def test_switching_faster_than_the_step_is_refused_quickly(fleet):
+    """RandomSwitching(period=1e-9) at dt = 5 ms is refused before the run, with the numbers."""
+    fast = lagcons.RandomSwitching(lagcons.paper_graphs(), period=1e-9)
+    with pytest.raises(lagcons.TopologyError, match="1e-09 s apart") as info:
+        _run(fleet, topology=fast, t_final=0.01)
+    assert "10,000,000 switches" in str(info.value) and "5e-06 s" in str(info.value)
+    schedule = lagcons.SwitchingTopology(lagcons.paper_graphs(), [0.5, 0.5 + 1e-9], [0, 1, 2])
+    with pytest.raises(lagcons.TopologyError, match="1e-09 s apart"):
+        _run(fleet, topology=schedule)
+    many = lagcons.RandomSwitching(lagcons.paper_graphs(), period=1e-5)
+    with pytest.raises(lagcons.TopologyError, match="MAX_SWITCHES"):
+        _run(fleet, topology=many, t_final=200.0)

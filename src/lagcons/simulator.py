@@ -23,6 +23,7 @@ from typing import Any, Literal
 import numpy as np
 import pinocchio as pin
 
+from ._validation import plural, positive_number, real_array
 from .controller import BoundGains, DynamicFeedbackConsensus
 from .errors import (
     DelayError,
@@ -42,10 +43,28 @@ __all__ = [
     "simulate",
     "stability_step_limit",
     "RK4_STABILITY_CONSTANT",
+    "MAX_STEPS",
+    "MEMORY_FRACTION",
+    "MAX_RECORD_BYTES",
+    "MIN_DWELL_STEPS",
 ]
 
 #: RK4 is stable on s' = -M^-1 K_eff s for h < this * lambda_min(M) / lambda_max(K_eff).
 RK4_STABILITY_CONSTANT = 2.785
+
+#: simulate refuses a run of more RK4 steps than this: at ~10 us per robot and step
+#: (README, "What was measured") 1e10 steps of one robot take more than a day.
+MAX_STEPS = 10**10
+#: simulate refuses a run whose record (the Trajectory arrays) and delay history would
+#: need more memory than MEMORY_FRACTION of the machine's available memory
+#: (``MemAvailable`` in /proc/meminfo, when readable) ...
+MEMORY_FRACTION = 0.5
+#: ... or more than MAX_RECORD_BYTES (8 GiB) on any machine: a record that size is
+#: already too big to save, plot or replay comfortably. Pass ``record_every`` to thin it.
+MAX_RECORD_BYTES = 8 * 2**30
+#: simulate refuses a topology whose switch instants can be closer than this many steps:
+#: each switch cuts a step, so closer switches mean many RK4 sub-steps per step.
+MIN_DWELL_STEPS = 1e-3
 
 ExternalTorque = Callable[[float, int, np.ndarray, np.ndarray], Any]
 Progress = bool | None | Callable[[float, float], None]
@@ -489,14 +508,20 @@ class NetworkDynamics:
         q, v, _, _ = self.split(X)
         ext = self.external_torque
         assert ext is not None
+        m = self.m
         for i in range(self.n):
-            extra = np.asarray(ext(t, i, q[i].copy(), v[i].copy()), dtype=float)
-            if extra.shape != (self.m,) or not np.all(np.isfinite(extra)):
-                raise InvalidArgumentError(
-                    f"external_torque(t={t:.6g}, i={i}, ...) returned {extra!r}; "
-                    f"expected a finite array of shape ({self.m},)",
-                    value=extra,
-                    valid=(self.m,),
+            extra = ext(t, i, q[i].copy(), v[i].copy())
+            if not (
+                type(extra) is np.ndarray
+                and extra.dtype == np.float64
+                and extra.shape == (m,)
+                and np.isfinite(extra).all()
+            ):
+                extra = real_array(
+                    extra,
+                    f"external_torque(t={t:.6g}, i={i}, q, v)",
+                    shape=(m,),
+                    hint=": one torque per joint [N m]",
                 )
             self._tau_eff[i] += extra
 
@@ -737,23 +762,16 @@ def _progress_callback(progress: Progress, t_final: float) -> Callable[[float, f
     )
 
 
-def _as_fleet_array(name: str, value: Any, n: int, m: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (n, m):
-        raise ShapeError(
-            f"{name} has shape {arr.shape}; expected (n, m) = ({n}, {m}): one row per robot, "
-            "one column per joint",
-            value=arr.shape,
-            valid=(n, m),
-        )
-    if not np.all(np.isfinite(arr)):
-        bad = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
-        raise InvalidArgumentError(
-            f"{name}[{bad[0]}, {bad[1]}] is {arr[bad]}: values must be finite",
-            value=arr[bad],
-            valid="finite numbers",
-        )
-    return arr
+def _as_fleet_array(name: str, value: Any, n: int, m: int, unit: str = "") -> np.ndarray:
+    """A finite real (n, m) array: one row per robot, one column per joint."""
+    return real_array(
+        value,
+        name,
+        shape=(n, m),
+        expected=f"(n, m) = ({n}, {m})",
+        hint=f": one row per robot ({plural(n, 'robot')}), one column per joint ({m})",
+        unit=unit,
+    )
 
 
 def _initial_theta(theta_hat0: Any, robots: Sequence[Any]) -> list[np.ndarray]:
@@ -768,38 +786,27 @@ def _initial_theta(theta_hat0: Any, robots: Sequence[Any]) -> list[np.ndarray]:
                 valid="None (zeros), 'nominal', or one array (p_i,) per robot",
             )
         return [np.array(r.nominal_parameters, dtype=float) for r in robots]
+    if not isinstance(theta_hat0, Sequence) and not (
+        isinstance(theta_hat0, np.ndarray) and theta_hat0.ndim >= 1
+    ):
+        raise InvalidArgumentError(
+            f"theta_hat0 = {theta_hat0!r} ({type(theta_hat0).__name__}) is not understood",
+            value=theta_hat0,
+            valid="None (zeros), 'nominal', or one array (p_i,) per robot",
+        )
     if len(theta_hat0) != n:
         raise ShapeError(
-            f"theta_hat0 gives {len(theta_hat0)} estimates for {n} robots",
+            f"theta_hat0 gives {plural(len(theta_hat0), 'estimate')} for "
+            f"{plural(n, 'robot')}: one array (p_i,) per robot",
             value=len(theta_hat0),
             valid=n,
         )
     out = []
     for i, (th, r) in enumerate(zip(theta_hat0, robots)):
-        arr = np.asarray(th, dtype=float)
-        if arr.shape != (r.n_parameters,) or not np.all(np.isfinite(arr)):
-            raise ShapeError(
-                f"theta_hat0[{i}] has shape {arr.shape} (or non-finite entries); robot {i} "
-                f"({r.name}) has {r.n_parameters} parameters",
-                value=arr.shape,
-                valid=(r.n_parameters,),
-            )
-        out.append(arr)
+        p = int(r.n_parameters)
+        hint = f": robot {i} ({r.name}) has {plural(p, 'parameter')}"
+        out.append(real_array(th, f"theta_hat0[{i}]", shape=(p,), hint=hint).copy())
     return out
-
-
-def _check_positive(name: str, value: Any) -> float:
-    try:
-        f = float(value)
-    except (TypeError, ValueError):
-        f = float("nan")
-    if not math.isfinite(f) or f <= 0:
-        raise InvalidArgumentError(
-            f"{name} must be a positive finite number [s], got {value!r}",
-            value=value,
-            valid=f"{name} > 0",
-        )
-    return f
 
 
 def _versions() -> dict[str, str]:
@@ -840,7 +847,8 @@ def _as_topology(topology: Any, n: int) -> Any:
         )
     if topology.n != n:
         raise TopologyError(
-            f"the topology has {topology.n} vertices but the fleet has {n} robots",
+            f"the topology has {plural(topology.n, 'vertex', 'vertices')} but the fleet has "
+            f"{plural(n, 'robot')}",
             value=topology.n,
             valid=n,
         )
@@ -923,9 +931,13 @@ def simulate(
             valid="DynamicFeedbackConsensus(alpha, K, Gamma)",
         )
     topology = _as_topology(topology, n)
-    t_final = _check_positive("t_final", t_final)
-    dt = _check_positive("dt", dt)
-    if not isinstance(record_every, (int, np.integer)) or record_every < 1:
+    t_final = positive_number(t_final, "t_final", unit="s")
+    dt = positive_number(dt, "dt", unit="s")
+    if (
+        isinstance(record_every, bool)
+        or not isinstance(record_every, (int, np.integer))
+        or record_every < 1
+    ):
         raise InvalidArgumentError(
             f"record_every must be a positive integer, got {record_every!r}",
             value=record_every,
@@ -935,9 +947,9 @@ def simulate(
         raise InvalidArgumentError(
             f"step_check={step_check!r}", value=step_check, valid="'error', 'warn' or 'off'"
         )
-    q0a = _as_fleet_array("q0", q0, n, m)
-    v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m)
-    z0a = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m)
+    q0a = _as_fleet_array("q0", q0, n, m, "rad or m")
+    v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m, "rad/s or m/s")
+    z0a = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m, "rad/s or m/s")
     theta0 = _initial_theta(theta_hat0, robots)
     gains = controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
 
@@ -954,6 +966,22 @@ def simulate(
                 value=float(positive.min()),
                 valid=f"delays of 0 or >= dt; choose dt <= {positive.min():.6g} s",
             )
+
+    # sizes first: refuse (with the numbers) what would take days or all the memory
+    n_steps = _check_step_count(t_final, dt, n)
+    _check_switching(topology, t_final, dt)
+    switches = np.asarray(topology.switch_times(t_final), dtype=float)  # at most MAX_SWITCHES
+    _check_memory(
+        n,
+        m,
+        sum(int(r.n_parameters) for r in robots),
+        n_steps,
+        int(record_every),
+        dt,
+        t_final,
+        None if delay_matrix is None else float(delay_matrix.max()),
+        int(switches.size),
+    )
 
     limits = stability_step_limit(robots, gains)
     if step_check != "off" and dt > limits.min():
@@ -980,9 +1008,7 @@ def simulate(
     )
     x = dyn.pack(q0a, v0a, z0a, theta0)
 
-    n_steps = max(int(math.ceil(t_final / dt - 1e-9)), 1)
-    switches = np.asarray(topology.switch_times(t_final), dtype=float)
-    n_rec = n_steps // record_every + (1 if n_steps % record_every else 0) + 1
+    n_rec = _record_count(n_steps, record_every)
     rec = _Recorder(n_rec, n, m, dyn.p)
     callback = _progress_callback(progress, t_final)
 
@@ -1075,6 +1101,128 @@ def simulate(
         "versions": _versions(),
     }
     return rec.finish(dyn, robots, topology, gains, settings)
+
+
+def _record_count(n_steps: int, record_every: int) -> int:
+    """Samples recorded: one step in record_every, plus the final state."""
+    return n_steps // record_every + (1 if n_steps % record_every else 0) + 1
+
+
+def _sample_bytes(n: int, m: int, p_total: int) -> int:
+    """Bytes of one recorded sample: t, q, v, z, s, tau, graph index, energy, theta_hat."""
+    return 8 * (1 + 5 * n * m + 1 + n + p_total)
+
+
+def _history_bytes(n: int, m: int, max_delay: float | None, dt: float) -> int:
+    """An estimate of the delay history's buffer: 3 rows of n m floats per sample held, for
+    ``max_delay / dt`` samples, up to twice that as the buffer doubles while it fills."""
+    if not max_delay:
+        return 0
+    return 2 * 3 * 8 * n * m * (math.ceil(max_delay / dt) + 2)
+
+
+def _format_bytes(count: float) -> str:
+    return f"{count / 1e9:.3g} GB" if count >= 1e9 else f"{count / 1e6:.3g} MB"
+
+
+def _available_memory() -> int | None:
+    """``MemAvailable`` of /proc/meminfo [bytes], or None where it cannot be read."""
+    try:
+        with open("/proc/meminfo", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def _memory_limit() -> tuple[float, str]:
+    """The most bytes a run may record, and why (for the message)."""
+    available = _available_memory()
+    cap = float(MAX_RECORD_BYTES)
+    if available is not None and MEMORY_FRACTION * available < cap:
+        share = f"{MEMORY_FRACTION:.0%} of the {_format_bytes(available)} of memory available"
+        return MEMORY_FRACTION * available, share
+    return cap, "the cap lagcons.simulator.MAX_RECORD_BYTES"
+
+
+def _check_step_count(t_final: float, dt: float, n: int) -> int:
+    """The number of RK4 steps, refusing more than MAX_STEPS (before any allocation)."""
+    ratio = t_final / dt
+    if not ratio <= MAX_STEPS:
+        days = ratio * n * 1e-5 / 86400
+        raise InvalidArgumentError(
+            f"t_final / dt = {t_final:g} s / {dt:g} s = {ratio:.3g} RK4 steps, more than "
+            f"MAX_STEPS = {MAX_STEPS:.0e} (at ~10 us per robot and step, about {days:.3g} days "
+            f"for {plural(n, 'robot')}); use t_final <= {MAX_STEPS * dt:.4g} s or a larger dt",
+            value=ratio,
+            valid=f"t_final / dt <= {MAX_STEPS:.0e}",
+        )
+    return max(int(math.ceil(ratio - 1e-9)), 1)
+
+
+def _check_switching(topology: Any, t_final: float, dt: float) -> None:
+    """Refuse switch instants closer than MIN_DWELL_STEPS * dt (they would split every step)."""
+    min_dwell = getattr(topology, "min_dwell", None)
+    if min_dwell is None:
+        return
+    dwell = float(min_dwell(t_final))
+    floor = MIN_DWELL_STEPS * dt
+    if dwell < floor:
+        count = int(topology.max_switches(t_final))
+        raise TopologyError(
+            f"{topology.describe()}: switch instants can be {dwell:.3g} s apart, less than "
+            f"{MIN_DWELL_STEPS:g} of the step dt = {dt:g} s: up to {count:,} switches before "
+            f"t_final = {t_final:g} s, each cutting an RK4 step. Switch at most every "
+            f"{floor:.3g} s (a period or T_D >= {floor:.3g} s; the paper's is 0.05 s)",
+            value=dwell,
+            valid=f"switch instants at least {floor:.3g} s apart",
+        )
+
+
+def _check_memory(
+    n: int,
+    m: int,
+    p_total: int,
+    n_steps: int,
+    record_every: int,
+    dt: float,
+    t_final: float,
+    max_delay: float | None,
+    n_switches: int,
+) -> None:
+    """Refuse a run whose record would exceed the memory limit, suggesting what would fit."""
+    sample = _sample_bytes(n, m, p_total)
+    history = _history_bytes(n, m, max_delay, dt)
+    switch_list = 40 * n_switches  # an array and a list of Python floats
+    fixed = history + switch_list
+    samples = _record_count(n_steps, record_every)
+    total = samples * sample + fixed
+    limit, why = _memory_limit()
+    if total <= limit:
+        return
+    fits = int((limit - fixed) // sample)  # samples that fit
+    parts = f"{samples:,} samples of {sample} B"
+    if history:
+        parts += f" + {_format_bytes(history)} of delay history"
+    if switch_list:
+        parts += f" + {_format_bytes(switch_list)} for {n_switches:,} switch instants"
+    if fits >= 2:
+        every = max(math.ceil(n_steps / (fits - 1)), record_every + 1)
+        t_fit = (fits - 1) * record_every * dt
+        hint = (
+            f"pass record_every = {every} (or more) to record fewer samples, or use "
+            f"t_final <= {t_fit:.4g} s"
+        )
+    else:
+        hint = "even 2 samples do not fit: use shorter delays, a larger dt or fewer robots"
+    raise InvalidArgumentError(
+        f"this run would record about {_format_bytes(total)} ({parts}) over "
+        f"t_final = {t_final:g} s, more than the limit of {_format_bytes(limit)} ({why}); " + hint,
+        value=total,
+        valid=f"at most {_format_bytes(limit)}",
+    )
 
 
 def _raise_diverged(dyn: NetworkDynamics, x: np.ndarray, t: float) -> None:
