@@ -166,7 +166,7 @@ def test_dof_mismatch_and_wrong_q0_length_fail_at_build(tmp_path):
         load_scenario(ur).build()
     assert info.value.key == "robots[1]"
     short = write(tmp_path, BASE.replace('q0 = ["pi/6", 0.5]', "q0 = [0.1]"), "q.toml")
-    with pytest.raises(lagcons.ScenarioError, match="1 values for a robot with 2 joints"):
+    with pytest.raises(lagcons.ScenarioError, match="1 value for a robot with 2 joints"):
         load_scenario(short).build()
 
 
@@ -200,3 +200,105 @@ def test_run_scenario_writes_everything_or_nothing(tmp_path, monkeypatch):
         lagcons.run_scenario(scenario, tmp_path / "out", quiet=True, figures=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "s.toml"]
     assert (tmp_path / "out" / "trajectory.npz").is_file()
+
+
+# ---------------------------------------------------------------- the key at fault (issue 10)
+ZERO_AXIS_URDF = (
+    Path(__file__).resolve().parents[1] / "robots" / "planar_2link_0.urdf"
+).read_text()
+ZERO_AXIS_URDF = ZERO_AXIS_URDF.replace('<axis xyz="0.0 1.0 0.0" />', '<axis xyz="0 0 0" />', 1)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "fragment"),
+    [
+        (
+            "paper_arm = 1\n",
+            'paper_arm = 1\nlocked_joints = ["elbow"]\n',
+            "robots[1].locked_joints",
+            "locked joint 'elbow' is not a joint",
+        ),
+        (
+            "paper_arm = 1\n",
+            'paper_arm = 1\nlocked_joints = ["joint1", "joint2"]\n',
+            "robots[1].locked_joints",
+            "locks every joint",
+        ),
+        (
+            "paper_arm = 1\n",
+            "paper_arm = 1\narmature = [0.1, 0.1, 0.1]\n",
+            "robots[1].armature",
+            "armature has shape (3,)",
+        ),
+        ("K = 30.0", "K = [[1.0, 2.0], [0.0, 1.0]]", "controller.K", "symmetric"),
+        ("Gamma = 6.0", "Gamma = [[1.0, 0.0], [0.0, 1.0]]", "controller.Gamma", "parameter count"),
+        ('kind = "fixed"', 'kind = "random"\ndwell = [0.1, 0.05]', "topology.dwell", "T_D = 0.1"),
+        (
+            'kind = "fixed"',
+            'kind = "schedule"\nswitch_times = [0.1, 0.05]\nsequence = [0, 0, 0]',
+            "topology.switch_times",
+            "not increasing",
+        ),
+        (
+            'kind = "fixed"',
+            'kind = "schedule"\nswitch_times = [0.1]\nsequence = [0, 4]',
+            "topology.sequence",
+            "sequence[1] = 4",
+        ),
+        ('kind = "fixed"', 'kind = "random"\nperiod = 1e-9', "topology.period", "1e-09 s apart"),
+        ("dt = 0.005", "dt = 0.005\ndelays = 0.001", "delays", "shorter than dt = 0.005 s"),
+    ],
+)
+def test_build_errors_name_the_key_at_fault(tmp_path, old, new, key, fragment):
+    """Errors found while building name the key that caused them, not the robot's source."""
+    path = write(tmp_path, BASE.replace(old, new, 1))
+    with pytest.raises(lagcons.ScenarioError) as info:
+        load_scenario(path).build()
+    assert info.value.key == key, str(info.value)
+    assert fragment in str(info.value) and str(path) in str(info.value)
+
+
+def test_model_file_errors_name_the_source_key(tmp_path):
+    """A degenerate URDF is reported under robots[k].urdf, naming the joint."""
+    (tmp_path / "flat.urdf").write_text(ZERO_AXIS_URDF)
+    path = write(tmp_path, BASE.replace("paper_arm = 1\n", 'urdf = "flat.urdf"\n', 1))
+    with pytest.raises(lagcons.ScenarioError, match="joint 'joint1'.*zero axis") as info:
+        load_scenario(path).build()
+    assert info.value.key == "robots[1].urdf"
+    bad_example = write(
+        tmp_path, BASE.replace("paper_arm = 1\n", 'example = "ur5"\nlocked_joints = ["x"]\n')
+    )
+    with pytest.raises(lagcons.ScenarioError, match="locked joint 'x'") as info:
+        load_scenario(bad_example).build()
+    assert info.value.key == "robots[1].locked_joints"
+
+
+def test_perturb_errors_name_the_perturb_key(tmp_path):
+    """An error while perturbing the parameters is reported under robots[k].perturb."""
+    import dataclasses
+
+    scenario = load_scenario(write(tmp_path, BASE))
+    spec = dataclasses.replace(scenario.robots[1], perturb=(1.5, 0))
+    broken = dataclasses.replace(scenario, robots=(scenario.robots[0], spec))
+    with pytest.raises(lagcons.ScenarioError, match=r"spread=1.5 must be in \[0, 1\)") as info:
+        broken.build_robots()
+    assert info.value.key == "robots[1].perturb"
+
+
+def test_unreadable_scenario_files_are_scenario_errors(tmp_path):
+    """A non-UTF-8 file and a directory raise ScenarioError naming the path."""
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes(BASE.replace('name = "x"', "").encode() + b'description = "caf\xe9"\n')
+    with pytest.raises(lagcons.ScenarioError, match=r"not UTF-8 text \(byte 0xe9") as info:
+        load_scenario(latin)
+    assert info.value.file == str(latin)
+    (tmp_path / "inside.toml").write_text(BASE)
+    with pytest.raises(lagcons.ScenarioError, match="is a directory.*inside.toml") as info:
+        load_scenario(tmp_path)
+    assert info.value.file == str(tmp_path)
+    folder = tmp_path / "arm.urdf"
+    folder.mkdir()
+    path = write(tmp_path, BASE.replace("paper_arm = 1\n", 'urdf = "arm.urdf"\n', 1), "d.toml")
+    with pytest.raises(lagcons.ScenarioError, match="is a directory, not a URDF") as info:
+        load_scenario(path)
+    assert info.value.key == "robots[1].urdf"

@@ -80,6 +80,7 @@ from typing import Any, Literal, NamedTuple, NoReturn, TypedDict, cast
 
 import numpy as np
 
+from ._validation import plural
 from .errors import LagconsError, ScenarioError
 
 if sys.version_info >= (3, 11):
@@ -268,10 +269,22 @@ class Scenario:
                 dwell=None if dwell is None else tuple(dwell),
             )
         except LagconsError as exc:
-            raise self._error(exc.message, "topology", exc.value, exc.valid) from exc
+            key = f"topology.{exc.argument}" if exc.argument else "topology"
+            raise self._error(exc.message, key, exc.value, exc.valid) from exc
+
+    def _switching_key(self) -> str:
+        """The key that sets how often the topology switches."""
+        if self.kind == "schedule":
+            return "topology.switch_times"
+        return "topology.dwell" if "dwell" in self.topology_options else "topology.period"
 
     def build_robots(self) -> list[Any]:
-        """Load the fleet (``lagcons.Robot``), in file order, copies expanded."""
+        """Load the fleet (``lagcons.Robot``), in file order, copies expanded.
+
+        An error names the key at fault: ``robots[k].locked_joints``,
+        ``robots[k].armature``, ``robots[k].perturb``, ``gravity``, or the
+        source key (``paper_arm``, ``example``, ``urdf``) for the model itself.
+        """
         from .paper_arms import paper_arm_paths
         from .robot import Robot
 
@@ -300,18 +313,28 @@ class Scenario:
                     robot = Robot.from_urdf(
                         what, name=spec.name, locked_joints=spec.locked_joints or (), **common
                     )
-                if spec.perturb is not None:
-                    spread, seed = spec.perturb
-                    robot = robot.with_parameters_scaled(seed=seed, spread=spread)
             except LagconsError as exc:
-                raise self._error(exc.message, f"{spec.key}.{kind}", what, exc.valid) from exc
+                if exc.argument == "gravity":
+                    key, value = "gravity", list(self.gravity)
+                elif exc.argument in ("locked_joints", "armature"):
+                    key, value = f"{spec.key}.{exc.argument}", getattr(spec, exc.argument)
+                else:  # the model itself (file, example name, mimic joints, inertias...)
+                    key, value = f"{spec.key}.{kind}", what
+                raise self._error(exc.message, key, value, exc.valid) from exc
+            if spec.perturb is not None:
+                spread, seed = spec.perturb
+                try:
+                    robot = robot.with_parameters_scaled(seed=seed, spread=spread)
+                except LagconsError as exc:
+                    key = f"{spec.key}.perturb"
+                    raise self._error(exc.message, key, list(spec.perturb), exc.valid) from exc
             robots.append(robot)
         m0 = robots[0].dof
         for spec, robot in zip(self.robots, robots):
             if robot.dof != m0:
                 raise self._error(
-                    f"robot {spec.name!r} has {robot.dof} joints but {self.robots[0].name!r} "
-                    f"has {m0}: a fleet needs one dof",
+                    f"robot {spec.name!r} has {plural(robot.dof, 'joint')} but "
+                    f"{self.robots[0].name!r} has {m0}: a fleet needs one dof",
                     spec.key,
                     robot.dof,
                     m0,
@@ -319,8 +342,8 @@ class Scenario:
             for name, vec in (("q0", spec.q0), ("v0", spec.v0)):
                 if vec is not None and len(vec) != robot.dof:
                     raise self._error(
-                        f"{len(vec)} values for a robot with {robot.dof} joints "
-                        f"({', '.join(robot.joint_names)})",
+                        f"{plural(len(vec), 'value')} for a robot with "
+                        f"{plural(robot.dof, 'joint')} ({', '.join(robot.joint_names)})",
                         f"{spec.key}.{name}",
                         list(vec),
                         f"{robot.dof} numbers",
@@ -328,7 +351,7 @@ class Scenario:
         for k, push in enumerate(self.pushes):
             if len(push.torque) != m0:
                 raise self._error(
-                    f"{len(push.torque)} torques for robots with {m0} joints",
+                    f"{plural(len(push.torque), 'torque')} for robots with {plural(m0, 'joint')}",
                     f"pushes[{k}].torque",
                     list(push.torque),
                     f"{m0} numbers [N m]",
@@ -344,6 +367,7 @@ class Scenario:
         """
         from .controller import DynamicFeedbackConsensus
         from .delays import validate_delays
+        from .simulator import _check_switching
 
         robots = self.build_robots()
         topology = self.build_topology()
@@ -351,12 +375,26 @@ class Scenario:
             controller = DynamicFeedbackConsensus(self.alpha, self.K, self.Gamma)
             controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
         except LagconsError as exc:
-            raise self._error(exc.message, "controller", exc.value, exc.valid) from exc
+            key = f"controller.{exc.argument}" if exc.argument else "controller"
+            raise self._error(exc.message, key, exc.value, exc.valid) from exc
+        try:
+            _check_switching(topology, self.t_final, self.dt)
+        except LagconsError as exc:
+            raise self._error(exc.message, self._switching_key(), exc.value, exc.valid) from exc
         if self.delays is not None:
             try:
-                validate_delays(self.delays, topology)
+                delays = validate_delays(self.delays, topology)
             except LagconsError as exc:
-                raise self._error(exc.message, "delays", self.delays, exc.valid) from exc
+                raise self._error(exc.message, "delays", exc.value, exc.valid) from exc
+            positive = delays[delays > 0]
+            if positive.size and positive.min() < self.dt * (1 - 1e-9):
+                raise self._error(
+                    f"the smallest positive delay ({positive.min():g} s) is shorter than "
+                    f"dt = {self.dt:g} s: delays must be 0 or >= dt",
+                    "delays",
+                    float(positive.min()),
+                    f"delays of 0 or >= {self.dt:g} s (or dt <= {positive.min():g} s)",
+                )
         m = robots[0].dof
         q0 = np.array([s.q0 if s.q0 is not None else np.zeros(m) for s in self.robots], float)
         v0 = np.array([s.v0 if s.v0 is not None else np.zeros(m) for s in self.robots], float)
@@ -464,7 +502,7 @@ class _Reader:
             self.error(f"{value!r} is not a list of numbers", key, value, "a list of numbers")
         out = tuple(self.number(x, f"{key}[{k}]") for k, x in enumerate(value))
         if size is not None and len(out) != size:
-            self.error(f"{len(out)} numbers given", key, value, f"{size} numbers")
+            self.error(f"{plural(len(out), 'number')} given", key, value, f"{size} numbers")
         return out
 
     def matrix(self, value: Any, key: str) -> list[list[float]]:
@@ -569,16 +607,33 @@ def load_scenario(path: str | os.PathLike[str], *, base_dir: str | Path | None =
     Raises
     ------
     ScenarioError
-        For a missing or malformed file, an unknown key (the nearest valid key
-        is suggested), a bad value or a missing URDF; the message names the
-        file, the key and the value.
+        For a missing, unreadable, non-UTF-8 or malformed file (or a directory),
+        an unknown key (the nearest valid key is suggested), a bad value or a
+        missing URDF; the message names the file, the key and the value.
     """
     p = Path(path)
     file = str(p)
     reader = _Reader(file)
+    if p.is_dir():
+        inside = sorted(f.name for f in p.glob("*.toml"))
+        hint = f"; it holds {', '.join(inside[:5])}" if inside else " (with no .toml file in it)"
+        reader.error(f"is a directory, not a scenario file{hint}", None, file, "a .toml file")
     if not p.is_file():
         reader.error("no such scenario file", None, file, "an existing .toml file")
-    text = p.read_text(encoding="utf-8")
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        reader.error(f"cannot be read: {exc.strerror or exc}", None, file, "a readable file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        reader.error(
+            f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+            "TOML files are UTF-8",
+            None,
+            file,
+            "a UTF-8 encoded TOML file",
+        )
     try:
         doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -627,7 +682,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
             delays = r.matrix(d, "delays")
             if len(delays) != n or len(delays[0]) != n:
                 r.error(
-                    f"a {len(delays)} x {len(delays[0])} matrix for {n} robots",
+                    f"a {len(delays)} x {len(delays[0])} matrix for {plural(n, 'robot')}",
                     "delays",
                     d,
                     f"an {n} x {n} matrix",
@@ -721,6 +776,13 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
             if not isinstance(what, str):
                 r.error(f"{what!r} is not a path", f"{key}.urdf", what, "a path to a .urdf")
             full = (base_dir / what).resolve()
+            if full.is_dir():
+                r.error(
+                    f"{str(full)!r} is a directory, not a URDF file",
+                    f"{key}.urdf",
+                    what,
+                    "a path to an existing .urdf, relative to the scenario file",
+                )
             if not full.is_file():
                 r.error(
                     f"no URDF file at {str(full)!r}",
@@ -815,7 +877,7 @@ def _per_copy(
     if count > 1 and isinstance(v, list) and v and isinstance(v[0], list):
         if len(v) != count:
             r.error(
-                f"{len(v)} lists for count = {count} copies",
+                f"{plural(len(v), 'list')} for count = {count} copies",
                 f"{key}.{vkey}",
                 v,
                 f"one list, or {count} lists",
@@ -843,7 +905,8 @@ def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...],
         graphs: tuple[Any, ...] = paper_graphs()
         if n != graphs[0].n:
             r.error(
-                f"the paper graphs have {graphs[0].n} vertices but the fleet has {n} robots",
+                f"the paper graphs have {graphs[0].n} vertices but the fleet has "
+                f"{plural(n, 'robot')}",
                 "topology.paper",
                 paper,
                 "a fleet of 6 robots, or your own [[topology.graphs]]",
@@ -863,7 +926,7 @@ def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...],
                     adj = r.matrix(gt["adjacency"], f"{key}.adjacency")
                     if len(adj) != n or len(adj[0]) != n:
                         r.error(
-                            f"a {len(adj)} x {len(adj[0])} matrix for {n} robots",
+                            f"a {len(adj)} x {len(adj[0])} matrix for {plural(n, 'robot')}",
                             f"{key}.adjacency",
                             adj,
                             f"{n} x {n}",
