@@ -118,3 +118,19 @@ def test_one_robot_summaries_are_singular():
     assert "1 graph on 2 robots, 1 switch " in schedule.describe()
     report = lagcons.check_joint_connectivity(schedule, 2.0)
     assert "1 switch," in str(report)
+
+
+def test_robot_layer_odds_and_ends():
+    """find_base_parameters, locked positions and n_samples refuse non-real or boolean input."""
+    with pytest.raises(
+        lagcons.ShapeError, match=r"samples has shape \(4, 3\), expected \(any, 2\)"
+    ):
+        lagcons.find_base_parameters(np.ones((4, 3)), ("a", "b"))
+    with pytest.raises(lagcons.InvalidArgumentError, match="samples cannot be read.*complex"):
+        lagcons.find_base_parameters(np.ones((4, 2), complex), ("a", "b"))
+    arm = lagcons.paper_arm_paths()[0]
+    with pytest.raises(lagcons.InvalidArgumentError, match="position True is not a number"):
+        lagcons.Robot.from_urdf(arm, locked_joints={"joint2": True}, load_geometry=False)
+    robot = lagcons.Robot.from_urdf(arm, load_geometry=False)
+    with pytest.raises(lagcons.InvalidArgumentError, match="n_samples=True"):
+        robot.mass_matrix_min_eigenvalue(n_samples=True)

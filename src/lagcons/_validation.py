@@ -40,7 +40,7 @@ _SHOWN = 12
 
 def plural(count: int, noun: str, many: str | None = None) -> str:
     """``"1 robot"``, ``"2 robots"``; ``many`` for irregular plurals (``"switches"``)."""
-    return f"{count} {noun if count == 1 else (many or noun + 's')}"
+    return f"{count:,} {noun if count == 1 else (many or noun + 's')}"
 
 
 @contextlib.contextmanager

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from ._validation import positive_number, real_array
+
 __all__ = ["BaseParameters", "find_base_parameters"]
 
 
@@ -73,7 +75,10 @@ def find_base_parameters(
     rtol:
         A pivot |R_kk| counts as nonzero when above ``rtol * |R_00|``.
     """
-    samples = np.asarray(samples, dtype=float)
+    rtol = positive_number(rtol, "rtol")
+    samples = real_array(
+        samples, "samples", shape=(None, len(names)), hint=": one column per full parameter name"
+    )
     p_full = samples.shape[1]
     _, r_factor, perm = scipy.linalg.qr(samples, mode="economic", pivoting=True)
     diagonal = np.abs(np.diag(r_factor))

@@ -175,7 +175,7 @@ def _expand(name: str, gain: Any, sizes: list[int], n: int, what: str) -> tuple[
             raise ControllerError(
                 f"{name} lists {plural(len(gain), 'gain')} for a fleet of {plural(n, 'robot')}",
                 value=len(gain),
-                valid=f"{n} gains (one per robot)",
+                valid=f"{plural(n, 'gain')} (one per robot)",
             )
         per = gain
     else:

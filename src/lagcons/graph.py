@@ -154,7 +154,7 @@ class Digraph:
                 raise GraphError(
                     f"{plural(len(ws), 'weight')} given for {plural(len(pairs), 'edge')}",
                     value=len(ws),
-                    valid=f"a scalar or {len(pairs)} weights",
+                    valid=f"a scalar or {plural(len(pairs), 'weight')}",
                 )
         w = np.zeros((n, n))
         for k, (e, x) in enumerate(zip(pairs, ws, strict=True)):

@@ -578,6 +578,8 @@ class Robot:
                     valid=names,
                 )
             try:
+                if isinstance(position, (bool, str, bytes)):
+                    raise TypeError(position)
                 value = float(position)
             except (TypeError, ValueError):
                 raise InvalidArgumentError(
@@ -848,7 +850,11 @@ class Robot:
         revolute joints, [-1, 1] m for unbounded prismatic ones); the neutral
         q = 0 is included. An estimate (an upper bound of the true minimum).
         """
-        if not (isinstance(n_samples, (int, np.integer)) and n_samples >= 1):
+        if not (
+            isinstance(n_samples, (int, np.integer))
+            and not isinstance(n_samples, bool)
+            and n_samples >= 1
+        ):
             raise InvalidArgumentError(
                 f"n_samples={n_samples!r} must be a positive integer", value=n_samples, valid=">= 1"
             )

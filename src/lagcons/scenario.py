@@ -346,7 +346,7 @@ class Scenario:
                         f"{plural(robot.dof, 'joint')} ({', '.join(robot.joint_names)})",
                         f"{spec.key}.{name}",
                         list(vec),
-                        f"{robot.dof} numbers",
+                        plural(robot.dof, "number"),
                     )
         for k, push in enumerate(self.pushes):
             if len(push.torque) != m0:
@@ -354,7 +354,7 @@ class Scenario:
                     f"{plural(len(push.torque), 'torque')} for robots with {plural(m0, 'joint')}",
                     f"pushes[{k}].torque",
                     list(push.torque),
-                    f"{m0} numbers [N m]",
+                    f"{plural(m0, 'number')} [N m]",
                 )
         return robots
 

@@ -1173,9 +1173,10 @@ def _check_switching(topology: Any, t_final: float, dt: float) -> None:
         count = int(topology.max_switches(t_final))
         raise TopologyError(
             f"{topology.describe()}: switch instants can be {dwell:.3g} s apart, less than "
-            f"{MIN_DWELL_STEPS:g} of the step dt = {dt:g} s: up to {count:,} switches before "
-            f"t_final = {t_final:g} s, each cutting an RK4 step. Switch at most every "
-            f"{floor:.3g} s (a period or T_D >= {floor:.3g} s; the paper's is 0.05 s)",
+            f"{MIN_DWELL_STEPS:g} of the step dt = {dt:g} s: up to "
+            f"{plural(count, 'switch', 'switches')} before t_final = {t_final:g} s, each "
+            f"cutting an RK4 step. Switch at most every {floor:.3g} s (a period or T_D >= "
+            f"{floor:.3g} s; the paper's is 0.05 s)",
             value=dwell,
             valid=f"switch instants at least {floor:.3g} s apart",
         )

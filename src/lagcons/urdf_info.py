@@ -22,6 +22,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from ._validation import plural
 from .errors import (
     InvalidArgumentError,
     RobotFileNotFoundError,
@@ -100,7 +101,7 @@ def _numbers(
         ) from None
     if len(values) != count:
         raise URDFParseError(
-            f"{context}: {tag} has {len(values)} numbers, expected {count}",
+            f"{context}: {tag} has {plural(len(values), 'number')}, expected {count}",
             value=text,
             valid=f"{count} decimal numbers",
         )
