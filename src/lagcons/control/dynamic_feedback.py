@@ -21,8 +21,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import numpy as np
-
+from .._validation import blame, positive_number
 from ..errors import ControllerError
 from .gains import (
     BoundGains,
@@ -61,21 +60,12 @@ class DynamicFeedbackConsensus:
     """
 
     def __init__(self, alpha: float, K: Gain, Gamma: Gain) -> None:
-        try:
-            alpha_f = float(alpha)
-        except (TypeError, ValueError):
-            raise ControllerError(
-                f"alpha must be a positive number, got {alpha!r}", value=alpha, valid="alpha > 0"
-            ) from None
-        if not np.isfinite(alpha_f) or alpha_f <= 0:
-            raise ControllerError(
-                f"alpha must be a positive finite number, got {alpha!r}",
-                value=alpha,
-                valid="alpha > 0",
-            )
-        self.alpha = alpha_f
-        self.K = check_gain_form("K", K)
-        self.Gamma = check_gain_form("Gamma", Gamma)
+        with blame("alpha"):
+            self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
+        with blame("K"):
+            self.K = check_gain_form("K", K)
+        with blame("Gamma"):
+            self.Gamma = check_gain_form("Gamma", Gamma)
 
     def __repr__(self) -> str:
         return (
@@ -98,8 +88,12 @@ class DynamicFeedbackConsensus:
             p_i of each robot.
         """
         n = len(dofs)
-        K = expand_gain("K", self.K, list(dofs), n, "the robot's dof m")
-        G = expand_gain("Gamma", self.Gamma, list(n_parameters), n, "the robot's parameter count p")
+        with blame("K"):
+            K = expand_gain("K", self.K, list(dofs), n, "the robot's dof m")
+        with blame("Gamma"):
+            G = expand_gain(
+                "Gamma", self.Gamma, list(n_parameters), n, "the robot's parameter count p"
+            )
         return BoundGains(
             alpha=self.alpha,
             K=K,

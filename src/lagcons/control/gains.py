@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import plural, real_array
 from ..errors import ControllerError
 
 __all__ = [
@@ -52,13 +53,7 @@ def check_gain_form(name: str, gain: Gain) -> Any:
                 f"{name}: an empty list of gains", value=gain, valid="one gain per robot"
             )
         return [check_gain_form(f"{name}[{i}]", g) for i, g in enumerate(gain)]
-    arr = np.asarray(gain, dtype=float) if _is_numeric(gain) else None
-    if arr is None:
-        raise ControllerError(
-            f"{name} must be a number or a matrix, got {gain!r}",
-            value=gain,
-            valid="a positive scalar, a symmetric positive definite matrix, or one per robot",
-        )
+    arr = real_array(gain, name, finite=False, error=ControllerError)
     if arr.ndim == 0:
         if not np.isfinite(arr) or arr <= 0:
             raise ControllerError(
@@ -98,23 +93,15 @@ def check_gain_form(name: str, gain: Gain) -> Any:
     return arr
 
 
-def _is_numeric(x: Any) -> bool:
-    try:
-        np.asarray(x, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
 def expand_gain(
     name: str, gain: Any, sizes: list[int], n: int, what: str
 ) -> tuple[np.ndarray, ...]:
     if isinstance(gain, list):
         if len(gain) != n:
             raise ControllerError(
-                f"{name} lists {len(gain)} gains for a fleet of {n} robots",
+                f"{name} lists {plural(len(gain), 'gain')} for a fleet of {plural(n, 'robot')}",
                 value=len(gain),
-                valid=f"{n} gains (one per robot)",
+                valid=f"{plural(n, 'gain')} (one per robot)",
             )
         per = gain
     else:
