@@ -606,3 +606,41 @@ def test_switching_faster_than_the_step_is_refused_quickly(fleet):
     many = lagcons.RandomSwitching(lagcons.paper_graphs(), period=1e-5)
     with pytest.raises(lagcons.TopologyError, match="MAX_SWITCHES"):
         _run(fleet, topology=many, t_final=200.0)
+
+
+def test_per_robot_law_equals_the_batched_stage(mixed_fleet):
+    """DynamicFeedbackConsensus's per-robot protocol methods (the paper's equations, tagged
+    in control/dynamic_feedback.py) give the batched kernel's torques and rates, robot by
+    robot, on a mixed fleet with matrix gains and delayed neighbours."""
+    ctrl = _mixed_gains(mixed_fleet)
+    assert isinstance(ctrl, lagcons.Controller) and ctrl.kind == "dynamic_feedback"
+    gains = ctrl.bind(mixed_fleet)
+    graph = lagcons.paper_graphs()[2]
+    delays = np.full((6, 6), 0.05)
+    dyn = lagcons.NetworkDynamics(mixed_fleet, gains, [graph], delays=delays)
+    rng = np.random.default_rng(11)
+    x = rng.standard_normal(dyn.size)
+    q, v, z, theta = dyn.split(x)
+    # a history of xi: constant old values, so xi_j(t - T) is known exactly
+    xi_old = rng.standard_normal((6, 2))
+    dyn.history.start(xi_old)
+    dx = dyn.derivative(0.01, x, 0)  # t - T < 0: the delayed xi_j are xi_old
+    _, dv, dz, dtheta = dyn.split(dx)
+    W = np.asarray(graph.adjacency)
+    for i, r in enumerate(mixed_fleet):
+        th = theta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]]
+        x_i = np.concatenate([z[i], th])
+        y_i = ctrl.signal(i, r, q[i], v[i], x_i)
+        e_i = sum(W[i, j] * (y_i - xi_old[j]) for j in range(6))
+        tau, x_dot = ctrl.control(i, r, 0.01, q[i], v[i], x_i, e_i)
+        np.testing.assert_allclose(tau, dyn.tau[i], rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(x_dot[:2], dz[i], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            x_dot[2:], dtheta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]], atol=1e-10
+        )
+        np.testing.assert_allclose(r.forward_dynamics(q[i], v[i], tau), dv[i], atol=1e-9)
+        assert ctrl.state_size(r) == 2 + r.n_parameters
+        assert [name for name, _ in ctrl.state_parts(r)] == ["z", "theta_hat"]
+        rate = ctrl.signal_rate(i, r, q[i], v[i], x_i, dv[i], x_dot)
+        default = lagcons.Controller.signal_rate(ctrl, i, r, q[i], v[i], x_i, dv[i], x_dot)
+        np.testing.assert_allclose(rate, default, rtol=1e-7, atol=1e-8)

@@ -12,14 +12,21 @@ with T_ij = 0 when there is no delay (Theorem 1). The controller reads only
 its own robot's q_i, v_i and the received xi_j; it never differentiates the
 switching weights w_ij(t) (Remark 1): z_i' is computed, not differentiated.
 
-This module holds the gains and their validation. The equations are evaluated
-for the whole fleet at once by :class:`lagcons.simulator.NetworkDynamics`.
+The per-robot methods of :class:`DynamicFeedbackConsensus` (``signal``,
+``control``) are the law as written in the paper, one line per equation, each
+tagged with its number; they are the definition. The simulator evaluates the
+same equations for the whole fleet at once in
+:class:`lagcons.sim.simulator.NetworkDynamics` (batched, preallocated), and
+the test suite holds the two equal (``tests/test_controllers.py``,
+``tests/test_simulator.py::test_batched_agrees_with_reference``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
 
 from .._validation import blame, positive_number
 from ..errors import ControllerError
@@ -29,15 +36,24 @@ from .gains import (
     check_gain_form,
     common_scalar,
     expand_gain,
+    gain_for,
     gain_json,
     gain_repr,
 )
+from .protocol import Controller, StatePart
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
 
 __all__ = ["DynamicFeedbackConsensus", "BoundGains", "Gain"]
 
 
-class DynamicFeedbackConsensus:
-    """Gains of the paper's controller.
+class DynamicFeedbackConsensus(Controller):
+    """The paper's dynamic-feedback adaptive consensus controller, eqs. (3)-(5), (25).
+
+    Signal y_i = xi_i = v_i + alpha q_i (k = m, eq. (14)); state x_i = (z_i,
+    theta_hat_i) (parts ``"z"`` (m) and ``"theta_hat"`` (p_i)), z_i(0) = 0 and
+    theta_hat_i(0) = 0 as in the paper.
 
     Parameters
     ----------
@@ -59,6 +75,8 @@ class DynamicFeedbackConsensus:
     The paper's gains: ``DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)``.
     """
 
+    kind = "dynamic_feedback"
+
     def __init__(self, alpha: float, K: Gain, Gamma: Gain) -> None:
         with blame("alpha"):
             self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
@@ -75,18 +93,96 @@ class DynamicFeedbackConsensus:
 
     def to_dict(self) -> dict[str, Any]:
         """The gains as plain JSON-able values (for a trajectory's settings)."""
-        return {"alpha": self.alpha, "K": gain_json(self.K), "Gamma": gain_json(self.Gamma)}
+        return {
+            "kind": self.kind,
+            "alpha": self.alpha,
+            "K": gain_json(self.K),
+            "Gamma": gain_json(self.Gamma),
+        }
 
-    def bind(self, dofs: Sequence[int], n_parameters: Sequence[int]) -> BoundGains:
+    # -- the protocol: the law for robot i, as in the paper ------------------------------
+    def signal_size(self, robot: Robot) -> int:
+        """k = m: xi_i has one entry per joint."""
+        return int(robot.dof)
+
+    def state_size(self, robot: Robot) -> int:
+        """r_i = m + p_i: z_i and theta_hat_i."""
+        return int(robot.dof) + int(robot.n_parameters)
+
+    def state_parts(self, robot: Robot) -> Sequence[StatePart]:
+        """``("z", m)`` then ``("theta_hat", p_i)``."""
+        return [("z", int(robot.dof)), ("theta_hat", int(robot.n_parameters))]
+
+    def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """z_i(0) = 0, theta_hat_i(0) = 0 (the paper's Simulation 1)."""
+        return np.zeros(self.state_size(robot))
+
+    def signal(
+        self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
+    ) -> np.ndarray:
+        """xi_i = v_i + alpha q_i, eq. (14): the only quantity sent (Remark 4)."""
+        return v + self.alpha * q  # (14)
+
+    def signal_rate(
+        self,
+        i: int,
+        robot: Robot,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        a: np.ndarray,
+        x_dot: np.ndarray,
+    ) -> np.ndarray:
+        """xi_i' = a_i + alpha v_i."""
+        return a + self.alpha * v
+
+    def control(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """tau_i and (z_i', theta_hat_i') from e_i = sum_j w_ij(t) [xi_i - xi_j(t - T_ij)]."""
+        m = int(robot.dof)
+        z, theta_hat = x[:m], x[m:]
+        K = gain_for("K", self.K, i, m)
+        Gamma = gain_for("Gamma", self.Gamma, i, int(robot.n_parameters))
+        z_dot = -self.alpha * v - e  # (3), (21), (25)
+        s = v - z  # (4)
+        Y = robot.regressor(q, v, z, z_dot)  # Property 3: Y_i(q_i, v_i, z_i, z_i')
+        tau = -K @ s + Y @ theta_hat  # (5), first line
+        theta_hat_dot = -Gamma @ (Y.T @ s)  # (5), second line
+        return tau, np.concatenate([z_dot, theta_hat_dot])
+
+    def stiffness(self, i: int, robot: Robot) -> float:
+        """lambda_max(K_i): the fast mode is s' ~ -M^-1 K s."""
+        return float(np.linalg.eigvalsh(gain_for("K", self.K, i, int(robot.dof)))[-1])
+
+    # -- the fleet -----------------------------------------------------------------------
+    def bind(  # type: ignore[override]  # also takes (dofs, n_parameters), the older form
+        self,
+        robots_or_dofs: Sequence[Robot] | Sequence[int],
+        n_parameters: Sequence[int] | None = None,
+    ) -> BoundGains:
         """Expand and validate the gains for a fleet.
 
         Parameters
         ----------
-        dofs:
-            m_i of each robot.
+        robots_or_dofs:
+            The robots, or m_i of each robot (then ``n_parameters`` gives p_i).
         n_parameters:
-            p_i of each robot.
+            p_i of each robot, with ``dofs``.
         """
+        if n_parameters is None:
+            robots: list[Any] = list(robots_or_dofs)
+            dofs = [int(r.dof) for r in robots]
+            n_parameters = [int(r.n_parameters) for r in robots]
+        else:
+            dofs = [int(d) for d in robots_or_dofs]  # type: ignore[arg-type]
         n = len(dofs)
         with blame("K"):
             K = expand_gain("K", self.K, list(dofs), n, "the robot's dof m")

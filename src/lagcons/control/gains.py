@@ -20,6 +20,7 @@ __all__ = [
     "common_scalar",
     "gain_json",
     "gain_repr",
+    "gain_for",
 ]
 
 #: A gain: a scalar (times identity), a square matrix, or one of those per robot.
@@ -146,3 +147,29 @@ def gain_repr(gain: Any) -> str:
     if isinstance(gain, list):
         return f"[{len(gain)} per-robot gains]"
     return f"<{gain.shape[0]}x{gain.shape[1]} matrix>"
+
+
+def gain_for(name: str, gain: Any, i: int, size: int) -> np.ndarray:
+    """Robot i's gain as a (size, size) matrix, from a form checked by :func:`check_gain_form`.
+
+    Raises :class:`ControllerError` when the size does not match (the robot's dof or
+    parameter count) or a per-robot list has no entry i.
+    """
+    g = gain
+    if isinstance(gain, list):
+        if not 0 <= i < len(gain):
+            raise ControllerError(
+                f"{name} lists {plural(len(gain), 'gain')}: none for robot {i}",
+                value=len(gain),
+                valid=f"at least {i + 1} gains (one per robot)",
+            )
+        g = gain[i]
+    if isinstance(g, float):
+        return g * np.eye(size)
+    if g.shape != (size, size):
+        raise ControllerError(
+            f"{name} for robot {i} has shape {g.shape}, but the robot needs ({size}, {size})",
+            value=g.shape,
+            valid=(size, size),
+        )
+    return np.asarray(g)
