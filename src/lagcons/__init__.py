@@ -96,7 +96,7 @@ from .viz.playback import LiveViewer, export_html, play  # noqa: E402
 
 __all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]
 # --- scenarios, command line, figures (issue 5) ---
-# plots.py (matplotlib) is imported only by save_run_figures' callers: lagcons.plots.
+# plots.py (matplotlib) is imported only by save_run_figures' callers: lagcons.viz.plots.
 from .scenario import (  # noqa: E402
     BuiltScenario,
     RunResult,

@@ -10,7 +10,7 @@ tree, closes it there and starts the next one. Unions only grow with the
 interval, so greedy closing ends the k-th interval no later than any valid
 partition does: no partition covers more of ``[0, t_end)`` than this one.
 
-Direction convention (see :mod:`lagcons.graph`): edge ``(i, j)`` means robot
+Direction convention (see :mod:`lagcons.network.graph`): edge ``(i, j)`` means robot
 ``i`` receives from ``j``; a root is reached from every vertex along edges.
 """
 
@@ -122,7 +122,7 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
     Parameters
     ----------
     topology:
-        Any :class:`~lagcons.topology.Topology`.
+        Any :class:`~lagcons.network.topology.Topology`.
     t_end:
         Horizon [s], finite and > 0.
 
@@ -135,7 +135,7 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
     ------
     TopologyError
         When ``[0, t_end)`` holds more switch instants than
-        :data:`lagcons.topology.MAX_SWITCHES` (with the count and a horizon that fits).
+        :data:`lagcons.network.topology.MAX_SWITCHES` (with the count and a horizon that fits).
 
     Notes
     -----

@@ -18,7 +18,7 @@ instants: beyond that, a :class:`~lagcons.errors.TopologyError` gives the count
 and a horizon that would do, instead of minutes of work and gigabytes.
 
 Graph conventions (edge ``(i, j)``: robot ``i`` receives from ``j``, 0-based)
-are those of :mod:`lagcons.graph`.
+are those of :mod:`lagcons.network.graph`.
 """
 
 from __future__ import annotations

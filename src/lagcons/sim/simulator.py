@@ -8,7 +8,7 @@ The whole fleet's state is one flat vector
 time derivative for a given graph. :func:`rk4_step` is one classical RK4
 step; :func:`simulate` runs a whole scenario: no step straddles a switch (a
 step that contains a switch instant is split there), delays are served from
-an :class:`~lagcons.history.XiHistory`, and divergence raises
+an :class:`~lagcons.sim.history.XiHistory`, and divergence raises
 :class:`~lagcons.errors.SimulationDiverged` naming the time and the robot.
 """
 
@@ -1138,7 +1138,7 @@ def _memory_limit() -> tuple[float, str]:
     if available is not None and MEMORY_FRACTION * available < cap:
         share = f"{MEMORY_FRACTION:.0%} of the {_format_bytes(available)} of memory available"
         return MEMORY_FRACTION * available, share
-    return cap, "the cap lagcons.simulator.MAX_RECORD_BYTES"
+    return cap, "the cap lagcons.sim.simulator.MAX_RECORD_BYTES"
 
 
 def _check_step_count(t_final: float, dt: float, n: int) -> int:
