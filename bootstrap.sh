@@ -10,7 +10,7 @@ PY=${PYTHON:-python3}
 say() { echo "bootstrap: $*"; }
 # pip's own lines, less the noise (already-satisfied requirements, ignored local indexes)
 quiet_pip() {
-  "$@" 2>&1 | { grep --line-buffered -v -E "^(Requirement already satisfied|WARNING: Location .* is ignored)" || true; } | sed -u 's/^/  /'
+  "$@" 2>&1 | { grep --line-buffered -v -E "^(Requirement already satisfied|WARNING: Location .* is ignored|Looking in )" || true; } | sed -u 's/^/  /'
 }
 if [ ! -x .venv/bin/python ]; then
   say "creating the virtual environment .venv ($("$PY" --version))"
