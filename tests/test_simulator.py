@@ -6,10 +6,17 @@ import numpy as np
 import pytest
 
 import lagcons
+from conftest import DynamicFeedbackProtocol
 from lagcons.sim.reference import simulate_reference
 
 PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
+
+
+def reference(robots, ctrl, topology, q0, theta_hat0=None, **kw):
+    """The per-robot reference with the paper's law; z (N, n, m) and theta_hat stacked out."""
+    run = simulate_reference(robots, DynamicFeedbackProtocol(ctrl, theta_hat0), topology, q0, **kw)
+    return {**run, "z": np.stack(run["state"]["z"], axis=1), "theta_hat": run["state"]["theta_hat"]}
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +171,7 @@ def test_batched_agrees_with_reference(fleet, delays):
     )
     kw = dict(t_final=0.4, dt=0.007, delays=delays)
     fast = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, **kw)
-    ref = simulate_reference(fleet, ctrl, topo, PAPER_Q0, **kw)
+    ref = reference(fleet, ctrl, topo, PAPER_Q0, **kw)
     np.testing.assert_allclose(fast.t, ref["t"], atol=1e-12)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
@@ -206,7 +213,7 @@ def test_step_split_at_switch_inside_a_step(fleet):
     topo = lagcons.SwitchingTopology(list(g), [0.0123], [0, 1])
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     traj = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005)
-    ref = simulate_reference(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005)
+    ref = reference(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005)
     np.testing.assert_allclose(traj.q, ref["q"], atol=1e-12)
 
 
@@ -364,7 +371,7 @@ def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, monkeypa
     v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (6, 2))
     kw = dict(t_final=0.25, dt=0.004, delays=delays, theta_hat0=theta0, v0=v0)
     fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
-    ref = simulate_reference(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
+    ref = reference(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
     for i in range(6):
@@ -467,7 +474,7 @@ def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays):
     assert not lagcons.NetworkDynamics(
         robots, ctrl.bind([2] * n, [r.n_parameters for r in robots]), graphs
     )._coupling[0]["dense"]
-    ref = simulate_reference(robots, ctrl, topo, q0, **kw)
+    ref = reference(robots, ctrl, topo, q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
 
@@ -483,7 +490,7 @@ def test_same_model_fleet_agrees_with_reference(fleet, parallel, monkeypatch):
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=3)
     kw = dict(t_final=0.2, dt=0.004, delays=0.02)
     fast = lagcons.simulate(robots, ctrl, topo, PAPER_Q0, **kw)
-    ref = simulate_reference(robots, ctrl, topo, PAPER_Q0, **kw)
+    ref = reference(robots, ctrl, topo, PAPER_Q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
     gains = ctrl.bind([2] * 6, [arm.n_parameters] * 6)

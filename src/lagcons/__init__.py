@@ -76,13 +76,17 @@ __all__ += [
 ]
 # --- controller and simulator (issue 4) ---
 from .control.dynamic_feedback import DynamicFeedbackConsensus  # noqa: E402
+from .control.pd import PDConsensus  # noqa: E402
 from .control.protocol import Controller  # noqa: E402
+from .control.static_feedback import StaticFeedbackConsensus  # noqa: E402
 from .sim.simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
 from .sim.trajectory import Trajectory  # noqa: E402
 
 __all__ += [
     "Controller",
     "DynamicFeedbackConsensus",
+    "StaticFeedbackConsensus",
+    "PDConsensus",
     "NetworkDynamics",
     "rk4_step",
     "simulate",

@@ -1,11 +1,18 @@
-"""A slow, per-robot reference implementation of the simulator.
+"""A slow, per-robot reference implementation of the simulator, for any controller.
 
-It evaluates the paper's equations robot by robot and neighbour by neighbour
-with the robots' public API (``Robot.regressor``, ``Robot.forward_dynamics``)
-and the graphs' ``neighbors``/``adjacency``, keeps the delay history in plain
-Python lists, and integrates with the same RK4 scheme, step splitting and
-Hermite interpolation as :func:`lagcons.simulate`. It exists to test the
-batched simulator (they agree to ~1e-12); do not use it for real runs.
+It runs any :class:`lagcons.Controller` through its per-robot protocol methods
+only (``initial_state``, ``signal``, ``signal_rate``, ``control``), the plant
+through ``Robot.forward_dynamics`` (M a + C v + g + D v + F_c tanh(v / v_f) = tau),
+evaluates the disagreement
+
+    e_i(t) = sum_j w_ij(t) [y_i(t) - y_j(t - T_ij)]
+
+robot by robot and neighbour by neighbour from the graphs' ``neighbors`` and
+``adjacency``, keeps the delay history of every y_j in plain Python lists
+(value and left/right derivatives from ``signal_rate`` at every step boundary,
+cubic Hermite in between; y(0) before t = 0), and integrates with the same RK4
+scheme and step splitting at switches as :func:`lagcons.simulate`. It exists
+to test the fast simulator; do not use it for real runs.
 """
 
 from __future__ import annotations
@@ -13,39 +20,76 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Sequence
-from typing import Any, TypedDict
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 
-from ..control.dynamic_feedback import DynamicFeedbackConsensus
+from ..control.protocol import Controller
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
 
 __all__ = ["simulate_reference", "ReferenceRun"]
 
 
 class _RobotState:
-    def __init__(self, q: np.ndarray, v: np.ndarray, z: np.ndarray, theta: np.ndarray) -> None:
-        self.q, self.v, self.z, self.theta = q, v, z, theta
+    """q, v (m,) and the controller state x (r_i,) of one robot."""
+
+    def __init__(self, q: np.ndarray, v: np.ndarray, x: np.ndarray) -> None:
+        self.q, self.v, self.x = q, v, x
 
     def plus(self, h: float, d: _RobotState) -> _RobotState:
-        return _RobotState(
-            self.q + h * d.q, self.v + h * d.v, self.z + h * d.z, self.theta + h * d.theta
-        )
+        return _RobotState(self.q + h * d.q, self.v + h * d.v, self.x + h * d.x)
 
 
 class ReferenceRun(TypedDict):
-    """What :func:`simulate_reference` returns."""
+    """What :func:`simulate_reference` returns (N recorded times, n robots, m joints).
+
+    ``t`` (N,) [s]; ``q``, ``v``, ``tau`` (N, n, m); ``y`` (N, n, k) the signals;
+    ``x`` one (N, r_i) array per robot; ``state`` each named state part
+    (``controller.state_parts``) as one (N, size) array per robot.
+    """
 
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
-    z: np.ndarray
     tau: np.ndarray
-    theta_hat: list[np.ndarray]
+    y: np.ndarray
+    x: list[np.ndarray]
+    state: dict[str, list[np.ndarray]]
+
+
+class _History:
+    """Samples (t_k, y_k, left and right dy/dt at t_k) of one robot's signal."""
+
+    def __init__(self, y0: np.ndarray) -> None:
+        self.y0 = y0  # the signal before t = 0
+        self.times: list[float] = []
+        self.values: list[np.ndarray] = []
+        self.left: list[np.ndarray] = []
+        self.right: list[np.ndarray] = []
+
+    def at(self, when: float) -> np.ndarray:
+        times, ys = self.times, self.values
+        if not times or when < times[0]:
+            return self.y0
+        if len(times) == 1:
+            return ys[0]
+        k = bisect.bisect_right(times, when) - 1
+        k = min(max(k, 0), len(times) - 2)
+        h = times[k + 1] - times[k]
+        s = (when - times[k]) / h
+        return (
+            (2 * s**3 - 3 * s**2 + 1) * ys[k]
+            + (s**3 - 2 * s**2 + s) * h * self.right[k]
+            + (-2 * s**3 + 3 * s**2) * ys[k + 1]
+            + (s**3 - s**2) * h * self.left[k + 1]
+        )
 
 
 def simulate_reference(
-    robots: Sequence[Any],
-    controller: DynamicFeedbackConsensus,
+    robots: Sequence[Robot],
+    controller: Controller,
     topology: Any,
     q0: np.ndarray,
     *,
@@ -53,12 +97,28 @@ def simulate_reference(
     dt: float,
     v0: np.ndarray | None = None,
     delays: Any = None,
-    theta_hat0: Sequence[np.ndarray] | None = None,
 ) -> ReferenceRun:
-    """Per-robot reference run; returns ``{"t", "q", "v", "z", "theta_hat", "tau"}``.
+    """Per-robot reference run of ``controller`` on ``robots``.
 
-    Arrays are (N, n, m) (theta_hat: list per robot of (N, p_i)), recorded at
-    every step boundary and at t_final.
+    Parameters
+    ----------
+    robots:
+        n robots with the same dof m.
+    controller:
+        Any :class:`~lagcons.Controller`; ``bind(robots)`` is called first.
+    topology:
+        A ``Digraph`` (fixed) or a topology on n vertices.
+    q0, v0:
+        Initial positions and velocities, shape (n, m) [rad, rad/s]; v0 defaults to 0.
+    t_final, dt:
+        Horizon and RK4 step [s]; steps are split at switch instants.
+    delays:
+        ``None``, a scalar or an (n, n) matrix T_ij [s] (0 or >= dt).
+
+    Returns
+    -------
+    ReferenceRun
+        Recorded at every step boundary and at t_final.
     """
     from ..network.delays import validate_delays
     from ..network.graph import Digraph
@@ -66,72 +126,61 @@ def simulate_reference(
 
     if isinstance(topology, Digraph):
         topology = FixedTopology(topology)
+    robots = list(robots)
     n = len(robots)
     m = robots[0].dof
-    gains = controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
-    alpha = gains.alpha
+    controller.bind(robots)
     T = None if delays is None else np.array(validate_delays(delays, topology), dtype=float)
-    states = [
-        _RobotState(
-            np.array(q0[i], dtype=float),
-            np.zeros(m) if v0 is None else np.array(v0[i], dtype=float),
-            np.zeros(m),
-            np.zeros(r.n_parameters) if theta_hat0 is None else np.array(theta_hat0[i], float),
-        )
-        for i, r in enumerate(robots)
-    ]
-    xi_initial = [st.v + alpha * st.q for st in states]  # the history before t = 0
-    # per robot: times, xi, left and right derivatives of xi at step boundaries
-    hist: list[list[Any]] = [[[], [], [], []] for _ in range(n)]
+    states = []
+    for i, r in enumerate(robots):
+        q_i = np.array(q0[i], dtype=float)
+        v_i = np.zeros(m) if v0 is None else np.array(v0[i], dtype=float)
+        x_i = np.array(controller.initial_state(i, r, q_i.copy(), v_i.copy()), dtype=float)
+        states.append(_RobotState(q_i, v_i, x_i))
 
-    def xi_of(st: _RobotState) -> np.ndarray:
-        return st.v + alpha * st.q
+    def signals(sts: list[_RobotState]) -> list[np.ndarray]:
+        return [
+            np.array(controller.signal(i, r, st.q, st.v, st.x), dtype=float)
+            for i, (r, st) in enumerate(zip(robots, sts))
+        ]
 
-    def delayed_xi(j: int, when: float) -> np.ndarray:
-        times, xs, dls, drs = hist[j]
-        if not times or when < times[0]:
-            return xi_initial[j]
-        if len(times) == 1:
-            return xs[0]
-        k = bisect.bisect_right(times, when) - 1
-        k = min(max(k, 0), len(times) - 2)
-        h = times[k + 1] - times[k]
-        s = (when - times[k]) / h
-        return (
-            (2 * s**3 - 3 * s**2 + 1) * xs[k]
-            + (s**3 - 2 * s**2 + s) * h * drs[k]
-            + (-2 * s**3 + 3 * s**2) * xs[k + 1]
-            + (s**3 - s**2) * h * dls[k + 1]
-        )
+    hist = [_History(y) for y in signals(states)]
 
-    def f(t: float, sts: list[_RobotState], g: int) -> tuple[list[_RobotState], list[np.ndarray]]:
+    def f(
+        t: float, sts: list[_RobotState], g: int
+    ) -> tuple[list[_RobotState], list[np.ndarray], list[np.ndarray]]:
+        """Derivatives, torques and signals of every robot at time t under graph g."""
         graph = topology.graphs[g]
         W = np.asarray(graph.adjacency)
+        ys = signals(sts)
         out, taus = [], []
         for i, (r, st) in enumerate(zip(robots, sts)):
-            coupling = np.zeros(m)
+            e = np.zeros_like(ys[i])
             for j in graph.neighbors(i):
-                xj = xi_of(sts[j]) if T is None or T[i, j] == 0 else delayed_xi(j, t - T[i, j])
-                coupling += W[i, j] * (xi_of(st) - xj)
-            zdot = -alpha * st.v - coupling
-            s = st.v - st.z
-            Y = r.regressor(st.q, st.v, st.z, zdot)
-            tau = -gains.K[i] @ s + Y @ st.theta
-            thetadot = -gains.Gamma[i] @ (Y.T @ s)
-            vdot = r.forward_dynamics(st.q, st.v, tau)
-            out.append(_RobotState(st.v.copy(), vdot, zdot, thetadot))
+                yj = ys[j] if T is None or T[i, j] == 0 else hist[j].at(t - T[i, j])
+                e += W[i, j] * (ys[i] - yj)
+            tau, x_dot = controller.control(i, r, t, st.q, st.v, st.x, e)
+            tau = np.array(tau, dtype=float)
+            a = np.array(r.forward_dynamics(st.q, st.v, tau), dtype=float)
+            out.append(_RobotState(st.v.copy(), a, np.array(x_dot, dtype=float)))
             taus.append(tau)
-        return out, taus
+        return out, taus, ys
 
-    rec: dict[str, list[Any]] = {"t": [], "q": [], "v": [], "z": [], "theta": [], "tau": []}
+    def rates(sts: list[_RobotState], ds: list[_RobotState]) -> list[np.ndarray]:
+        return [
+            np.array(controller.signal_rate(i, r, st.q, st.v, st.x, d.v, d.x), dtype=float)
+            for i, (r, st, d) in enumerate(zip(robots, sts, ds))
+        ]
 
-    def record(t: float, sts: list[_RobotState], taus: list[np.ndarray]) -> None:
+    rec: dict[str, list[Any]] = {"t": [], "q": [], "v": [], "x": [], "tau": [], "y": []}
+
+    def record(t: float, sts: list[_RobotState], taus: list[np.ndarray], ys: list[np.ndarray]):
         rec["t"].append(t)
         rec["q"].append([st.q.copy() for st in sts])
         rec["v"].append([st.v.copy() for st in sts])
-        rec["z"].append([st.z.copy() for st in sts])
-        rec["theta"].append([st.theta.copy() for st in sts])
+        rec["x"].append([st.x.copy() for st in sts])
         rec["tau"].append([tau.copy() for tau in taus])
+        rec["y"].append([y.copy() for y in ys])
 
     switches = list(np.asarray(topology.switch_times(t_final), dtype=float))
     n_steps = max(int(math.ceil(t_final / dt - 1e-9)), 1)
@@ -143,43 +192,52 @@ def simulate_reference(
         cuts = [t0] + [s for s in switches if t0 + tol < s < t1 - tol] + [t1]
         for a, b in zip(cuts[:-1], cuts[1:]):
             g = int(topology.index_at(0.5 * (a + b)))
-            k1, taus = f(a, states, g)
+            k1, taus, ys = f(a, states, g)
             if a == t0:
-                record(a, states, taus)
+                record(a, states, taus, ys)
             if T is not None:
                 if g_prev is not None and g != g_prev:
-                    left, _ = f(a, states, g_prev)
+                    left, _, _ = f(a, states, g_prev)
                 else:
                     left = k1
-                for i, st in enumerate(states):
-                    hist[i][0].append(a)
-                    hist[i][1].append(xi_of(st))
-                    hist[i][2].append(left[i].v + alpha * st.v)
-                    hist[i][3].append(k1[i].v + alpha * st.v)
+                for i, (left_rate, right_rate) in enumerate(
+                    zip(rates(states, left), rates(states, k1))
+                ):
+                    hist[i].times.append(a)
+                    hist[i].values.append(ys[i])
+                    hist[i].left.append(left_rate)
+                    hist[i].right.append(right_rate)
             h = b - a
             s2 = [st.plus(h / 2, d) for st, d in zip(states, k1)]
-            k2, _ = f(a + h / 2, s2, g)
+            k2, _, _ = f(a + h / 2, s2, g)
             s3 = [st.plus(h / 2, d) for st, d in zip(states, k2)]
-            k3, _ = f(a + h / 2, s3, g)
+            k3, _, _ = f(a + h / 2, s3, g)
             s4 = [st.plus(h, d) for st, d in zip(states, k3)]
-            k4, _ = f(a + h, s4, g)
+            k4, _, _ = f(a + h, s4, g)
             states = [
                 _RobotState(
                     st.q + h / 6 * (d1.q + 2 * d2.q + 2 * d3.q + d4.q),
                     st.v + h / 6 * (d1.v + 2 * d2.v + 2 * d3.v + d4.v),
-                    st.z + h / 6 * (d1.z + 2 * d2.z + 2 * d3.z + d4.z),
-                    st.theta + h / 6 * (d1.theta + 2 * d2.theta + 2 * d3.theta + d4.theta),
+                    st.x + h / 6 * (d1.x + 2 * d2.x + 2 * d3.x + d4.x),
                 )
                 for st, d1, d2, d3, d4 in zip(states, k1, k2, k3, k4)
             ]
             g_prev = g
-    _, taus = f(t_final, states, int(topology.index_at(t_final)))
-    record(t_final, states, taus)
+    _, taus, ys = f(t_final, states, int(topology.index_at(t_final)))
+    record(t_final, states, taus, ys)
+    x = [np.array([row[i] for row in rec["x"]]).reshape(len(rec["t"]), -1) for i in range(n)]
+    state: dict[str, list[np.ndarray]] = {}
+    for i, r in enumerate(robots):
+        start = 0
+        for name, size in controller.state_parts(r):
+            state.setdefault(name, []).append(x[i][:, start : start + size])
+            start += size
     return {
         "t": np.array(rec["t"]),
         "q": np.array(rec["q"]),
         "v": np.array(rec["v"]),
-        "z": np.array(rec["z"]),
         "tau": np.array(rec["tau"]),
-        "theta_hat": [np.array([row[i] for row in rec["theta"]]) for i in range(n)],
+        "y": np.array(rec["y"]),
+        "x": x,
+        "state": state,
     }

@@ -1,0 +1,191 @@
+"""Non-adaptive PD consensus with optional gravity compensation.
+
+Robot i sends y_i = q_i (k = m) and, with the disagreement
+e_i = sum_j w_ij(t) [q_i - q_j(t - T_ij)], applies
+
+    tau_i = g_hat_i(q_i) - Kd_i v_i - Kp_i e_i
+
+with no controller state. ``g_hat_i`` is zero (no compensation) or the gravity
+torque of a model of robot i: its nominal model (when the plant is perturbed)
+or the plant itself (exact compensation). Without exact compensation the
+fleet settles where Kp_i e_i balances the gravity error, so the consensus
+error does not vanish.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .._validation import blame, plural
+from ..errors import ControllerError
+from .gains import Gain, check_gain_form, expand_gain, gain_json, gain_repr
+from .protocol import Controller, StatePart
+from .static_feedback import not_bound
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
+
+__all__ = ["PDConsensus"]
+
+
+class PDConsensus(Controller):
+    """PD consensus tau_i = g_hat_i(q_i) - Kd_i v_i - Kp_i e_i (module docstring).
+
+    Parameters
+    ----------
+    Kp:
+        Position gain Kp_i [N m/rad]: a scalar (times I_m), an (m, m) symmetric
+        positive definite matrix, or a list with one per robot.
+    Kd:
+        Velocity gain Kd_i [N m s/rad], same forms.
+    gravity_model:
+        ``None`` (g_hat = 0) or one ``Robot`` per robot of the fleet whose
+        ``gravity_torque(q)`` is the compensation (each robot's nominal model, or
+        the plant robots themselves for exact compensation); same dof as the plant.
+
+    Signal y_i = q_i, shape (m,); no controller state.
+    """
+
+    kind = "pd"
+
+    def __init__(self, Kp: Gain, Kd: Gain, gravity_model: Sequence[Robot] | None = None) -> None:
+        from ..models.robot import Robot
+
+        with blame("Kp"):
+            self.Kp = check_gain_form("Kp", Kp)
+        with blame("Kd"):
+            self.Kd = check_gain_form("Kd", Kd)
+        self.gravity_model: tuple[Robot, ...] | None = None
+        if gravity_model is not None:
+            if isinstance(gravity_model, Robot) or not isinstance(gravity_model, Sequence):
+                err = ControllerError(
+                    f"gravity_model must be None or a list of Robot (one per robot), got "
+                    f"{type(gravity_model).__name__}",
+                    value=gravity_model,
+                    valid="None or a list of lagcons.Robot, one per robot",
+                )
+                err.argument = "gravity_model"
+                raise err
+            for k, model in enumerate(gravity_model):
+                if not isinstance(model, Robot):
+                    err = ControllerError(
+                        f"gravity_model[{k}] is a {type(model).__name__}, not a Robot",
+                        value=model,
+                        valid="a lagcons.Robot",
+                    )
+                    err.argument = "gravity_model"
+                    raise err
+            self.gravity_model = tuple(gravity_model)
+        self._bound: tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]] | None = None
+
+    def __repr__(self) -> str:
+        g = "None" if self.gravity_model is None else f"[{len(self.gravity_model)} robots]"
+        return f"PDConsensus(Kp={gain_repr(self.Kp)}, Kd={gain_repr(self.Kd)}, gravity_model={g})"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Kind, gains and the names of the gravity models (None: no compensation)."""
+        return {
+            "kind": self.kind,
+            "Kp": gain_json(self.Kp),
+            "Kd": gain_json(self.Kd),
+            "gravity_model": None
+            if self.gravity_model is None
+            else [r.name for r in self.gravity_model],
+        }
+
+    def bind(self, robots: Sequence[Robot]) -> None:
+        """Expand the gains and check the gravity models against the fleet."""
+        n = len(robots)
+        dofs = [r.dof for r in robots]
+        with blame("Kp"):
+            Kp = expand_gain("Kp", self.Kp, dofs, n, "the robot's dof m")
+        with blame("Kd"):
+            Kd = expand_gain("Kd", self.Kd, dofs, n, "the robot's dof m")
+        if self.gravity_model is not None:
+            models = self.gravity_model
+            if len(models) != n:
+                err = ControllerError(
+                    f"gravity_model lists {plural(len(models), 'robot')} for a fleet of "
+                    f"{plural(n, 'robot')}",
+                    value=len(models),
+                    valid=f"{plural(n, 'robot')} (one model per robot)",
+                )
+                err.argument = "gravity_model"
+                raise err
+            for i, (model, robot) in enumerate(zip(models, robots)):
+                if model.dof != robot.dof:
+                    err = ControllerError(
+                        f"gravity_model[{i}] ({model.name!r}) has {plural(model.dof, 'joint')}, "
+                        f"but robot {i} ({robot.name!r}) has {robot.dof}",
+                        value=model.dof,
+                        valid=robot.dof,
+                    )
+                    err.argument = "gravity_model"
+                    raise err
+        self._bound = (Kp, Kd)
+
+    def _gains(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:
+        if self._bound is None:
+            raise not_bound(self)
+        return self._bound
+
+    # -- sizes -------------------------------------------------------------------------
+    def signal_size(self, robot: Robot) -> int:
+        """k = m: y_i = q_i."""
+        return robot.dof
+
+    def state_size(self, robot: Robot) -> int:
+        """0: the law has no state."""
+        return 0
+
+    def state_parts(self, robot: Robot) -> Sequence[StatePart]:
+        """No parts."""
+        return []
+
+    # -- the law -----------------------------------------------------------------------
+    def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """An empty state, shape (0,)."""
+        return np.zeros(0)
+
+    def signal(
+        self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
+    ) -> np.ndarray:
+        """y_i = q_i, shape (m,) [rad]."""
+        return np.array(q, dtype=float)
+
+    def signal_rate(
+        self,
+        i: int,
+        robot: Robot,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        a: np.ndarray,
+        x_dot: np.ndarray,
+    ) -> np.ndarray:
+        """dy_i/dt = v_i, exact."""
+        return np.array(v, dtype=float)
+
+    def control(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau_i = g_hat_i(q_i) - Kd_i v_i - Kp_i e_i (m,) [N m], an empty x_i')."""
+        Kp, Kd = self._gains()
+        tau = -Kd[i] @ v - Kp[i] @ e
+        if self.gravity_model is not None:
+            tau = tau + self.gravity_model[i].gravity_torque(q)
+        return tau, np.zeros(0)
+
+    def stiffness(self, i: int, robot: Robot) -> float:
+        """lambda_max(Kd_i) [N m s/rad]."""
+        return float(np.linalg.eigvalsh(self._gains()[1][i])[-1])

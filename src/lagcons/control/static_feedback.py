@@ -1,0 +1,269 @@
+"""The Slotine-Li adaptive consensus design with a neighbour-built reference velocity.
+
+This is the *static* feedback design that the paper's dynamic feedback
+(:mod:`lagcons.control.dynamic_feedback`) replaces. Robot i sends
+y_i = (q_i, v_i) (k = 2m values: more than the paper's xi_i) and, with the
+disagreement e_i = sum_j w_ij(t) [y_i - y_j(t - T_ij)] split into its position
+part e_q (first m entries) and velocity part e_v (last m entries), applies
+
+    q_r'         = -alpha e_q
+    q_r''        = -alpha e_v
+    s_i          = v_i - q_r'
+    tau_i        = -K_i s_i + Y_i(q_i, v_i, q_r', q_r'') theta_hat_i
+    theta_hat_i' = -Gamma_i Y_i(q_i, v_i, q_r', q_r'')^T s_i
+
+The true q_r'' also contains -alpha sum_j w_ij'(t) (q_i - q_j): under switching
+the weights jump, so this term is a Dirac impulse at every switch and cannot be
+realised (the paper's Remark 1: the static design needs the derivative of the
+switching weights). It is dropped here; on a fixed graph the law is exact, and
+under switching the reference velocity q_r', hence s_i, jumps at every switch.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from .._validation import blame, plural, positive_number, real_array
+from ..errors import ControllerError
+from .gains import (
+    BoundGains,
+    Gain,
+    check_gain_form,
+    common_scalar,
+    expand_gain,
+    gain_json,
+    gain_repr,
+)
+from .protocol import Controller, StatePart
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
+
+__all__ = ["StaticFeedbackConsensus", "ThetaHat0"]
+
+#: Initial parameter estimates: None (zeros), "nominal" or one array (p_i,) per robot.
+ThetaHat0 = Literal["nominal"] | Sequence[Any] | None
+
+
+def check_theta_hat0(theta_hat0: Any) -> None | str | tuple[np.ndarray, ...]:
+    """Refuse a malformed ``theta_hat0`` whatever the fleet; keep its form."""
+    if theta_hat0 is None:
+        return None
+    if isinstance(theta_hat0, str):
+        if theta_hat0 != "nominal":
+            raise ControllerError(
+                f"theta_hat0 = {theta_hat0!r} is not a known choice",
+                value=theta_hat0,
+                valid="None (zeros), 'nominal' or one array (p_i,) per robot",
+            )
+        return "nominal"
+    if not isinstance(theta_hat0, (list, tuple)) or not theta_hat0:
+        raise ControllerError(
+            f"theta_hat0 must be None, 'nominal' or a non-empty list of arrays, got "
+            f"{type(theta_hat0).__name__}",
+            value=theta_hat0,
+            valid="None (zeros), 'nominal' or one array (p_i,) per robot",
+        )
+    out = []
+    for i, th in enumerate(theta_hat0):
+        arr = real_array(th, f"theta_hat0[{i}]", shape=(None,), error=ControllerError).copy()
+        arr.setflags(write=False)
+        out.append(arr)
+    return tuple(out)
+
+
+def expand_theta_hat0(form: None | str | tuple[np.ndarray, ...], robots: Sequence[Robot]) -> None:
+    """Check a per-robot ``theta_hat0`` against the fleet's parameter counts p_i."""
+    if not isinstance(form, tuple):
+        return
+    n = len(robots)
+    if len(form) != n:
+        raise ControllerError(
+            f"theta_hat0 lists {plural(len(form), 'array')} for a fleet of {plural(n, 'robot')}",
+            value=len(form),
+            valid=f"{plural(n, 'array')} (one per robot)",
+        )
+    for i, (th, robot) in enumerate(zip(form, robots)):
+        if th.shape != (robot.n_parameters,):
+            raise ControllerError(
+                f"theta_hat0[{i}] has shape {th.shape}, but robot {i} ({robot.name!r}) has "
+                f"{plural(robot.n_parameters, 'parameter')}",
+                value=th.shape,
+                valid=(robot.n_parameters,),
+            )
+
+
+def initial_theta_hat(
+    form: None | str | tuple[np.ndarray, ...], i: int, robot: Robot
+) -> np.ndarray:
+    """theta_hat_i(0), shape (p_i,)."""
+    if form is None:
+        return np.zeros(robot.n_parameters)
+    if isinstance(form, str):
+        return np.array(robot.nominal_parameters, dtype=float)
+    return np.array(form[i], dtype=float)
+
+
+def theta_hat0_json(form: None | str | tuple[np.ndarray, ...]) -> Any:
+    if form is None:
+        return "zeros"
+    if isinstance(form, str):
+        return form
+    return [th.tolist() for th in form]
+
+
+def not_bound(controller: Controller) -> ControllerError:
+    return ControllerError(
+        f"{type(controller).__name__} is not bound to a fleet: call bind(robots) first "
+        "(simulate does)",
+        value=None,
+        valid="controller.bind(robots) before the per-robot methods",
+    )
+
+
+class StaticFeedbackConsensus(Controller):
+    """Slotine-Li adaptive consensus with reference velocity q_r' = -alpha e_q (module docstring).
+
+    Parameters
+    ----------
+    alpha:
+        Gain of the reference velocity [1/s], > 0.
+    K:
+        Feedback gain K_i [N m s/rad]: a scalar (times I_m), an (m, m) symmetric
+        positive definite matrix, or a list with one per robot.
+    Gamma:
+        Adaptation gain Gamma_i: a scalar (times I_p), a (p, p) symmetric positive
+        definite matrix, or a list with one per robot.
+    theta_hat0:
+        Initial parameter estimates: ``None`` (zeros), ``"nominal"`` (each robot's
+        ``nominal_parameters``) or one array (p_i,) per robot.
+
+    Signal y_i = (q_i, v_i), shape (2m,); state x_i = theta_hat_i, shape (p_i,).
+    Sizes are checked against the fleet by :meth:`bind`.
+    """
+
+    kind = "static_feedback"
+
+    def __init__(self, alpha: float, K: Gain, Gamma: Gain, theta_hat0: ThetaHat0 = None) -> None:
+        with blame("alpha"):
+            self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
+        with blame("K"):
+            self.K = check_gain_form("K", K)
+        with blame("Gamma"):
+            self.Gamma = check_gain_form("Gamma", Gamma)
+        with blame("theta_hat0"):
+            self.theta_hat0 = check_theta_hat0(theta_hat0)
+        self._bound: BoundGains | None = None
+
+    def __repr__(self) -> str:
+        th = self.theta_hat0
+        theta = f"[{len(th)} arrays]" if isinstance(th, tuple) else repr(theta_hat0_json(th))
+        return (
+            f"StaticFeedbackConsensus(alpha={self.alpha}, K={gain_repr(self.K)}, "
+            f"Gamma={gain_repr(self.Gamma)}, theta_hat0={theta})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Kind, gains and theta_hat0 as plain JSON-able values."""
+        return {
+            "kind": self.kind,
+            "alpha": self.alpha,
+            "K": gain_json(self.K),
+            "Gamma": gain_json(self.Gamma),
+            "theta_hat0": theta_hat0_json(self.theta_hat0),
+        }
+
+    def bind(self, robots: Sequence[Robot]) -> None:
+        """Expand the gains for this fleet; ControllerError on a size that does not fit."""
+        n = len(robots)
+        with blame("K"):
+            K = expand_gain("K", self.K, [r.dof for r in robots], n, "the robot's dof m")
+        with blame("Gamma"):
+            G = expand_gain(
+                "Gamma",
+                self.Gamma,
+                [r.n_parameters for r in robots],
+                n,
+                "the robot's parameter count p",
+            )
+        with blame("theta_hat0"):
+            expand_theta_hat0(self.theta_hat0, robots)
+        self._bound = BoundGains(
+            alpha=self.alpha,
+            K=K,
+            Gamma=G,
+            K_scalar=common_scalar(self.K, n),
+            Gamma_scalar=common_scalar(self.Gamma, n),
+        )
+
+    @property
+    def gains(self) -> BoundGains:
+        """The gains expanded by :meth:`bind` (ControllerError before it)."""
+        if self._bound is None:
+            raise not_bound(self)
+        return self._bound
+
+    # -- sizes -------------------------------------------------------------------------
+    def signal_size(self, robot: Robot) -> int:
+        """k = 2m: y_i = (q_i, v_i)."""
+        return 2 * robot.dof
+
+    def state_size(self, robot: Robot) -> int:
+        """r_i = p_i (theta_hat_i)."""
+        return robot.n_parameters
+
+    def state_parts(self, robot: Robot) -> Sequence[StatePart]:
+        """``[("theta_hat", p_i)]``."""
+        return [("theta_hat", robot.n_parameters)]
+
+    # -- the law -----------------------------------------------------------------------
+    def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
+        """theta_hat_i(0), shape (p_i,)."""
+        return initial_theta_hat(self.theta_hat0, i, robot)
+
+    def signal(
+        self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
+    ) -> np.ndarray:
+        """y_i = (q_i, v_i), shape (2m,) [rad, rad/s]."""
+        return np.concatenate([q, v])
+
+    def signal_rate(
+        self,
+        i: int,
+        robot: Robot,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        a: np.ndarray,
+        x_dot: np.ndarray,
+    ) -> np.ndarray:
+        """dy_i/dt = (v_i, a_i), exact."""
+        return np.concatenate([v, a])
+
+    def control(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau_i (m,) [N m], theta_hat_i' (p_i,)) from the disagreement e_i = (e_q, e_v)."""
+        gains = self.gains
+        m = robot.dof
+        qr_dot = -self.alpha * e[:m]
+        qr_ddot = -self.alpha * e[m:]
+        s = v - qr_dot
+        Y = robot.regressor(q, v, qr_dot, qr_ddot)
+        tau = -gains.K[i] @ s + Y @ x
+        theta_dot = -gains.Gamma[i] @ (Y.T @ s)
+        return tau, theta_dot
+
+    def stiffness(self, i: int, robot: Robot) -> float:
+        """lambda_max(K_i) [N m s/rad]."""
+        return float(np.linalg.eigvalsh(self.gains.K[i])[-1])
