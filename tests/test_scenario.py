@@ -45,7 +45,9 @@ def test_shipped_paper_scenarios_match_the_paper():
     q0 = built.simulate_kwargs["q0"]
     np.testing.assert_allclose(q0[4], [-2 * np.pi / 3, -2 * np.pi / 3])
     np.testing.assert_allclose(q0[0], [np.pi / 6, np.pi / 3])
-    assert (s1.alpha, s1.K, s1.Gamma, s1.dt, s1.t_final) == (3.0, 30.0, 6.0, 0.005, 20.0)
+    gains = {"kind": "dynamic_feedback", "alpha": 3.0, "K": 30.0, "Gamma": 6.0}
+    assert s1.controller == {**gains, "theta_hat0": "zeros"}
+    assert (s1.dt, s1.t_final) == (0.005, 20.0)
     assert isinstance(built.topology, lagcons.RandomSwitching)
     assert built.topology.period == 0.05
     assert built.topology.graphs == lagcons.paper_graphs()
@@ -302,3 +304,73 @@ def test_unreadable_scenario_files_are_scenario_errors(tmp_path):
     with pytest.raises(lagcons.ScenarioError, match="is a directory, not a URDF") as info:
         load_scenario(path)
     assert info.value.key == "robots[1].urdf"
+
+
+CONTROLLER_TABLES = {
+    "dynamic_feedback": (
+        'kind = "dynamic_feedback"\nalpha = 3.0\nK = 30.0\nGamma = 6.0\ntheta_hat0 = "nominal"',
+        {"alpha": 3.0, "K": 30.0, "Gamma": 6.0},
+    ),
+    "static_feedback": (
+        'kind = "static_feedback"\nalpha = 2.0\nK = [[30.0, 0.0], [0.0, 20.0]]\nGamma = 5.0',
+        {
+            "kind": "static_feedback",
+            "alpha": 2.0,
+            "K": [[30.0, 0.0], [0.0, 20.0]],
+            "Gamma": 5.0,
+            "theta_hat0": "zeros",
+        },
+    ),
+    "pd": (
+        'kind = "pd"\nKp = [50.0, 40.0]\nKd = 20.0\ngravity = "exact"',
+        {"kind": "pd", "Kp": [50.0, 40.0], "Kd": 20.0, "gravity_model": ["arm0", "arm1"]},
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(CONTROLLER_TABLES))
+def test_each_controller_kind_round_trips(tmp_path, kind):
+    """[controller] kind = ... is loaded and built into that controller, whose to_dict()
+    holds the file's gains."""
+    table, expected = CONTROLLER_TABLES[kind]
+    text = BASE.replace("alpha = 3.0\nK = 30.0\nGamma = 6.0", table)
+    scenario = load_scenario(write(tmp_path, text))
+    assert scenario.controller["kind"] == kind
+    built = scenario.build()
+    assert built.controller.to_dict().items() >= expected.items()
+    assert ("theta_hat0" in built.simulate_kwargs) == (kind == "dynamic_feedback")
+    if kind == "pd":
+        assert built.controller.gravity_model == tuple(built.robots)
+
+
+def test_pd_nominal_gravity_is_the_unperturbed_fleet(tmp_path):
+    """gravity = "nominal" compensates with the file's robots loaded without perturb."""
+    text = BASE.replace("alpha = 3.0\nK = 30.0\nGamma = 6.0", 'kind = "pd"\nKp = 50.0\nKd = 20.0')
+    text = text.replace("Kd = 20.0", 'Kd = 20.0\ngravity = "nominal"')
+    text = text.replace("paper_arm = 0\n", "paper_arm = 0\nperturb = { spread = 0.3, seed = 2 }\n")
+    built = load_scenario(write(tmp_path, text)).build()
+    plant, model = built.robots[0], built.controller.gravity_model[0]
+    plain = lagcons.load_paper_fleet()[0]
+    q = np.array([0.3, -0.4])
+    np.testing.assert_allclose(model.gravity_torque(q), plain.gravity_torque(q), rtol=1e-12)
+    assert np.abs(plant.gravity_torque(q) - plain.gravity_torque(q)).max() > 1e-3
+    assert built.controller.gravity_model[1] is not built.robots[1]
+
+
+@pytest.mark.parametrize(
+    "table, key, fragment",
+    [
+        ('kind = "pd"\nKp = 1.0\nKd = 1.0\nalpha = 3.0', "controller.alpha", "keys: kind, Kp"),
+        ('kind = "pd"\nKp = 1.0\nKd = 1.0\ngravty = "exact"', "controller.gravty", "'gravity'"),
+        ('kind = "pd"\nKp = 1.0', "controller.Kd", "missing"),
+        ('kind = "pd"\nKp = 1.0\nKd = 1.0\ngravity = "exakt"', "controller.gravity", "'exact'"),
+        ('kind = "pd"\nKp = [[1.0, 0.0, 0.0]]\nKd = 1.0', "controller.Kp", "square"),
+        ('kind = "static"\nalpha = 1.0\nK = 1.0\nGamma = 1.0', "controller.kind", "'static_"),
+    ],
+)
+def test_bad_controller_tables_name_the_key(tmp_path, table, key, fragment):
+    """Keys of another kind, misspelt keys and choices, bad gains: a ScenarioError on the key."""
+    text = BASE.replace("alpha = 3.0\nK = 30.0\nGamma = 6.0", table)
+    with pytest.raises(lagcons.ScenarioError) as info:
+        load_scenario(write(tmp_path, text)).build()
+    assert info.value.key == key and fragment in str(info.value), str(info.value)

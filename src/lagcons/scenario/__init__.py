@@ -20,10 +20,16 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
 
     [controller]                      # required
-    alpha = 3.0                       # [1/s]
-    K = 30.0                          # scalar, (m, m) matrix, or one per robot
-    Gamma = 6.0                       # scalar, (p, p) matrix, or one per robot
-    theta_hat0 = "zeros"              # or "nominal"
+    kind = "dynamic_feedback"         # the paper's law (default), "static_feedback" or "pd"
+    alpha = 3.0                       # dynamic/static feedback: [1/s]
+    K = 30.0                          #   scalar, (m, m) matrix, or one per robot [N m s/rad]
+    Gamma = 6.0                       #   scalar, (p, p) matrix, or one per robot
+    theta_hat0 = "zeros"              #   or "nominal"
+    # kind = "pd" takes instead:
+    # Kp = 50.0                       #   [N m/rad], scalar, (m, m) matrix, or one per robot
+    # Kd = 20.0                       #   [N m s/rad], same forms
+    # gravity = "none"                #   compensation: "none", "nominal" (the file's robots
+    #                                 #   without perturb) or "exact" (the plant robots)
 
     [[robots]]                        # one table per robot (or per `count` copies)
     paper_arm = 0                     # exactly one of paper_arm, example, urdf

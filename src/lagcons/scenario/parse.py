@@ -48,7 +48,12 @@ _TOP_KEYS = (
     "topology",
     "pushes",
 )
-_CONTROLLER_KEYS = ("alpha", "K", "Gamma", "theta_hat0")
+#: ``[controller] kind`` -> the keys that kind accepts
+_CONTROLLER_KEYS = {
+    "dynamic_feedback": ("kind", "alpha", "K", "Gamma", "theta_hat0"),
+    "static_feedback": ("kind", "alpha", "K", "Gamma", "theta_hat0"),
+    "pd": ("kind", "Kp", "Kd", "gravity"),
+}
 _ROBOT_KEYS = (
     "paper_arm",
     "example",
@@ -149,7 +154,9 @@ class Scenario:
     """A validated scenario file (see the module docstring for the format).
 
     Times in s; ``gravity`` [m/s^2] shape (3,); ``delays`` None, a scalar or an
-    (n, n) nested list [s]; ``graphs`` the possible graphs (``Digraph``).
+    (n, n) nested list [s]; ``graphs`` the possible graphs (``Digraph``);
+    ``controller`` the ``[controller]`` table, validated, with ``kind`` and
+    every default filled in (``{"kind": "pd", "Kp": 50.0, "Kd": 20.0, "gravity": "exact"}``).
     """
 
     path: Path
@@ -161,10 +168,7 @@ class Scenario:
     step_check: str
     gravity: tuple[float, float, float]
     delays: Any
-    alpha: float
-    K: Any
-    Gamma: Any
-    theta_hat0: str
+    controller: Mapping[str, Any]
     robots: tuple[RobotSpec, ...]
     kind: str
     graphs: tuple[Any, ...]
@@ -292,6 +296,43 @@ class Scenario:
                 )
         return robots
 
+    def build_controller(self, robots: Sequence[Any]) -> Any:
+        """The ``[controller]`` of the file for the plant ``robots``, bound to them.
+
+        ``kind = "pd"`` with ``gravity = "nominal"`` compensates with the file's robots
+        loaded without ``perturb``; ``"exact"`` with the plant robots themselves.
+        """
+        from ..control.dynamic_feedback import DynamicFeedbackConsensus
+        from ..control.pd import PDConsensus
+        from ..control.static_feedback import StaticFeedbackConsensus
+
+        c = self.controller
+        kind = c["kind"]
+        try:
+            if kind == "pd":
+                gravity_model = None
+                if c["gravity"] == "exact":
+                    gravity_model = list(robots)
+                elif c["gravity"] == "nominal":
+                    nominal = tuple(dataclasses.replace(s, perturb=None) for s in self.robots)
+                    gravity_model = dataclasses.replace(self, robots=nominal).build_robots()
+                controller: Any = PDConsensus(c["Kp"], c["Kd"], gravity_model=gravity_model)
+            elif kind == "static_feedback":
+                theta0 = None if c["theta_hat0"] == "zeros" else "nominal"
+                controller = StaticFeedbackConsensus(c["alpha"], c["K"], c["Gamma"], theta0)
+            else:
+                controller = DynamicFeedbackConsensus(c["alpha"], c["K"], c["Gamma"])
+            if isinstance(controller, DynamicFeedbackConsensus):
+                controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
+            else:
+                controller.bind(robots)
+        except LagconsError as exc:
+            key = f"controller.{exc.argument}" if exc.argument else "controller"
+            if exc.argument == "gravity_model":
+                key = "controller.gravity"
+            raise self._error(exc.message, key, exc.value, exc.valid) from exc
+        return controller
+
     def build(self) -> BuiltScenario:
         """Load the robots and make the controller, topology and ``simulate`` arguments.
 
@@ -299,18 +340,12 @@ class Scenario:
         ``lagcons.simulate(robots, controller, topology, **simulate_kwargs)`` runs it.
         ``base_placements`` is (n, 4, 4) [m], or None when no robot gives ``base``.
         """
-        from ..control.dynamic_feedback import DynamicFeedbackConsensus
         from ..network.delays import validate_delays
         from ..sim.simulator import _check_switching
 
         robots = self.build_robots()
         topology = self.build_topology()
-        try:
-            controller = DynamicFeedbackConsensus(self.alpha, self.K, self.Gamma)
-            controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
-        except LagconsError as exc:
-            key = f"controller.{exc.argument}" if exc.argument else "controller"
-            raise self._error(exc.message, key, exc.value, exc.valid) from exc
+        controller = self.build_controller(robots)
         try:
             _check_switching(topology, self.t_final, self.dt)
         except LagconsError as exc:
@@ -340,9 +375,10 @@ class Scenario:
             "delays": self.delays,
             "record_every": self.record_every,
             "step_check": self.step_check,
-            "theta_hat0": None if self.theta_hat0 == "zeros" else "nominal",
             "external_torque": _push_torque(self.pushes, m) if self.pushes else None,
         }
+        if self.controller["kind"] == "dynamic_feedback":
+            kwargs["theta_hat0"] = None if self.controller["theta_hat0"] == "zeros" else "nominal"
         if all(s.base is None for s in self.robots):
             bases = None
         else:
@@ -594,16 +630,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         if not isinstance(v, str):
             r.error(f"{v!r} is not a string", key, v, "a string")
 
-    ctrl = r.table(doc["controller"], "controller", _CONTROLLER_KEYS)
-    for key in ("alpha", "K", "Gamma"):
-        if key not in ctrl:
-            r.error("required key is missing", f"controller.{key}", None, "a positive gain")
-    alpha = r.positive(ctrl["alpha"], "controller.alpha")
-    K = r.gain(ctrl["K"], "controller.K")
-    Gamma = r.gain(ctrl["Gamma"], "controller.Gamma")
-    theta_hat0 = r.choice(
-        ctrl.get("theta_hat0", "zeros"), "controller.theta_hat0", ("zeros", "nominal")
-    )
+    controller = _parse_controller(r, doc["controller"])
 
     robots = _parse_robots(r, doc["robots"], base_dir)
     n = len(robots)
@@ -657,10 +684,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         step_check=step_check,
         gravity=gravity,  # type: ignore[arg-type]
         delays=delays,
-        alpha=alpha,
-        K=K,
-        Gamma=Gamma,
-        theta_hat0=theta_hat0,
+        controller=controller,
         robots=tuple(robots),
         kind=kind,
         graphs=graphs,
@@ -668,6 +692,34 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         pushes=tuple(pushes),
         text=text,
     )
+
+
+def _parse_controller(r: _Reader, raw: Any) -> dict[str, Any]:
+    """The ``[controller]`` table: its kind's keys, validated, defaults filled in."""
+    if not isinstance(raw, dict):
+        r.error(f"{raw!r} is not a table", "controller", raw, "a TOML table")
+    kind = r.choice(raw.get("kind", "dynamic_feedback"), "controller.kind", list(_CONTROLLER_KEYS))
+    ctrl = r.table(raw, "controller", _CONTROLLER_KEYS[kind])
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "pd":
+        for key in ("Kp", "Kd"):
+            if key not in ctrl:
+                r.error("required key is missing", f"controller.{key}", None, "a positive gain")
+            out[key] = r.gain(ctrl[key], f"controller.{key}")
+        out["gravity"] = r.choice(
+            ctrl.get("gravity", "none"), "controller.gravity", ("none", "nominal", "exact")
+        )
+        return out
+    for key in ("alpha", "K", "Gamma"):
+        if key not in ctrl:
+            r.error("required key is missing", f"controller.{key}", None, "a positive gain")
+    out["alpha"] = r.positive(ctrl["alpha"], "controller.alpha")
+    out["K"] = r.gain(ctrl["K"], "controller.K")
+    out["Gamma"] = r.gain(ctrl["Gamma"], "controller.Gamma")
+    out["theta_hat0"] = r.choice(
+        ctrl.get("theta_hat0", "zeros"), "controller.theta_hat0", ("zeros", "nominal")
+    )
+    return out
 
 
 def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
