@@ -1,7 +1,4 @@
-"""MeshCat 3D playback of a fleet trajectory: an offline HTML page and a live viewer.
-
-This is the only lagcons module that uses meshcat (and trimesh, for meshes);
-both are imported inside the functions, so ``import lagcons`` stays light.
+"""The playback scene as lowered MeshCat commands: robots' parts and poses, edge arrows, camera.
 
 Scene layout (MeshCat paths)::
 
@@ -18,56 +15,27 @@ Colours: by default every robot is drawn in one colour of its own (matplotlib's
 arrow in its sender's colour. ``colors="materials"`` keeps the robots' own
 materials instead (URDF colours, and per-material colours of DAE meshes).
 
-Meshes: each mesh file is loaded once per export (trimesh), merged per colour
-and sent once however many robots use it, as an indexed three.js
-BufferGeometry with int16 positions (see :func:`_indexed_geometry`); the
-viewer computes the normals. A six-UR page (UR3/5/10 x 2, 20 s at 50 fps) is
-about 4.6 MB.
-
 Time: frame k of the animation is at page time k / fps [s] and shows the
-trajectory at time t[0] + k / fps, using the last sample at or before it.
-
-The page honours a URL fragment ``#t=<seconds>``: it seeks the animation to that
-time, pauses it, and writes the page state as JSON into the hidden element
-``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
-Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
-those groups (for comparing a screenshot with an empty scene). The state::
-
-    {"time": 3.2, "frame": 160, "graph": 1,
-     "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
-                 "screen_box": [x0, y0, x1, y1]}, ...],   # pixels, origin top left
-     "edges": [[i, j], ...]}                               # edges drawn at that time
-
-``robots`` and ``edges`` are read back from the three.js scene itself (object
-visibility after the seek), not copied from the trajectory, so a test can
-compare them with the topology. :mod:`lagcons.browser` reads it with headless
-Chromium.
+trajectory at time t[0] + k / fps, using the last sample at or before it
+(:func:`frame_samples`).
 """
 
 from __future__ import annotations
 
-import base64
-import gzip
 import hashlib
-import json
 import os
 import re
-import signal
-import subprocess
-import sys
-import time as _time
-import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import DofMismatchError, InvalidArgumentError, PlaybackError, ShapeError
+from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
+from .meshes import _indexed_geometry, _MeshCache, _rgb_int
 
-__all__ = ["export_html", "play", "LiveViewer", "default_base_placements", "TAB10"]
+__all__ = ["TAB10", "default_base_placements", "frame_samples"]
 
 #: matplotlib's "tab10" colours, 0xRRGGBB; robot i gets TAB10[i % 10].
 TAB10: tuple[int, ...] = (
@@ -83,18 +51,8 @@ TAB10: tuple[int, ...] = (
     0x17BECF,
 )
 
+
 _EDGE_ANCHORS = ("base", "end_effector")
-_MESH_REF = "lagcons-mesh:"
-
-
-# ----------------------------------------------------------------------------
-# input checking
-# ----------------------------------------------------------------------------
-
-
-def _count(k: int, word: str) -> str:
-    """``"1 robot"``, ``"6 robots"``."""
-    return f"{k} {word}" if k == 1 else f"{k} {word}s"
 
 
 def _check_inputs(trajectory: Any, robots: Sequence[Any], fps: float) -> tuple[np.ndarray, ...]:
@@ -165,11 +123,6 @@ def frame_samples(t: np.ndarray, fps: float) -> np.ndarray:
     ft = t[0] + np.arange(n_frames) / fps
     tol = 1e-9 * max(1.0, abs(float(t[-1])))
     return np.clip(np.searchsorted(t, ft + tol, side="right") - 1, 0, t.size - 1)
-
-
-# ----------------------------------------------------------------------------
-# geometry helpers
-# ----------------------------------------------------------------------------
 
 
 def _reach(model: Any) -> float:
@@ -263,11 +216,6 @@ def _robot_colours(colors: Any, n: int) -> tuple[list[int], bool]:
     return [_parse_colour(c, i) for i, c in enumerate(colors)], False
 
 
-def _rgb_int(rgba: Any) -> int:
-    r, g, b = (np.clip(np.asarray(rgba, dtype=float)[:3], 0, 1) * 255).round().astype(int)
-    return int(r) << 16 | int(g) << 8 | int(b)
-
-
 def _se3(placement: Any) -> np.ndarray:
     return np.array(placement.homogeneous, dtype=float)
 
@@ -291,117 +239,6 @@ class _Part:
     colour: int | None  # own colour 0xRRGGBB, or None
     opacity: float = 1.0
     scale: np.ndarray = field(default_factory=lambda: np.ones(3))
-
-
-#: Faces meeting at more than this angle [rad] keep a hard edge; smoother ones are shaded smooth.
-CREASE_ANGLE = np.radians(30.0)
-
-#: msgpack extension codes of meshcat's viewer for typed arrays
-_EXT_CODES = {
-    "<i2": (0x13, "Int16Array"),
-    "<u2": (0x14, "Uint16Array"),
-    "<u4": (0x16, "Uint32Array"),
-}
-
-
-def _typed(a: np.ndarray, dtype: str, item_size: int) -> dict[str, Any]:
-    """A three.js BufferAttribute JSON whose array is a msgpack typed-array extension."""
-    import umsgpack
-
-    code, name = _EXT_CODES[dtype]
-    return {
-        "itemSize": item_size,
-        "type": name,
-        "array": umsgpack.Ext(code, np.ascontiguousarray(a, dtype=dtype).tobytes()),
-        "normalized": False,
-    }
-
-
-def _indexed_geometry(mesh: Any) -> tuple[dict[str, Any], np.ndarray]:
-    """A compact three.js BufferGeometry of a trimesh mesh, and its dequantising matrix.
-
-    Vertices are merged, then split again along creases sharper than
-    :data:`CREASE_ANGLE` (so that hard edges stay hard under the viewer's
-    ``computeVertexNormals``, which runs because no normals are sent).
-    Positions are int16 on a uniform grid over the mesh's bounding box (step =
-    largest extent / 65534, i.e. ~10 um for a 0.7 m UR10 link); the returned
-    (4, 4) matrix maps them back to metres. Indices are uint16 when possible.
-    """
-    import trimesh
-
-    merged = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)
-    smooth = trimesh.graph.smooth_shade(merged, angle=CREASE_ANGLE)
-    v = np.asarray(smooth.vertices, dtype=float)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    centre = (lo + hi) / 2.0
-    step = max(float((hi - lo).max()) / 65534.0, 1e-12)
-    quantised = np.round((v - centre) / step)
-    matrix = np.diag([step, step, step, 1.0])
-    matrix[:3, 3] = centre
-    faces = np.asarray(smooth.faces)
-    index_type = "<u2" if len(v) <= 0xFFFF else "<u4"
-    data = {
-        "attributes": {"position": _typed(quantised, "<i2", 3)},
-        "index": _typed(faces.ravel(), index_type, 1),
-    }
-    return {"type": "BufferGeometry", "data": data}, matrix
-
-
-@dataclass(frozen=True)
-class _Mesh:
-    """One piece of a mesh file, ready to send: geometry JSON, its matrix, its own colour."""
-
-    geometry: dict[str, Any]
-    matrix: np.ndarray
-    colour: int | None
-
-
-class _MeshCache:
-    """Loads mesh files once per export: same file -> same geometry, sent once."""
-
-    def __init__(self) -> None:
-        self._cache: dict[tuple[str, bool], list[_Mesh]] = {}
-
-    def load(self, path: str, per_colour: bool) -> list[_Mesh]:
-        """The pieces of one mesh file: one piece, or one per material colour."""
-        key = (os.path.realpath(path), per_colour)
-        if key not in self._cache:
-            self._cache[key] = self._load(path, per_colour)
-        return self._cache[key]
-
-    @staticmethod
-    def _load(path: str, per_colour: bool) -> list[_Mesh]:
-        import trimesh
-
-        try:
-            loaded = trimesh.load(path, force=None)
-        except Exception as exc:  # trimesh raises many types for unreadable files
-            raise InvalidArgumentError(
-                f"cannot load mesh {path!r}: {exc}", value=path, valid="a readable mesh file"
-            ) from exc
-        meshes = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
-        meshes = [m for m in meshes if isinstance(m, trimesh.Trimesh) and len(m.faces)]
-        groups: dict[int | None, list[Any]] = {}
-        for m in meshes:
-            colour = _trimesh_colour(m) if per_colour else None
-            groups.setdefault(colour, []).append(m)
-        out = []
-        for colour, parts in groups.items():
-            merged = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
-            out.append(_Mesh(*_indexed_geometry(merged), colour))
-        return out
-
-
-def _trimesh_colour(mesh: Any) -> int | None:
-    visual = mesh.visual
-    material = getattr(visual, "material", None)
-    if material is not None:
-        colour = getattr(material, "main_color", None)
-        if colour is not None:
-            return _rgb_int(np.asarray(colour, dtype=float) / 255.0)
-    if getattr(visual, "kind", None) in ("face", "vertex"):
-        return _rgb_int(np.asarray(visual.main_color, dtype=float) / 255.0)
-    return None
 
 
 def _geometry_parts(robot: Any, cache: _MeshCache, own_materials: bool) -> list[_Part]:
@@ -527,11 +364,6 @@ def _rotation_y_to(u: np.ndarray) -> np.ndarray:
     quat[opposite] = [1.0, 0.0, 0.0, 0.0]
     quat /= np.linalg.norm(quat, axis=1, keepdims=True)
     return Rotation.from_quat(quat).as_matrix()
-
-
-# ----------------------------------------------------------------------------
-# scene construction (lowered MeshCat commands)
-# ----------------------------------------------------------------------------
 
 
 def _uuid(*parts: Any) -> str:
@@ -856,432 +688,3 @@ def _camera_commands(bases: np.ndarray, centre: np.ndarray, reach: float) -> lis
         _set_property("/Cameras/default/rotated/<object>", "position", [x, z, -y]),
         _set_property("/Cameras/default/rotated/<object>", "far", float(max(100.0, 4 * distance))),
     ]
-
-
-# ----------------------------------------------------------------------------
-# the offline page
-# ----------------------------------------------------------------------------
-
-
-def _viewer_js() -> str:
-    """The MeshCat viewer's bundled JavaScript (found without importing meshcat)."""
-    import importlib.util
-
-    spec = importlib.util.find_spec("meshcat")
-    if spec is None or not spec.submodule_search_locations:
-        raise PlaybackError("meshcat is not installed", value=None, valid="pip install meshcat")
-    path = Path(list(spec.submodule_search_locations)[0]) / "viewer" / "dist" / "main.min.js"
-    return path.read_text(encoding="utf-8")
-
-
-def _encode_payload(scene: _Scene) -> tuple[bytes, int, int]:
-    """Length-prefixed msgpack commands, meshes replaced by references to a table sent first.
-
-    Returns (gzip bytes, number of unique meshes, number of mesh references).
-    """
-    import umsgpack
-
-    table: dict[str, Any] = {}
-    refs = 0
-    out = []
-    for cmd in scene.commands:
-        if cmd["type"] == "set_object":
-            cmd = {**cmd, "object": {**cmd["object"]}}  # the scene's own commands stay intact
-            geoms = []
-            for geom in cmd["object"]["geometries"]:
-                if geom.get("type") == "BufferGeometry":
-                    key = hashlib.sha1(umsgpack.packb(geom["data"])).hexdigest()
-                    table.setdefault(key, geom["data"])
-                    geom = {**geom, "data": _MESH_REF + key}
-                    refs += 1
-                geoms.append(geom)
-            cmd["object"]["geometries"] = geoms
-        out.append(umsgpack.packb(cmd))
-    first = umsgpack.packb({"type": "lagcons_meshes", "path": "", "meshes": table})
-    chunks = [first, *out]
-    raw = b"".join(len(c).to_bytes(4, "little") + c for c in chunks)
-    return gzip.compress(raw, compresslevel=6, mtime=0), len(table), refs
-
-
-_PAGE_JS = r"""
-(async function () {
-  const manifest = JSON.parse(document.getElementById("lagcons-manifest").textContent);
-  const viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
-  window.viewer = viewer;
-  let meshes = {};
-  const handle = viewer.handle_command.bind(viewer);
-  viewer.handle_command = function (cmd) {
-    if (cmd.type === "lagcons_meshes") { meshes = cmd.meshes; return; }
-    if (cmd.type === "set_object" && cmd.object.geometries) {
-      for (const g of cmd.object.geometries) {
-        if (typeof g.data === "string" && g.data.startsWith("__REF__")) {
-          g.data = meshes[g.data.slice(__REFLEN__)];  // the loader copies the arrays
-        }
-      }
-    }
-    handle(cmd);
-  };
-  const b64 = document.getElementById("lagcons-data").textContent.trim();
-  const bin = Uint8Array.from(atob(b64), c => c.charCodeAt(0));
-  const stream = new Blob([bin]).stream().pipeThrough(new DecompressionStream("gzip"));
-  const raw = new Uint8Array(await new Response(stream).arrayBuffer());
-  const view = new DataView(raw.buffer);
-  for (let at = 0; at < raw.length;) {
-    const len = view.getUint32(at, true);
-    viewer.handle_command_bytearray(raw.subarray(at + 4, at + 4 + len));
-    at += 4 + len;
-  }
-  meshes = {};
-  const overlay = document.getElementById("lagcons-overlay");
-  const frameAt = (t) =>
-    Math.max(0, Math.min(manifest.frames - 1, Math.floor(t * manifest.fps + 1e-6)));
-  function state(t) {
-    const THREE = MeshCat.THREE;
-    viewer.render();
-    const size = new THREE.Vector2();
-    viewer.renderer.getSize(size);
-    const robots = manifest.robots.map(r => {
-      const node = viewer.scene_tree.find(["lagcons", "robots", r.id]).object;
-      let all = 0, shown = 0;
-      node.traverse(o => { if (o.isMesh) all++; });
-      node.traverseVisible(o => { if (o.isMesh) shown++; });
-      const box = new THREE.Box3().setFromObject(node);
-      let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-      for (const cx of [box.min.x, box.max.x]) for (const cy of [box.min.y, box.max.y])
-        for (const cz of [box.min.z, box.max.z]) {
-          const v = new THREE.Vector3(cx, cy, cz).project(viewer.camera);
-          const px = (v.x + 1) / 2 * size.x, py = (1 - v.y) / 2 * size.y;
-          x0 = Math.min(x0, px); x1 = Math.max(x1, px);
-          y0 = Math.min(y0, py); y1 = Math.max(y1, py);
-        }
-      return {id: r.id, name: r.name, meshes: all, visible_meshes: shown,
-              screen_box: [x0, y0, x1, y1].map(Math.round)};
-    });
-    const edges = manifest.edges.filter(([i, j]) => {
-      let o = viewer.scene_tree.find(["lagcons", "edges", i + "_" + j]).object, on = true;
-      for (; o; o = o.parent) on = on && o.visible;
-      return on;
-    });
-    const f = frameAt(t);
-    return {time: t, frame: f, graph: manifest.frame_graph[f], robots: robots, edges: edges,
-            size: [size.x, size.y]};
-  }
-  function seekFromHash() {
-    const args = new URLSearchParams(location.hash.slice(1));
-    const w = parseInt(args.get("w")), h = parseInt(args.get("h"));
-    if (w > 0 && h > 0) {
-      const pane = document.getElementById("meshcat-pane");
-      pane.style.width = w + "px"; pane.style.height = h + "px";
-      // the viewer resizes to the window on load and on resize: keep w x h instead
-      const resize = Object.getPrototypeOf(viewer).set_3d_pane_size;
-      viewer.set_3d_pane_size = (ww, hh) => resize.call(viewer, ww || w, hh || h);
-      viewer.set_3d_pane_size(w, h);
-    }
-    for (const part of (args.get("hide") || "").split(",")) {
-      if (part === "robots" || part === "edges") {
-        viewer.scene_tree.find(["lagcons", part]).object.visible = false;
-      }
-    }
-    const t = parseFloat(args.get("t"));
-    if (!isFinite(t)) return false;
-    viewer.animator.pause();
-    viewer.animator.seek(t);
-    viewer.animator.display_progress(t);
-    const s = state(t);
-    document.getElementById("lagcons-state").textContent = JSON.stringify(s);
-    document.body.dataset.lagconsReady = "1";
-    return true;
-  }
-  window.lagconsState = state;
-  if (!seekFromHash()) {
-    viewer.gui.open();
-    document.getElementById("lagcons-state").textContent = JSON.stringify(state(0));
-    document.body.dataset.lagconsReady = "1";
-  }
-  window.addEventListener("hashchange", seekFromHash);
-  (function tick() {
-    const f = frameAt(viewer.animator.time);
-    const g = manifest.frame_graph[f];
-    overlay.textContent = `${manifest.title}   t = ${(f / manifest.fps).toFixed(2)} s   graph ${g}`;
-    requestAnimationFrame(tick);
-  })();
-})().catch(e => {
-  document.getElementById("lagcons-state").textContent = JSON.stringify({error: String(e)});
-  document.body.dataset.lagconsReady = "error";
-});
-"""
-
-
-def _page(scene: _Scene, title: str) -> tuple[str, dict[str, Any]]:
-    payload, unique, refs = _encode_payload(scene)
-    manifest = {**scene.manifest, "title": title}
-    js = _PAGE_JS.replace("__REFLEN__", str(len(_MESH_REF))).replace("__REF__", _MESH_REF)
-    esc_title = title.replace("&", "&amp;").replace("<", "&lt;")
-    data = base64.b64encode(payload).decode()
-    manifest_json = json.dumps(manifest).replace("</", "<\\/")
-    html = f"""<!DOCTYPE html>
-<html>
-<head><meta charset="utf-8"><title>{esc_title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#lagcons-overlay {{ position: absolute; left: 8px; bottom: 8px; font: 14px sans-serif;
-  color: #fff; text-shadow: 0 0 3px #000; pointer-events: none; }}
-</style></head>
-<body>
-<div id="meshcat-pane"></div>
-<div id="lagcons-overlay"></div>
-<pre id="lagcons-state" hidden></pre>
-<script type="application/json" id="lagcons-manifest">{manifest_json}</script>
-<script type="application/octet-stream" id="lagcons-data">{data}</script>
-<script>{_viewer_js()}</script>
-<script>{js}</script>
-</body>
-</html>
-"""
-    stats = {"unique_meshes": unique, "mesh_references": refs, "payload_bytes": len(payload)}
-    return html, stats
-
-
-def export_html(
-    trajectory: Any,
-    robots: Sequence[Any],
-    path: str | os.PathLike[str],
-    *,
-    fps: float = 50.0,
-    base_placements: Any = None,
-    edge_anchor: str = "base",
-    colors: Any = None,
-    title: str | None = None,
-    edge_height: float | None = None,
-) -> Path:
-    """Write a self-contained HTML page replaying ``trajectory`` in 3D.
-
-    The page needs no network and no server: the MeshCat viewer's JavaScript is
-    inlined, the scene is embedded (gzip, base64) and unpacked in the browser.
-    It has play, pause and a time scrubber ("Open Controls" > Animations), and
-    honours ``page.html#t=<seconds>`` (see the module docstring).
-
-    Parameters
-    ----------
-    trajectory:
-        ``t`` (N,) [s], ``q`` (N, n, m) [rad or m], ``graph_index`` (N,) int,
-        ``graph_adjacency`` (K, n, n) (w_ij > 0: robot i receives from j).
-    robots:
-        n robots with ``name``, ``dof``, ``model``, ``visual_model``,
-        ``collision_model`` and ``to_pinocchio_q``.
-    path:
-        Output file; written atomically (temporary file, then rename): an
-        existing file is replaced, a folder, a link or a path under a file is
-        refused (:class:`~lagcons.errors.OutputError`); missing folders are made.
-    fps:
-        Animation frame rate [1/s]; frame k shows the sample at or before t[0] + k / fps.
-    base_placements:
-        (n, 4, 4) homogeneous transforms or (n, 3) positions [m] of the bases;
-        default :func:`default_base_placements` (a circle).
-    edge_anchor:
-        ``"base"`` (arrows between bases) or ``"end_effector"`` (between the
-        origins of each model's last frame).
-    colors:
-        None (one tab10 colour per robot), ``"materials"`` (the robots' own
-        materials) or n colours ('#rrggbb', 0xRRGGBB or RGB in [0, 1]).
-    title:
-        Page title and overlay text; default "lagcons: <n> robots".
-    edge_height:
-        Height [m] added to the arrow ends; default 0.1 x the largest reach
-        for bases, 0 for end effectors.
-
-    Returns
-    -------
-    The absolute path of the page.
-    """
-    from .._io import atomic_write_text, check_file_target
-
-    check_file_target(path)  # before the scene is built: a bad path fails fast
-    scene = _build_scene(
-        trajectory,
-        robots,
-        fps=fps,
-        base_placements=base_placements,
-        edge_anchor=edge_anchor,
-        colors=colors,
-        edge_height=edge_height,
-    )
-    title = title if title is not None else f"lagcons: {_count(len(robots), 'robot')}"
-    html, _ = _page(scene, title)
-    return atomic_write_text(path, html)
-
-
-# ----------------------------------------------------------------------------
-# the live viewer
-# ----------------------------------------------------------------------------
-
-_SERVER_CODE = r"""
-import os, sys, threading, time
-import meshcat.servers.zmqserver as z
-
-# the server dies with the process that started it (even when that one is killed)
-parent = int(sys.argv[1])
-
-def watch_parent():
-    while os.getppid() == parent:
-        time.sleep(0.25)
-    os._exit(0)
-
-threading.Thread(target=watch_parent, daemon=True).start()
-
-class LoopbackBridge(z.ZMQWebSocketBridge):
-    def make_app(self):
-        app = super().make_app()
-        listen = app.listen
-        app.listen = lambda port, **kw: listen(port, address="127.0.0.1", **kw)
-        return app
-
-bridge = LoopbackBridge(host="127.0.0.1")
-print("zmq_url=" + bridge.zmq_url, flush=True)
-print("web_url=" + bridge.web_url, flush=True)
-bridge.run()
-"""
-
-
-class LiveViewer:
-    """A MeshCat server on 127.0.0.1 (HTTP and ZeroMQ), in its own process group.
-
-    Use as a context manager, or call :meth:`close`; the server is also
-    terminated when the object is garbage-collected or the interpreter exits,
-    and it exits by itself within a second when the process that started it
-    dies (it watches its parent), so no listener outlives its owner.
-
-    Attributes: ``web_url`` (open it in a browser), ``zmq_url``, ``pid``.
-    """
-
-    def __init__(self, *, startup_timeout: float = 20.0) -> None:
-        import zmq
-
-        env = dict(os.environ)
-        self._proc = subprocess.Popen(
-            [sys.executable, "-u", "-c", _SERVER_CODE, str(os.getpid())],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.DEVNULL,
-            stdin=subprocess.DEVNULL,
-            env=env,
-            start_new_session=True,
-        )
-        self.pid: int = self._proc.pid
-        self._finalizer = weakref.finalize(self, _terminate, self._proc)
-        urls: dict[str, str] = {}
-        deadline = _time.monotonic() + startup_timeout
-        assert self._proc.stdout is not None
-        while len(urls) < 2:
-            line = self._proc.stdout.readline().decode("utf-8", "replace").strip()
-            if "=" in line and line.split("=", 1)[0] in ("zmq_url", "web_url"):
-                key, value = line.split("=", 1)
-                urls[key] = value
-            if (not line and self._proc.poll() is not None) or _time.monotonic() > deadline:
-                self.close()
-                raise PlaybackError(
-                    "the MeshCat server did not start",
-                    value=self._proc.returncode,
-                    valid="a running server",
-                )
-        self.zmq_url: str = urls["zmq_url"]
-        self.web_url: str = urls["web_url"]
-        self._socket: zmq.Socket[bytes] | None = zmq.Context.instance().socket(zmq.REQ)
-        self._socket.setsockopt(zmq.LINGER, 0)
-        self._socket.connect(self.zmq_url)
-
-    def send(self, command: dict) -> None:
-        """Send one lowered MeshCat command (a dict with ``type`` and ``path``)."""
-        import umsgpack
-
-        sock = self._socket
-        if sock is None:
-            raise PlaybackError(
-                "the viewer is closed", value="closed", valid="a LiveViewer before close()"
-            )
-        sock.send_multipart(
-            [command["type"].encode(), command["path"].encode(), umsgpack.packb(command)]
-        )
-        sock.recv()
-
-    def open(self) -> None:
-        """Open :attr:`web_url` in the default web browser."""
-        import webbrowser
-
-        webbrowser.open(self.web_url, new=2)
-
-    @property
-    def running(self) -> bool:
-        """Whether the server process is alive."""
-        return self._proc.poll() is None
-
-    def close(self) -> None:
-        """Close the socket and terminate the server's whole process group (idempotent)."""
-        sock = getattr(self, "_socket", None)
-        if sock is not None:
-            sock.close(linger=0)
-            self._socket = None
-        self._finalizer()
-
-    def __enter__(self) -> LiveViewer:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
-
-def _terminate(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    if proc.stdout is not None:
-        proc.stdout.close()
-
-
-def play(
-    trajectory: Any,
-    robots: Sequence[Any],
-    *,
-    fps: float = 50.0,
-    base_placements: Any = None,
-    edge_anchor: str = "base",
-    colors: Any = None,
-    edge_height: float | None = None,
-    open_browser: bool = False,
-    viewer: LiveViewer | None = None,
-) -> LiveViewer:
-    """Show the same scene as :func:`export_html` in a live MeshCat viewer.
-
-    Starts a :class:`LiveViewer` listening on 127.0.0.1 only (unless ``viewer``
-    is given, then reuses it) and sends the scene; the animation plays when a
-    browser connects (the server replays the scene to new browsers). Arguments
-    as for :func:`export_html`. Returns the viewer: ``close()`` it (or use it as
-    a context manager) to stop the server.
-    """
-    scene = _build_scene(
-        trajectory,
-        robots,
-        fps=fps,
-        base_placements=base_placements,
-        edge_anchor=edge_anchor,
-        colors=colors,
-        edge_height=edge_height,
-    )
-    live = viewer if viewer is not None else LiveViewer()
-    try:
-        for cmd in scene.commands:
-            live.send(cmd)
-    except BaseException:
-        if viewer is None:
-            live.close()
-        raise
-    if open_browser:
-        live.open()
-    return live

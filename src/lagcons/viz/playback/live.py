@@ -1,0 +1,171 @@
+"""The live playback: a MeshCat server on 127.0.0.1 (:class:`LiveViewer`) and :func:`play`.
+
+The server runs the code of :mod:`lagcons.viz.playback._server` in a child
+Python process of its own process group; that code imports only meshcat (not
+lagcons), binds HTTP and ZeroMQ to loopback only, and exits when its parent dies.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time as _time
+import weakref
+from collections.abc import Sequence
+from importlib import resources
+from typing import Any
+
+from ...errors import PlaybackError
+from .scene import _build_scene
+
+__all__ = ["LiveViewer", "play"]
+
+
+def _server_code() -> str:
+    """The source of :mod:`._server`, run with ``python -c`` (the child imports no lagcons)."""
+    return resources.files(__package__).joinpath("_server.py").read_text(encoding="utf-8")
+
+
+class LiveViewer:
+    """A MeshCat server on 127.0.0.1 (HTTP and ZeroMQ), in its own process group.
+
+    Use as a context manager, or call :meth:`close`; the server is also
+    terminated when the object is garbage-collected or the interpreter exits,
+    and it exits by itself within a second when the process that started it
+    dies (it watches its parent), so no listener outlives its owner.
+
+    Attributes: ``web_url`` (open it in a browser), ``zmq_url``, ``pid``.
+    """
+
+    def __init__(self, *, startup_timeout: float = 20.0) -> None:
+        import zmq
+
+        env = dict(os.environ)
+        self._proc = subprocess.Popen(
+            [sys.executable, "-u", "-c", _server_code(), str(os.getpid())],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            stdin=subprocess.DEVNULL,
+            env=env,
+            start_new_session=True,
+        )
+        self.pid: int = self._proc.pid
+        self._finalizer = weakref.finalize(self, _terminate, self._proc)
+        urls: dict[str, str] = {}
+        deadline = _time.monotonic() + startup_timeout
+        assert self._proc.stdout is not None
+        while len(urls) < 2:
+            line = self._proc.stdout.readline().decode("utf-8", "replace").strip()
+            if "=" in line and line.split("=", 1)[0] in ("zmq_url", "web_url"):
+                key, value = line.split("=", 1)
+                urls[key] = value
+            if (not line and self._proc.poll() is not None) or _time.monotonic() > deadline:
+                self.close()
+                raise PlaybackError(
+                    "the MeshCat server did not start",
+                    value=self._proc.returncode,
+                    valid="a running server",
+                )
+        self.zmq_url: str = urls["zmq_url"]
+        self.web_url: str = urls["web_url"]
+        self._socket: zmq.Socket[bytes] | None = zmq.Context.instance().socket(zmq.REQ)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        self._socket.connect(self.zmq_url)
+
+    def send(self, command: dict) -> None:
+        """Send one lowered MeshCat command (a dict with ``type`` and ``path``)."""
+        import umsgpack
+
+        sock = self._socket
+        if sock is None:
+            raise PlaybackError(
+                "the viewer is closed", value="closed", valid="a LiveViewer before close()"
+            )
+        sock.send_multipart(
+            [command["type"].encode(), command["path"].encode(), umsgpack.packb(command)]
+        )
+        sock.recv()
+
+    def open(self) -> None:
+        """Open :attr:`web_url` in the default web browser."""
+        import webbrowser
+
+        webbrowser.open(self.web_url, new=2)
+
+    @property
+    def running(self) -> bool:
+        """Whether the server process is alive."""
+        return self._proc.poll() is None
+
+    def close(self) -> None:
+        """Close the socket and terminate the server's whole process group (idempotent)."""
+        sock = getattr(self, "_socket", None)
+        if sock is not None:
+            sock.close(linger=0)
+            self._socket = None
+        self._finalizer()
+
+    def __enter__(self) -> LiveViewer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _terminate(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    if proc.stdout is not None:
+        proc.stdout.close()
+
+
+def play(
+    trajectory: Any,
+    robots: Sequence[Any],
+    *,
+    fps: float = 50.0,
+    base_placements: Any = None,
+    edge_anchor: str = "base",
+    colors: Any = None,
+    edge_height: float | None = None,
+    open_browser: bool = False,
+    viewer: LiveViewer | None = None,
+) -> LiveViewer:
+    """Show the same scene as :func:`export_html` in a live MeshCat viewer.
+
+    Starts a :class:`LiveViewer` listening on 127.0.0.1 only (unless ``viewer``
+    is given, then reuses it) and sends the scene; the animation plays when a
+    browser connects (the server replays the scene to new browsers). Arguments
+    as for :func:`export_html`. Returns the viewer: ``close()`` it (or use it as
+    a context manager) to stop the server.
+    """
+    scene = _build_scene(
+        trajectory,
+        robots,
+        fps=fps,
+        base_placements=base_placements,
+        edge_anchor=edge_anchor,
+        colors=colors,
+        edge_height=edge_height,
+    )
+    live = viewer if viewer is not None else LiveViewer()
+    try:
+        for cmd in scene.commands:
+            live.send(cmd)
+    except BaseException:
+        if viewer is None:
+            live.close()
+        raise
+    if open_browser:
+        live.open()
+    return live
