@@ -346,7 +346,7 @@ class Scenario:
         if all(s.base is None for s in self.robots):
             bases = None
         else:
-            from ..viz.playback import default_base_placements
+            from ..models.placement import default_base_placements
 
             default = default_base_placements(robots)
             bases = np.array(

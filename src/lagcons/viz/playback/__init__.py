@@ -21,6 +21,8 @@ Base placements default to :func:`lagcons.models.placement.default_base_placemen
 
 from __future__ import annotations
 
+from ...models.placement import default_base_placements
+
 # the underscored names are module-private ones the tests reach as ``playback._name``
 # (``X as X`` marks them re-exported)
 from .live import LiveViewer, play
@@ -28,7 +30,7 @@ from .meshes import _indexed_geometry as _indexed_geometry
 from .meshes import _MeshCache as _MeshCache
 from .page import _encode_payload as _encode_payload
 from .page import export_html
-from .scene import TAB10, default_base_placements, frame_samples
+from .scene import TAB10, frame_samples
 from .scene import _build_scene as _build_scene
 from .scene import _geometry_parts as _geometry_parts
 from .scene import _visible_track as _visible_track

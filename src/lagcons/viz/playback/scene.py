@@ -33,9 +33,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
+from ...models.placement import default_base_placements, kinematic_reach
 from .meshes import _indexed_geometry, _MeshCache, _rgb_int
 
-__all__ = ["TAB10", "default_base_placements", "frame_samples"]
+__all__ = ["TAB10", "frame_samples"]
 
 #: matplotlib's "tab10" colours, 0xRRGGBB; robot i gets TAB10[i % 10].
 TAB10: tuple[int, ...] = (
@@ -123,36 +124,6 @@ def frame_samples(t: np.ndarray, fps: float) -> np.ndarray:
     ft = t[0] + np.arange(n_frames) / fps
     tol = 1e-9 * max(1.0, abs(float(t[-1])))
     return np.clip(np.searchsorted(t, ft + tol, side="right") - 1, 0, t.size - 1)
-
-
-def _reach(model: Any) -> float:
-    """Longest kinematic path from the base to any frame [m] (at least 0.1)."""
-    length = np.zeros(model.njoints)
-    for k in range(1, model.njoints):
-        parent = model.parents[k]
-        length[k] = length[parent] + np.linalg.norm(model.jointPlacements[k].translation)
-    best = float(length.max(initial=0.0))
-    for frame in model.frames:
-        best = max(best, length[frame.parentJoint] + np.linalg.norm(frame.placement.translation))
-    return max(best, 0.1)
-
-
-def default_base_placements(robots: Sequence[Any]) -> np.ndarray:
-    """Circle layout, centred at the origin, sized so neighbouring arms cannot touch.
-
-    Robot i stands at angle 2 pi i / n on a circle whose chord between
-    neighbours is 1.6 times the largest reach. Returns (n, 4, 4) homogeneous
-    transforms [m] (identity rotations).
-    """
-    n = len(robots)
-    reach = max(_reach(r.model) for r in robots)
-    spacing = 1.6 * reach
-    radius = 0.0 if n == 1 else spacing / (2.0 * np.sin(np.pi / n))
-    out = np.tile(np.eye(4), (n, 1, 1))
-    angles = 2.0 * np.pi * np.arange(n) / n
-    out[:, 0, 3] = radius * np.cos(angles)
-    out[:, 1, 3] = radius * np.sin(angles)
-    return out
 
 
 def _base_placements(base_placements: Any, n: int, robots: Sequence[Any]) -> np.ndarray:
@@ -307,7 +278,7 @@ def _geometry_parts(robot: Any, cache: _MeshCache, own_materials: bool) -> list[
 
 def _primitive_parts(model: Any) -> list[_Part]:
     """A sphere per joint origin and a cylinder from each joint to its children."""
-    reach = _reach(model)
+    reach = kinematic_reach(model)
     radius = 0.04 * reach
     parts: list[_Part] = []
     sphere = {
@@ -477,7 +448,7 @@ def _build_scene(
         )
     bases = _base_placements(base_placements, n, robots)
     palette, own_materials = _robot_colours(colors, n)
-    reach = max(_reach(r.model) for r in robots)
+    reach = max(kinematic_reach(r.model) for r in robots)
     if edge_height is None:
         edge_height = 0.1 * reach if edge_anchor == "base" else 0.0
     samples = frame_samples(t, fps)
