@@ -387,3 +387,10 @@ def test_panda_fleet_in_chromium(panda_page, tmp_path):
     page, traj, robots = panda_page
     assert all(r.dof == 7 for r in robots)
     _check_page(page, traj, robots, tmp_path, (0.2,))
+
+
+def test_browser_helpers_are_not_in_the_top_level_namespace():
+    """render_screenshot and page_state are test helpers: in lagcons.viz.browser only."""
+    for name in ("render_screenshot", "page_state"):
+        assert not hasattr(lagcons, name) and name not in lagcons.__all__
+        assert callable(getattr(browser, name))

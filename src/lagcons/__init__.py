@@ -90,11 +90,11 @@ __all__ += [
     "Trajectory",
 ]
 # --- 3D playback (issue 6) ---
-# playback.py and browser.py import meshcat, trimesh and zmq only inside their functions.
-from .viz.browser import page_state, render_screenshot  # noqa: E402
+# viz/playback imports meshcat, trimesh and zmq only inside its functions. The headless
+# Chromium helpers for tests (render_screenshot, page_state) stay in lagcons.viz.browser.
 from .viz.playback import LiveViewer, export_html, play  # noqa: E402
 
-__all__ += ["export_html", "play", "LiveViewer", "render_screenshot", "page_state"]
+__all__ += ["export_html", "play", "LiveViewer"]
 # --- scenarios, command line, figures (issue 5) ---
 # plots.py (matplotlib) is imported only by save_run_figures' callers: lagcons.plots.
 from .scenario import (  # noqa: E402
