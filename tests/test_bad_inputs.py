@@ -13,11 +13,6 @@ import lagcons
 from lagcons._validation import plural, positive_number, real_array
 
 
-@pytest.fixture
-def topology():
-    return lagcons.RandomSwitching(lagcons.paper_graphs())
-
-
 @pytest.mark.parametrize(
     ("make", "error", "match"),
     [
@@ -77,12 +72,12 @@ def topology():
         (lambda t: t.switch_times("10"), "TopologyError", r"t_end = '10' \(str\)"),
     ],
 )
-def test_non_real_inputs_raise_the_module_error(topology, make, error, match):
+def test_non_real_inputs_raise_the_module_error(paper_topology, make, error, match):
     """Complex, boolean, string and object values are refused without a numpy warning."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # no ComplexWarning slips through
         with pytest.raises(getattr(lagcons, error), match=match):
-            make(topology)
+            make(paper_topology)
 
 
 def test_real_array_accepts_real_input_of_any_real_dtype():

@@ -88,6 +88,7 @@ def test_check_reports_connectivity_and_failure(tmp_path, capsys):
     assert "FAILS" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_demo_at_reduced_horizon(tmp_path, capsys):
     """`lagcons demo --t-final` writes both paper simulations' figures, summaries and pages."""
     out = tmp_path / "demo"

@@ -4,21 +4,16 @@ import numpy as np
 import pytest
 
 import lagcons
-from lagcons import RandomSwitching, max_delay, validate_delays
+from lagcons import max_delay, validate_delays
 
 
-@pytest.fixture
-def topology():
-    return RandomSwitching(lagcons.paper_graphs())
-
-
-def test_scalar_goes_on_every_edge_of_some_graph(topology):
+def test_scalar_goes_on_every_edge_of_some_graph(paper_topology):
     """A scalar T becomes T_ij on the edges of the union and 0 elsewhere."""
-    t = validate_delays(1.0, topology)
+    t = validate_delays(1.0, paper_topology)
     assert t.shape == (6, 6) and t.dtype == np.float64 and not t.flags.writeable
-    edges = lagcons.union(topology.graphs).adjacency > 0
+    edges = lagcons.union(paper_topology.graphs).adjacency > 0
     np.testing.assert_array_equal(t, np.where(edges, 1.0, 0.0))
-    assert max_delay(1.0, topology) == 1.0
+    assert max_delay(1.0, paper_topology) == 1.0
 
 
 def test_scalar_with_only_n_fills_the_off_diagonal():
@@ -27,22 +22,22 @@ def test_scalar_with_only_n_fills_the_off_diagonal():
     np.testing.assert_array_equal(t, 0.2 * (1 - np.eye(3)))
 
 
-def test_none_means_no_delay(topology):
+def test_none_means_no_delay(paper_topology):
     """None gives the zero matrix and a max delay of 0."""
-    assert not validate_delays(None, topology).any()
-    assert max_delay(None, topology) == 0.0
+    assert not validate_delays(None, paper_topology).any()
+    assert max_delay(None, paper_topology) == 0.0
 
 
-def test_matrix_is_kept_and_max_is_over_edges(topology):
+def test_matrix_is_kept_and_max_is_over_edges(paper_topology):
     """A matrix is returned as a read-only copy; max_delay looks only at edges."""
     m = np.zeros((6, 6))
     m[1, 0] = 0.3  # an edge of G1
     m[0, 1] = 5.0  # not an edge of any graph: never used
-    t = validate_delays(m, topology)
+    t = validate_delays(m, paper_topology)
     np.testing.assert_array_equal(t, m)
     m[1, 0] = 9.0
     assert t[1, 0] == 0.3
-    assert max_delay(t, topology) == 0.3
+    assert max_delay(t, paper_topology) == 0.3
 
 
 @pytest.mark.parametrize(
@@ -56,10 +51,10 @@ def test_matrix_is_kept_and_max_is_over_edges(topology):
         ("soon", "not a number"),
     ],
 )
-def test_bad_delays_raise_delay_error(topology, delays, match):
+def test_bad_delays_raise_delay_error(paper_topology, delays, match):
     """Negative, non-finite or wrongly shaped delays give a DelayError naming the entry."""
     with pytest.raises(lagcons.DelayError, match=match):
-        validate_delays(delays, topology)
+        validate_delays(delays, paper_topology)
 
 
 def test_bad_size_argument_raises():

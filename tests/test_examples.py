@@ -30,7 +30,12 @@ def test_every_example_is_listed_in_the_readme():
         assert f"`{name}`" in readme
 
 
-@pytest.mark.parametrize("script", sorted(CASES))
+SLOW = {"ur_fleet_consensus.py"}  # ~8 s: loads and simulates six UR arms
+
+
+@pytest.mark.parametrize(
+    "script", [pytest.param(s, marks=[pytest.mark.slow] * (s in SLOW)) for s in sorted(CASES)]
+)
 def test_example_runs_headless(script, tmp_path):
     """The example exits 0 with a short horizon and prints its result."""
     args, expected = CASES[script]

@@ -22,10 +22,6 @@ from scipy.spatial.transform import Rotation
 import lagcons
 from lagcons.viz import browser, playback
 
-CHROMIUM = browser.find_chromium()
-needs_browser = pytest.mark.skipif(
-    CHROMIUM is None, reason="no Chromium found (install Debian's chromium or set LAGCONS_CHROMIUM)"
-)
 SIZE = (480, 320)  # small windows keep each browser run at a few seconds
 Q0 = np.random.default_rng(1).uniform(-2.0, 2.0, (6, 2))  # six 2-link arms [rad]
 UR5_URDF = (
@@ -66,11 +62,6 @@ def active_edges(traj, time: float) -> set[tuple[int, int]]:
     k = int(np.searchsorted(traj.t, time + 1e-9, side="right") - 1)
     a = traj.graph_adjacency[traj.graph_index[k]]
     return {(int(i), int(j)) for i, j in zip(*np.nonzero(a > 0), strict=True) if i != j}
-
-
-@pytest.fixture(scope="module")
-def fleet():
-    return lagcons.load_paper_fleet()
 
 
 @pytest.fixture(scope="module")
@@ -365,7 +356,8 @@ def _check_page(page, traj, robots, tmp_path, times):
         assert _changed_fraction(shot, empty, r["screen_box"]) > 0.05, r
 
 
-@needs_browser
+@pytest.mark.browser
+@pytest.mark.slow
 def test_two_link_fleet_in_chromium(two_link_page, tmp_path):
     """The paper's six 2-link arms are all drawn; the edges match the switching graph."""
     page, traj, robots = two_link_page
@@ -373,7 +365,8 @@ def test_two_link_fleet_in_chromium(two_link_page, tmp_path):
     _check_page(page, traj, robots, tmp_path, (0.5, 1.5))
 
 
-@needs_browser
+@pytest.mark.browser
+@pytest.mark.slow
 def test_ur_fleet_in_chromium(ur_page, tmp_path):
     """A UR5 with meshes and one without (primitives) are drawn; edges follow the switch."""
     page, traj, robots = ur_page
@@ -381,7 +374,8 @@ def test_ur_fleet_in_chromium(ur_page, tmp_path):
     _check_page(page, traj, robots, tmp_path, (0.1, 0.5))
 
 
-@needs_browser
+@pytest.mark.browser
+@pytest.mark.slow
 def test_panda_fleet_in_chromium(panda_page, tmp_path):
     """Two pandas with locked fingers are drawn with all their meshes."""
     page, traj, robots = panda_page

@@ -10,8 +10,8 @@ from lagcons.viz import plots
 
 
 @pytest.fixture(scope="module")
-def traj():
-    fleet = lagcons.load_paper_fleet()[:3]
+def traj(fleet):
+    fleet = fleet[:3]
     graphs = [lagcons.Digraph.from_edges(3, [(1, 0)]), lagcons.Digraph.from_edges(3, [(2, 1)])]
     topo = lagcons.RandomSwitching(graphs, period=0.05, seed=0)
     ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)

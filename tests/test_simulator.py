@@ -12,16 +12,6 @@ PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
 
 
-@pytest.fixture(scope="module")
-def fleet():
-    return lagcons.load_paper_fleet()
-
-
-@pytest.fixture(scope="module")
-def paper_topology():
-    return lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
-
-
 def ring(n):
     return lagcons.Digraph.from_edges(n, [(i, (i + 1) % n) for i in range(n)])
 

@@ -22,13 +22,11 @@ SEED = 10
 
 
 @pytest.fixture(scope="module")
-def run() -> Trajectory:
+def run(fleet: list[lagcons.Robot], paper_topology: lagcons.RandomSwitching) -> Trajectory:
     """Simulation 1's fleet and controller, 0.2 s: 41 samples."""
-    fleet = lagcons.load_paper_fleet()
-    topology = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
     controller = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
     q0 = lagcons.paper_initial_positions()
-    return lagcons.simulate(fleet, controller, topology, q0, t_final=0.2, dt=0.005)
+    return lagcons.simulate(fleet, controller, paper_topology, q0, t_final=0.2, dt=0.005)
 
 
 @pytest.fixture(scope="module")
