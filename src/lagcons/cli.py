@@ -287,8 +287,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
     built = scenario.build()
     # the server first, its address printed at once; then the scene (seconds for big fleets)
     with LiveViewer() as viewer:
-        print(f"lagcons play: {scenario.name} at {viewer.web_url} (Ctrl-C to stop)", flush=True)
         try:
+            # inside the try: a Ctrl-C as soon as the address shows is a stop, not an error
+            print(f"lagcons play: {scenario.name} at {viewer.web_url} (Ctrl-C to stop)", flush=True)
             play(
                 traj,
                 built.robots,
