@@ -170,25 +170,46 @@ class Robot:
         nominal_full_parameters: np.ndarray | None = None,
     ) -> None:
         """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
+        self.name = name
+        self.parameterization = parameterization
+        self.friction_velocity = float(friction_velocity)
+        self.joint_terms = joint_terms
+        self._set_models(model, visual_model, collision_model, urdf_path, package_dirs, joints)
+        self._set_coordinates()
+        self._set_limits(joints)
+        self._set_joint_terms(joints, coulomb_friction)
+        self._check_inertias()
+        self._set_full_parameterisation(joint_terms)
+        self._set_parameterisation(parameterization, base, nominal_full_parameters)
+        self._set_layout()
+
+    # ------------------------------------------------------------------ construction steps
+    def _set_models(
+        self,
+        model: pin.Model,
+        visual_model: pin.GeometryModel | None,
+        collision_model: pin.GeometryModel | None,
+        urdf_path: Path | None,
+        package_dirs: Sequence[str],
+        joints: Sequence[UrdfJoint],
+    ) -> None:
+        """The Pinocchio models and data (with a zero-gravity copy for R_0), names, sizes."""
         self.model = model
         self.data = model.createData()
         self.visual_model = visual_model
         self.collision_model = collision_model
         self.urdf_path = urdf_path
         self.package_dirs = tuple(package_dirs)
-        self.name = name
-        self.parameterization = parameterization
-        self.friction_velocity = float(friction_velocity)
-        self.joint_terms = joint_terms
-        m = model.nv
-        self.dof = m
+        self.dof = model.nv
         self.joint_names = tuple(model.names[1:])
         self.link_names = tuple(joint.child for joint in joints)
         self._model0 = model.copy()
         self._model0.gravity.linear = np.zeros(3)
         self._data0 = self._model0.createData()
 
-        # Coordinates: pinocchio stores a continuous joint as (cos, sin).
+    def _set_coordinates(self) -> None:
+        """Index maps between lagcons's q (one angle per joint) and Pinocchio's (cos, sin)."""
+        model = self.model
         plain_q, plain_v, cos_q, cont_v = [], [], [], []
         for j in range(1, model.njoints):
             joint = model.joints[j]
@@ -215,20 +236,22 @@ class Robot:
         self.continuous_joints = tuple(self.joint_names[k] for k in cont_v)
         self._q_pin = np.zeros(model.nq)
 
-        # Limits (URDF values; inf where absent).
+    def _set_limits(self, joints: Sequence[UrdfJoint]) -> None:
+        """Position, velocity and effort limits of the URDF (inf where absent)."""
         self.lower_limits = _read_only(np.array([j.lower for j in joints], dtype=float))
         self.upper_limits = _read_only(np.array([j.upper for j in joints], dtype=float))
         self.velocity_limits = _read_only(np.array([j.velocity for j in joints], dtype=float))
         self.effort_limits = _read_only(np.array([j.effort for j in joints], dtype=float))
 
-        # Joint terms of the plant.
+    def _set_joint_terms(self, joints: Sequence[UrdfJoint], coulomb_friction: str) -> None:
+        """Damping, Coulomb friction (kept, refused or ignored) and armature of each joint."""
         self.damping = _read_only(np.array([j.damping for j in joints], dtype=float))
         coulomb = np.array([j.friction for j in joints], dtype=float)
         with_friction = [n for n, f in zip(self.joint_names, coulomb, strict=True) if f != 0.0]
         if with_friction and coulomb_friction == "refuse":
             named = [f"{n} ({f:g})" for n, f in zip(self.joint_names, coulomb, strict=True) if f]
             raise RobotModelError(
-                f"{name}: joints with Coulomb friction: {', '.join(named)}; pass "
+                f"{self.name}: joints with Coulomb friction: {', '.join(named)}; pass "
                 "coulomb_friction='smooth' to model it as F_c tanh(v / friction_velocity) "
                 "or 'ignore' to drop it",
                 value=named,
@@ -236,28 +259,29 @@ class Robot:
             )
         if with_friction and coulomb_friction == "ignore":
             warnings.warn(
-                f"{name}: Coulomb friction of joints {with_friction} is ignored "
+                f"{self.name}: Coulomb friction of joints {with_friction} is ignored "
                 "(coulomb_friction='ignore')",
                 UserWarning,
-                stacklevel=3,
+                stacklevel=4,  # the caller of from_urdf
             )
             coulomb[:] = 0.0
         self.coulomb_friction = _read_only(coulomb)
         self._joints = tuple(
             dataclasses.replace(j, friction=float(f)) for j, f in zip(joints, coulomb, strict=True)
         )
-        self.armature = _read_only(np.array(model.armature, dtype=float))
+        self.armature = _read_only(np.array(self.model.armature, dtype=float))
         self._has_friction = bool(np.any(self.damping != 0.0) or np.any(coulomb != 0.0))
 
-        self._check_inertias()
-
-        # Full parameterisation: bodies, then joint terms (damping, Coulomb, armature).
+    def _set_full_parameterisation(self, joint_terms: str) -> None:
+        """Full parameters: 10 per body, then the joint terms; their names and work buffers."""
         everywhere = joint_terms == "all"
+        m = self.dof
+        coulomb = self.coulomb_friction
         rows = np.arange(m)
         self._damping_rows = rows[(self.damping != 0.0) | everywhere]
         self._coulomb_rows = rows[(coulomb != 0.0) | everywhere]
         self._armature_rows = rows[(self.armature != 0.0) | everywhere]
-        self._n_body = 10 * (model.njoints - 1)
+        self._n_body = 10 * (self.model.njoints - 1)
         names = [f"{link}.{p}" for link in self.link_names for p in BODY_PARAMETER_NAMES]
         names += [f"{self.joint_names[k]}.damping" for k in self._damping_rows]
         names += [f"{self.joint_names[k]}.coulomb" for k in self._coulomb_rows]
@@ -280,9 +304,18 @@ class Robot:
         self._zeros = np.zeros(m)
         self._tau = np.zeros(m)
 
+    def _set_parameterisation(
+        self,
+        parameterization: str,
+        base: BaseParameters | None,
+        nominal_full_parameters: np.ndarray | None,
+    ) -> None:
+        """The parameterisation used ("base" or "full"), its columns and the parameter values."""
         full_parameters = self._current_full_parameters()
         if nominal_full_parameters is None:
             nominal_full_parameters = full_parameters
+        p_full = len(self.full_parameter_names)
+        m = self.dof
         if parameterization == "base":
             if base is None:
                 base = find_base_parameters(
@@ -305,6 +338,9 @@ class Robot:
         self._take_columns = parameterization == "base"
         self._shape = (m, self.n_parameters)
         self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
+
+    def _set_layout(self) -> None:
+        """The regressor's assembly (:class:`RegressorLayout`), for batched evaluation."""
         idx = {
             key: _read_only(np.asarray(getattr(self, f"_{key}"), dtype=np.intp))
             for key in (
@@ -324,12 +360,12 @@ class Robot:
         }
         #: The regressor's assembly, for batched evaluation (:class:`RegressorLayout`).
         self.layout = RegressorLayout(
-            model=model,
+            model=self.model,
             data=self.data,
             model0=self._model0,
             data0=self._data0,
             n_body=int(self._n_body),
-            p_full=int(p_full),
+            p_full=len(self.full_parameter_names),
             friction_velocity=float(self.friction_velocity),
             **idx,
         )
