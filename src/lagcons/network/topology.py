@@ -64,7 +64,7 @@ def _check_t_end(t_end: float) -> float:
     return positive_number(t_end, "t_end", unit="s", error=TopologyError)
 
 
-def _positive(name: str, x: Any) -> float:
+def _positive(name: str, x: object) -> float:
     return positive_number(x, name, unit="s", error=TopologyError)
 
 

@@ -12,9 +12,9 @@ from robot j (j is in N_i, w_ij > 0).
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -25,6 +25,9 @@ from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
 from ..errors import InvalidArgumentError  # noqa: E402
+
+if TYPE_CHECKING:
+    from ..sim.trajectory import Trajectory
 
 __all__ = [
     "plot_graphs",
@@ -78,7 +81,7 @@ def _draw_digraph(ax: Any, adjacency: np.ndarray, title: str, colours: Sequence[
     ax.axis("off")
 
 
-def _check(trajectory: Any) -> None:
+def _check(trajectory: Trajectory) -> None:
     q = np.asarray(getattr(trajectory, "q", None))
     if q.ndim != 3 or q.shape[0] < 2:
         raise InvalidArgumentError(
@@ -88,7 +91,7 @@ def _check(trajectory: Any) -> None:
         )
 
 
-def plot_graphs(trajectory: Any) -> Figure:
+def plot_graphs(trajectory: Trajectory) -> Figure:
     """The possible interaction graphs (the paper's Fig. 1) and their union (Fig. 2)."""
     adj = np.asarray(trajectory.graph_adjacency)
     k_graphs, n = adj.shape[0], adj.shape[1]
@@ -108,7 +111,9 @@ def plot_graphs(trajectory: Any) -> Figure:
     return fig
 
 
-def _per_joint(trajectory: Any, values: np.ndarray, ylabel: str, title: str, unit: str) -> Figure:
+def _per_joint(
+    trajectory: Trajectory, values: np.ndarray, ylabel: str, title: str, unit: str
+) -> Figure:
     t = np.asarray(trajectory.t)
     n, m = values.shape[1], values.shape[2]
     fig, axes = plt.subplots(m, 1, figsize=(7.0, 1.0 + 2.1 * m), sharex=True, squeeze=False)
@@ -129,7 +134,7 @@ def _per_joint(trajectory: Any, values: np.ndarray, ylabel: str, title: str, uni
     return fig
 
 
-def _run_label(trajectory: Any) -> str:
+def _run_label(trajectory: Trajectory) -> str:
     delays = trajectory.settings.get("delays")
     if delays is None:
         return "no delay"
@@ -142,7 +147,7 @@ def _run_label(trajectory: Any) -> str:
     return f"delays {positive.min():g} to {positive.max():g} s"
 
 
-def plot_positions(trajectory: Any) -> Figure:
+def plot_positions(trajectory: Trajectory) -> Figure:
     """Joint positions per coordinate, every robot (the paper's Figs. 3, 4; with delays 7, 8)."""
     _check(trajectory)
     return _per_joint(
@@ -154,7 +159,7 @@ def plot_positions(trajectory: Any) -> Figure:
     )
 
 
-def plot_torques(trajectory: Any) -> Figure:
+def plot_torques(trajectory: Trajectory) -> Figure:
     """Control torques per coordinate, every robot (the paper's Figs. 5, 6)."""
     _check(trajectory)
     return _per_joint(
@@ -166,7 +171,7 @@ def plot_torques(trajectory: Any) -> Figure:
     )
 
 
-def plot_convergence(trajectory: Any) -> Figure:
+def plot_convergence(trajectory: Trajectory) -> Figure:
     """Beyond the paper: consensus error (log), the switching signal under it, and V_i(t)."""
     _check(trajectory)
     t = np.asarray(trajectory.t)
@@ -214,7 +219,7 @@ def plot_convergence(trajectory: Any) -> Figure:
 
 
 def save_run_figures(
-    trajectory: Any,
+    trajectory: Trajectory,
     out_dir: str | os.PathLike[str],
     *,
     title: str | None = None,
@@ -235,7 +240,7 @@ def save_run_figures(
     folder = OutputFolder(out_dir, force=force)
     makers = (plot_graphs, plot_positions, plot_torques, plot_convergence)
 
-    def writer(make: Any) -> Any:
+    def writer(make: Callable[[Trajectory], Figure]) -> Callable[[Path], None]:
         def write(path: Path) -> None:
             fig = make(trajectory)
             try:

@@ -15,10 +15,16 @@ import time as _time
 import weakref
 from collections.abc import Sequence
 from importlib import resources
-from typing import Any
+from typing import TYPE_CHECKING
+
+import numpy.typing as npt
 
 from ...errors import PlaybackError
-from .scene import _build_scene
+from .scene import Colours, _build_scene
+
+if TYPE_CHECKING:
+    from ...models.robot import Robot
+    from ...sim.trajectory import Trajectory
 
 __all__ = ["LiveViewer", "play"]
 
@@ -130,13 +136,13 @@ def _terminate(proc: subprocess.Popen) -> None:
 
 
 def play(
-    trajectory: Any,
-    robots: Sequence[Any],
+    trajectory: Trajectory,
+    robots: Sequence[Robot],
     *,
     fps: float = 50.0,
-    base_placements: Any = None,
+    base_placements: npt.ArrayLike | None = None,
     edge_anchor: str = "base",
-    colors: Any = None,
+    colors: Colours = None,
     edge_height: float | None = None,
     open_browser: bool = False,
     viewer: LiveViewer | None = None,

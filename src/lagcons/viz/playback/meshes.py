@@ -11,14 +11,18 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
+import numpy.typing as npt
 
 from ...errors import InvalidArgumentError
 
+if TYPE_CHECKING:
+    import trimesh
 
-def _rgb_int(rgba: Any) -> int:
+
+def _rgb_int(rgba: npt.ArrayLike) -> int:
     r, g, b = (np.clip(np.asarray(rgba, dtype=float)[:3], 0, 1) * 255).round().astype(int)
     return int(r) << 16 | int(g) << 8 | int(b)
 
@@ -48,7 +52,7 @@ def _typed(a: np.ndarray, dtype: str, item_size: int) -> dict[str, Any]:
     }
 
 
-def _indexed_geometry(mesh: Any) -> tuple[dict[str, Any], np.ndarray]:
+def _indexed_geometry(mesh: trimesh.Trimesh) -> tuple[dict[str, Any], np.ndarray]:
     """A compact three.js BufferGeometry of a trimesh mesh, and its dequantising matrix.
 
     Vertices are merged, then split again along creases sharper than
@@ -110,16 +114,16 @@ class _MeshCache:
             raise InvalidArgumentError(
                 f"cannot load mesh {path!r}: {exc}", value=path, valid="a readable mesh file"
             ) from exc
-        meshes = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
-        meshes = [m for m in meshes if isinstance(m, trimesh.Trimesh) and len(m.faces)]
-        groups: dict[int | None, list[Any]] = {}
+        pieces = loaded.dump() if isinstance(loaded, trimesh.Scene) else [loaded]
+        meshes = [m for m in pieces if isinstance(m, trimesh.Trimesh) and len(m.faces)]
+        groups: dict[int | None, list[trimesh.Trimesh]] = {}
         for m in meshes:
             colour = _trimesh_colour(m) if per_colour else None
             groups.setdefault(colour, []).append(m)
         out = []
         for colour, parts in groups.items():
             merged = trimesh.util.concatenate(parts) if len(parts) > 1 else parts[0]
-            out.append(_Mesh(*_indexed_geometry(merged), colour))
+            out.append(_Mesh(*_indexed_geometry(cast("trimesh.Trimesh", merged)), colour))
         return out
 
 

@@ -32,10 +32,16 @@ import os
 from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import numpy.typing as npt
 
 from ...errors import PlaybackError
-from .scene import _build_scene, _Scene
+from .scene import Colours, _build_scene, _Scene
+
+if TYPE_CHECKING:
+    from ...models.robot import Robot
+    from ...sim.trajectory import Trajectory
 
 __all__ = ["export_html"]
 
@@ -125,14 +131,14 @@ body {{ margin: 0; }}
 
 
 def export_html(
-    trajectory: Any,
-    robots: Sequence[Any],
+    trajectory: Trajectory,
+    robots: Sequence[Robot],
     path: str | os.PathLike[str],
     *,
     fps: float = 50.0,
-    base_placements: Any = None,
+    base_placements: npt.ArrayLike | None = None,
     edge_anchor: str = "base",
-    colors: Any = None,
+    colors: Colours = None,
     title: str | None = None,
     edge_height: float | None = None,
 ) -> Path:

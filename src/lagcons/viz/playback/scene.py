@@ -27,7 +27,7 @@ import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +35,18 @@ import numpy.typing as npt
 from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
 from ...models.placement import default_base_placements, kinematic_reach
 from .meshes import _indexed_geometry, _MeshCache, _rgb_int
+
+if TYPE_CHECKING:
+    import pinocchio as pin
+
+    from ...models.robot import Robot
+    from ...sim.trajectory import Trajectory
+
+#: One robot's colour: '#rrggbb', an int 0xRRGGBB or an RGB(A) sequence in [0, 1].
+Colour = str | int | Sequence[float]
+#: ``colors`` of the playback: None (tab10), "materials" or one :data:`Colour` per robot.
+Colours = str | Sequence[Colour] | None
+
 
 __all__ = ["TAB10", "frame_samples"]
 
@@ -56,7 +68,9 @@ TAB10: tuple[int, ...] = (
 _EDGE_ANCHORS = ("base", "end_effector")
 
 
-def _check_inputs(trajectory: Any, robots: Sequence[Any], fps: float) -> tuple[np.ndarray, ...]:
+def _check_inputs(
+    trajectory: Trajectory, robots: Sequence[Robot], fps: float
+) -> tuple[np.ndarray, ...]:
     """Validate the duck-typed trajectory and robots; return t, q, graph_index, adjacency."""
     try:
         t = np.asarray(trajectory.t, dtype=float)
@@ -126,7 +140,9 @@ def frame_samples(t: np.ndarray, fps: float) -> np.ndarray:
     return np.clip(np.searchsorted(t, ft + tol, side="right") - 1, 0, t.size - 1)
 
 
-def _base_placements(base_placements: Any, n: int, robots: Sequence[Any]) -> np.ndarray:
+def _base_placements(
+    base_placements: npt.ArrayLike | None, n: int, robots: Sequence[Robot]
+) -> np.ndarray:
     if base_placements is None:
         return default_base_placements(robots)
     bp = np.asarray(base_placements, dtype=float)
@@ -152,7 +168,7 @@ def _base_placements(base_placements: Any, n: int, robots: Sequence[Any]) -> np.
     return bp
 
 
-def _parse_colour(c: Any, i: int) -> int:
+def _parse_colour(c: object, i: int) -> int:
     if isinstance(c, str) and re.fullmatch(r"#?[0-9a-fA-F]{6}", c):
         return int(c.lstrip("#"), 16)
     if isinstance(c, (int, np.integer)) and 0 <= int(c) <= 0xFFFFFF:
@@ -168,7 +184,7 @@ def _parse_colour(c: Any, i: int) -> int:
     )
 
 
-def _robot_colours(colors: Any, n: int) -> tuple[list[int], bool]:
+def _robot_colours(colors: Colours, n: int) -> tuple[list[int], bool]:
     """Return one colour per robot and whether the robots' own materials are kept."""
     palette = [TAB10[i % len(TAB10)] for i in range(n)]
     if colors is None:
@@ -187,7 +203,7 @@ def _robot_colours(colors: Any, n: int) -> tuple[list[int], bool]:
     return [_parse_colour(c, i) for i, c in enumerate(colors)], False
 
 
-def _se3(placement: Any) -> np.ndarray:
+def _se3(placement: pin.SE3) -> np.ndarray:
     return np.array(placement.homogeneous, dtype=float)
 
 
@@ -212,7 +228,7 @@ class _Part:
     scale: np.ndarray = field(default_factory=lambda: np.ones(3))
 
 
-def _geometry_parts(robot: Any, cache: _MeshCache, own_materials: bool) -> list[_Part]:
+def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> list[_Part]:
     """The parts of one robot, from its visual model, else collision, else primitives."""
     gmodel = getattr(robot, "visual_model", None)
     if gmodel is None:
@@ -276,7 +292,7 @@ def _geometry_parts(robot: Any, cache: _MeshCache, own_materials: bool) -> list[
     return parts
 
 
-def _primitive_parts(model: Any) -> list[_Part]:
+def _primitive_parts(model: pin.Model) -> list[_Part]:
     """A sphere per joint origin and a cylinder from each joint to its children."""
     reach = kinematic_reach(model)
     radius = 0.04 * reach
@@ -429,13 +445,13 @@ class _Scene:
 
 
 def _build_scene(
-    trajectory: Any,
-    robots: Sequence[Any],
+    trajectory: Trajectory,
+    robots: Sequence[Robot],
     *,
     fps: float,
-    base_placements: Any,
+    base_placements: npt.ArrayLike | None,
     edge_anchor: str,
-    colors: Any,
+    colors: Colours,
     edge_height: float | None,
 ) -> _Scene:
     import pinocchio as pin
