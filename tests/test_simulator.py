@@ -19,16 +19,6 @@ def reference(robots, ctrl, topology, q0, theta_hat0=None, **kw):
     return {**run, "z": np.stack(run["state"]["z"], axis=1), "theta_hat": run["state"]["theta_hat"]}
 
 
-@pytest.fixture(scope="module")
-def fleet():
-    return lagcons.load_paper_fleet()
-
-
-@pytest.fixture(scope="module")
-def paper_topology():
-    return lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
-
-
 def ring(n):
     return lagcons.Digraph.from_edges(n, [(i, (i + 1) % n) for i in range(n)])
 
