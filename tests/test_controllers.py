@@ -1,5 +1,5 @@
 """The baseline controllers (static feedback, PD) and user controllers through the protocol
-(issue 11), run through the per-robot reference and, once it accepts them, lagcons.simulate."""
+(issue 11), run through the per-robot reference and through lagcons.simulate."""
 
 from __future__ import annotations
 
@@ -25,16 +25,6 @@ def fleet():
 def consensus_error(q: np.ndarray) -> np.ndarray:
     """max_{i, joint} |q_i - mean_j q_j| at each time [rad], q (N, n, m)."""
     return np.abs(q - q.mean(axis=1, keepdims=True)).max(axis=(1, 2))
-
-
-def simulate_or_skip(*args, **kwargs):
-    """lagcons.simulate, or a skip while it refuses controllers other than the paper's."""
-    try:
-        return lagcons.simulate(*args, **kwargs)
-    except lagcons.InvalidArgumentError as exc:
-        if "controller" not in str(exc):
-            raise
-        pytest.skip(f"simulate does not run this controller yet: {exc}")
 
 
 class UserPD(lagcons.Controller):
@@ -124,7 +114,7 @@ def test_simulate_static_feedback_matches_reference(fleet):
     topo = lagcons.SwitchingTopology([PATH, CHAIN], [0.1], [0, 1])
     ctrl = lagcons.StaticFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0, theta_hat0="nominal")
     kw = dict(t_final=0.3, dt=0.005, delays=0.02)
-    traj = simulate_or_skip(fleet, ctrl, topo, Q0, **kw)
+    traj = lagcons.simulate(fleet, ctrl, topo, Q0, **kw)
     ref = simulate_reference(fleet, ctrl, topo, Q0, **kw)
     for name in ("q", "v", "tau"):
         np.testing.assert_allclose(getattr(traj, name), ref[name], rtol=0, atol=1e-9)
@@ -134,7 +124,7 @@ def test_simulate_pd_matches_reference(fleet):
     """lagcons.simulate with PDConsensus (exact gravity) equals the reference."""
     ctrl = lagcons.PDConsensus(Kp=50.0, Kd=20.0, gravity_model=fleet)
     kw = dict(t_final=0.3, dt=0.005, delays=0.02)
-    traj = simulate_or_skip(fleet, ctrl, PATH, Q0, **kw)
+    traj = lagcons.simulate(fleet, ctrl, PATH, Q0, **kw)
     ref = simulate_reference(fleet, ctrl, PATH, Q0, **kw)
     for name in ("q", "v", "tau"):
         np.testing.assert_allclose(getattr(traj, name), ref[name], rtol=0, atol=1e-9)
@@ -270,3 +260,47 @@ def test_per_robot_methods_before_bind_say_so(fleet):
     ctrl = lagcons.PDConsensus(10.0, 5.0)
     with pytest.raises(lagcons.ControllerError, match="bind"):
         ctrl.control(0, fleet[0], 0.0, Q0[0], np.zeros(2), np.zeros(0), np.zeros(2))
+
+
+def test_user_controller_runs_in_simulate_unchanged(fleet):
+    """A user's Controller subclass (UserPD above, protocol methods only) runs through
+    lagcons.simulate with switching and delays and equals PDConsensus to 1e-9."""
+    topo = lagcons.RandomSwitching([PATH, CHAIN], period=0.03, seed=1)
+    kw = dict(t_final=0.3, dt=0.005, delays=0.02)
+    ours = lagcons.simulate(fleet, UserPD(50.0, 20.0, fleet), topo, Q0, **kw)
+    theirs = lagcons.simulate(fleet, lagcons.PDConsensus(50.0, 20.0, fleet), topo, Q0, **kw)
+    for name in ("q", "v", "tau", "y"):
+        np.testing.assert_allclose(getattr(ours, name), getattr(theirs, name), atol=1e-9)
+    assert ours.settings["path"] == "per_robot" and ours.settings["controller"]["kind"] == "custom"
+
+
+def test_static_feedback_lyapunov_decreases_on_a_fixed_graph(fleet):
+    """On a fixed graph (no switch, no dropped term) the static design's V_i obeys
+    dV_i/dt = -s_i^T K s_i: V_i never increases and falls by the integral of s^T K s."""
+    ctrl = lagcons.StaticFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    traj = lagcons.simulate(fleet, ctrl, CHAIN, Q0, t_final=1.0, dt=0.002)
+    V = traj.lyapunov()
+    assert np.all(np.diff(V, axis=0) <= 1e-9 * V[0].max())
+    sKs = 30.0 * np.einsum("tim,tim->ti", traj.s, traj.s)
+    integral = 0.002 / 3 * (sKs[0] + 4 * sKs[1:-1:2].sum(0) + 2 * sKs[2:-1:2].sum(0) + sKs[-1])
+    np.testing.assert_allclose(V[0] - V[-1], integral, rtol=2e-3)
+
+
+def test_static_feedback_s_jumps_at_switches(fleet):
+    """Under switching the static design's s_i jumps at the switch instants (the dropped
+    impulsive term of q_r''), while the paper's s_i is continuous there."""
+    topo = lagcons.SwitchingTopology([PATH, CHAIN], [0.2], [0, 1])
+    kw = dict(t_final=0.4, dt=0.002)
+    static = lagcons.simulate(
+        fleet, lagcons.StaticFeedbackConsensus(3.0, 30.0, 6.0), topo, Q0, **kw
+    )
+    dynamic = lagcons.simulate(
+        fleet, lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0), topo, Q0, **kw
+    )
+
+    def jump(traj):
+        ds = np.abs(np.diff(traj.s, axis=0)).max(axis=(1, 2))
+        k = int(np.argmin(np.abs(traj.t - 0.2)))
+        return ds[k - 1 : k + 1].max() / np.median(ds)
+
+    assert jump(static) > 20 and jump(dynamic) < 5

@@ -561,27 +561,33 @@ def test_too_many_steps_refused_before_anything(fleet):
 def test_record_too_big_is_refused_with_a_record_every_that_fits(fleet, monkeypatch):
     """Above the memory limit the error gives the estimate and a record_every that fits."""
     monkeypatch.setattr(lagcons.sim.simulator, "MAX_RECORD_BYTES", 1_000_000)
-    with pytest.raises(lagcons.InvalidArgumentError, match="would record about 3.3") as info:
+    with pytest.raises(lagcons.InvalidArgumentError, match="would record about 3.7") as info:
         _run(fleet, t_final=20.0)
     message = str(info.value)
     assert "MB" in message and "limit of 1 MB" in message and "MAX_RECORD_BYTES" in message
     every = int(message.split("record_every = ")[1].split()[0])
     traj = _run(fleet, t_final=20.0, dt=0.005, record_every=every)  # the suggestion fits
-    arrays = (traj.t, traj.q, traj.v, traj.z, traj.s, traj.tau, traj.graph_index, traj.s_energy)
-    assert sum(a.nbytes for a in arrays) < 1_000_000
+    assert _record_nbytes(traj) < 1_000_000
     with pytest.raises(lagcons.InvalidArgumentError, match="of delay history"):
         _run(fleet, t_final=20.0, delays=1.0)
 
 
+def _record_nbytes(traj):
+    """Bytes of a Trajectory's per-sample arrays: t, q, v, tau, y, x, g and the outputs."""
+    arrays = [traj.t, traj.q, traj.v, traj.tau, traj.y, traj.x, traj.graph_index]
+    return sum(a.nbytes for a in [*arrays, *traj.outputs.values()])
+
+
 def test_record_estimate_matches_the_trajectory(fleet):
-    """The per-sample estimate is what a Trajectory holds (t, q, v, z, s, tau, g, V, theta)."""
+    """The per-sample estimate is what a Trajectory holds (t, q, v, tau, y, x = (z, theta),
+    g, and the outputs s and s_energy)."""
     traj = _run(fleet, t_final=0.1, record_every=3)
-    arrays = (traj.t, traj.q, traj.v, traj.z, traj.s, traj.tau, traj.graph_index, traj.s_energy)
-    held = sum(a.nbytes for a in arrays) + np.asarray(traj.theta_hat).nbytes
     p_total = sum(r.n_parameters for r in fleet)
     samples = lagcons.sim.simulator._record_count(20, 3)
     assert samples == traj.t.size
-    assert held == samples * lagcons.sim.simulator._sample_bytes(6, 2, p_total)
+    n_outputs = 6 * 2 + 6  # s (n, m) and s_energy (n,)
+    per_sample = lagcons.sim.simulator._sample_bytes(6, 2, 2, 6 * 2 + p_total, n_outputs)
+    assert _record_nbytes(traj) == samples * per_sample
 
 
 def test_memory_limit_follows_available_memory(fleet, monkeypatch):
@@ -641,3 +647,30 @@ def test_per_robot_law_equals_the_batched_stage(mixed_fleet):
         rate = ctrl.signal_rate(i, r, q[i], v[i], x_i, dv[i], x_dot)
         default = lagcons.Controller.signal_rate(ctrl, i, r, q[i], v[i], x_i, dv[i], x_dot)
         np.testing.assert_allclose(rate, default, rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("delays", [None, "matrix", "per-edge"])
+def test_batched_kernel_equals_the_per_robot_protocol(mixed_fleet, delays, monkeypatch):
+    """simulate(batched=True) (the paper's fused kernel) and simulate(batched=False) (the
+    protocol's per-robot methods) agree to 1e-9 on the mixed fleet: matrix gains, friction,
+    armature, a continuous joint, switching, delays and an external torque."""
+    topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=4)
+    if delays == "per-edge":
+        monkeypatch.setattr(lagcons.NetworkDynamics, "MAX_DELAY_GROUPS", 0)
+        delays = np.random.default_rng(1).uniform(0.01, 0.06, size=(6, 6))
+    elif delays == "matrix":
+        delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
+
+    def push(t, i, q, v):
+        return np.array([0.3 * np.sin(5 * t + i), -0.2 * v[1]])
+
+    ctrl = _mixed_gains(mixed_fleet)
+    v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (6, 2))
+    kw = dict(t_final=0.2, dt=0.004, delays=delays, v0=v0, external_torque=push)
+    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
+    slow = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, batched=False, **kw)
+    assert (fast.settings["path"], slow.settings["path"]) == ("batched", "per_robot")
+    for name in ("q", "v", "tau", "y", "x", "s", "s_energy"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-9)
+    assert fast.state_layout == slow.state_layout
+    np.testing.assert_allclose(fast.lyapunov(), slow.lyapunov(), rtol=1e-9)

@@ -16,7 +16,8 @@ import lagcons
 from lagcons import InvalidArgumentError, ShapeError, Trajectory, TrajectoryFileError
 from lagcons.cli import main
 
-ARRAYS = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
+ARRAYS = ("t", "q", "v", "tau", "y", "x", "graph_index", "graph_adjacency")
+V1_ARRAYS = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
 CASES = 400  # random corruptions per property test run
 SEED = 10
 
@@ -30,18 +31,48 @@ def run(fleet: list[lagcons.Robot], paper_topology: lagcons.RandomSwitching) -> 
 
 
 @pytest.fixture(scope="module")
-def per_robot(run: Trajectory) -> Trajectory:
-    """The same run with theta_hat stored per robot (theta_hat_i), as for mixed fleets."""
-    theta_hat = [run.theta_hat_of(i).copy() for i in range(run.n_robots)]
-    fields = {name: getattr(run, name) for name in ARRAYS}
-    return Trajectory(
-        **fields,
-        theta_hat=theta_hat,
-        theta_true=run.theta_true,
-        gamma_inverse=run.gamma_inverse,
-        robot_names=run.robot_names,
-        settings=run.settings,
-    )
+def per_robot() -> Trajectory:
+    """A mixed fleet (6 and 4 parameters: theta_hat of different sizes per robot), 0.1 s."""
+    paths = lagcons.paper_arm_paths()
+    fleet = [
+        lagcons.Robot.from_urdf(paths[0]),
+        lagcons.Robot.from_urdf(paths[1], gravity=(0.0, 0.0, 0.0)),
+        lagcons.Robot.from_urdf(paths[2]),
+    ]
+    topology = lagcons.FixedTopology(lagcons.Digraph.from_edges(3, [(1, 0), (2, 1)]))
+    controller = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
+    q0 = lagcons.paper_initial_positions()[:3]
+    traj = lagcons.simulate(fleet, controller, topology, q0, t_final=0.1, dt=0.005)
+    assert isinstance(traj.theta_hat, list)  # per robot: 6, 4, 6 parameters
+    return traj
+
+
+@pytest.fixture(scope="module")
+def pd_run() -> Trajectory:
+    """A non-adaptive controller (PD): no outputs, no state, no Lyapunov constants."""
+    fleet = lagcons.load_paper_fleet()[:3]
+    topology = lagcons.FixedTopology(lagcons.Digraph.from_edges(3, [(1, 0), (0, 1), (2, 1)]))
+    controller = lagcons.PDConsensus(Kp=50.0, Kd=20.0, gravity_model=fleet)
+    q0 = lagcons.paper_initial_positions()[:3]
+    return lagcons.simulate(fleet, controller, topology, q0, t_final=0.1, dt=0.005)
+
+
+def v1_arrays(run: Trajectory) -> dict[str, np.ndarray]:
+    """The arrays of ``run`` as lagcons 0.1 saved them (format version 1)."""
+    arrays = {name: np.asarray(getattr(run, name)) for name in V1_ARRAYS}
+    arrays["theta_hat"] = np.asarray(run.theta_hat)
+    for i in range(run.n_robots):
+        arrays[f"theta_true_{i}"] = run.theta_true[i]
+        arrays[f"gamma_inverse_{i}"] = run.gamma_inverse[i]
+    meta = {
+        "format": "lagcons-trajectory",
+        "version": 1,
+        "robot_names": run.robot_names,
+        "theta_hat_stacked": True,
+        "settings": {**run.settings, "controller": {"alpha": 3.0, "K": 30.0, "Gamma": 6.0}},
+    }
+    arrays["meta_json"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    return arrays
 
 
 def _same_array(a: object, b: object) -> bool:
@@ -50,18 +81,17 @@ def _same_array(a: object, b: object) -> bool:
 
 
 def identical(a: Trajectory, b: Trajectory) -> bool:
-    """Every array equal in dtype, shape and value; names and settings equal."""
-    if isinstance(a.theta_hat, np.ndarray) != isinstance(b.theta_hat, np.ndarray):
+    """Every array equal in dtype, shape and value; layout, names and settings equal."""
+    if (a.theta_true is None) != (b.theta_true is None) or set(a.outputs) != set(b.outputs):
         return False
     pairs = [(getattr(a, name), getattr(b, name)) for name in ARRAYS]
-    if isinstance(a.theta_hat, np.ndarray):
-        pairs.append((a.theta_hat, b.theta_hat))
-    else:
-        pairs += zip(a.theta_hat, b.theta_hat, strict=True)
-    pairs += zip(a.theta_true, b.theta_true, strict=True)
-    pairs += zip(a.gamma_inverse, b.gamma_inverse, strict=True)
+    pairs += [(a.outputs[k], b.outputs[k]) for k in a.outputs]
+    if a.theta_true is not None and b.theta_true is not None:
+        pairs += zip(a.theta_true, b.theta_true, strict=True)
+        pairs += zip(a.gamma_inverse or [], b.gamma_inverse or [], strict=True)
     return (
         all(_same_array(x, y) for x, y in pairs)
+        and a.state_layout == b.state_layout
         and a.robot_names == b.robot_names
         and a.settings == b.settings
     )
@@ -121,7 +151,10 @@ def resize(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
     if rng.random() < 0.5 and a.shape[axis] > 0:
         a = np.delete(a, -1, axis=axis)
     else:
-        a = np.concatenate([a, np.take(a, [-1], axis=axis)], axis=axis)
+        one = list(a.shape)
+        one[axis] = 1
+        pad = np.take(a, [-1], axis=axis) if a.shape[axis] else np.zeros(one, a.dtype)
+        a = np.concatenate([a, pad], axis=axis)
     return npz_bytes({**arrays, key: a})
 
 
@@ -172,13 +205,23 @@ def meta_garbage(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
 def meta_edit(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
     meta = meta_of(arrays)
     names = meta["robot_names"]
-    key, values = [
+    edits = [
         ("format", [None, "lagcons-trajectorx", "npz", 1, {"name": "lagcons-trajectory"}]),
-        ("version", [None, 0, -1, "1", 1.0, True, [1]]),
+        ("version", [None, 0, -1, "1", 1.0, True, [1], 3]),
         ("robot_names", [None, "arm0", [0, 1, 2, 3, 4, 5], names[:-1], [*names, "x"], {}]),
-        ("theta_hat_stacked", [None, "yes", 1, not meta["theta_hat_stacked"]]),
         ("settings", [None, [], "dt=0.005", 3]),
-    ][int(rng.integers(0, 5))]
+    ]
+    if meta["version"] == 1:
+        edits.append(("theta_hat_stacked", [None, "yes", 1, not meta["theta_hat_stacked"]]))
+    else:
+        layout = meta["state_layout"]
+        edits += [
+            ("state_layout", [None, [], "z", [["z", [2] * 5]], [[1, [2] * 6]], layout[:1]]),
+            ("outputs", [None, "s", [1], ["bad name"], [*meta["outputs"], "u"]]),
+            ("adaptive", [None, "yes", 1, not meta["adaptive"]]),
+        ]
+    key, values = edits[int(rng.integers(0, len(edits)))]
+    values = [v for v in values if v != meta.get(key)]  # an edit changes something
     if rng.random() < 0.2:
         del meta[key]
     else:
@@ -187,7 +230,7 @@ def meta_edit(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
 
 
 def future_version(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
-    return with_meta(arrays, {**meta_of(arrays), "version": 1 + int(rng.integers(1, 1000))})
+    return with_meta(arrays, {**meta_of(arrays), "version": 2 + int(rng.integers(1, 1000))})
 
 
 def graph_index_out_of_range(good: bytes, arrays: dict, rng: np.random.Generator) -> bytes:
@@ -233,13 +276,29 @@ def corrupted_files(
 
 
 # -- the tests ----------------------------------------------------------------------------
-def test_save_load_round_trip_is_exact(run, per_robot, tmp_path):
-    """save then load gives back every array (dtype, shape, bits), name and setting."""
-    for k, traj in enumerate((run, per_robot)):
+def test_save_load_round_trip_is_exact(run, per_robot, pd_run, tmp_path):
+    """save then load gives back every array (dtype, shape, bits), name and setting, for the
+    paper's controller (one and several parameter counts) and a non-adaptive one."""
+    for k, traj in enumerate((run, per_robot, pd_run)):
         back = Trajectory.load(traj.save(tmp_path / f"run{k}.npz"))
         assert identical(back, traj)
-        assert isinstance(back.theta_hat, np.ndarray) == (k == 0)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["run0.npz", "run1.npz"]
+        assert isinstance(back.theta_hat if k < 2 else None, np.ndarray) == (k == 0)
+    assert pd_run.state_parts == () and pd_run.outputs == {} and pd_run.theta_true is None
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run0.npz", "run1.npz", "run2.npz"]
+
+
+def test_version_1_files_still_load(run, tmp_path):
+    """A file as lagcons 0.1 wrote it (format version 1) loads into the same record:
+    z and theta_hat as state parts, s and s_energy as outputs, y = v + alpha q."""
+    path = tmp_path / "v1.npz"
+    path.write_bytes(npz_bytes(v1_arrays(run)))
+    old = Trajectory.load(path)
+    for name in ("t", "q", "v", "tau", "z", "s", "s_energy", "graph_index", "graph_adjacency"):
+        np.testing.assert_array_equal(getattr(old, name), getattr(run, name))
+    np.testing.assert_array_equal(old.theta_hat, run.theta_hat)
+    np.testing.assert_allclose(old.y, run.y, rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(old.lyapunov(), run.lyapunov())
+    assert old.state_layout == run.state_layout
 
 
 def test_extra_arrays_are_not_read(run, tmp_path):
@@ -250,7 +309,7 @@ def test_extra_arrays_are_not_read(run, tmp_path):
     assert identical(Trajectory.load(path), run)
 
 
-def test_every_corruption_is_a_trajectory_file_error(run, per_robot, tmp_path):
+def test_every_corruption_is_a_trajectory_file_error(run, per_robot, pd_run, tmp_path):
     """Random corruptions raise TrajectoryFileError naming the file; nothing else, no bad load.
 
     The only load allowed is after a byte flip that missed everything read
@@ -258,10 +317,14 @@ def test_every_corruption_is_a_trajectory_file_error(run, per_robot, tmp_path):
     original exactly.
     """
     bases, originals = [], []
-    for k, traj in enumerate((run, per_robot)):
+    for k, traj in enumerate((run, per_robot, pd_run)):
         path = traj.save(tmp_path / f"good{k}.npz")
         bases.append((path.read_bytes(), read_members(path)))
         originals.append(Trajectory.load(path))
+    v1 = tmp_path / "good_v1.npz"  # the version-1 reader is held to the same standard
+    v1.write_bytes(npz_bytes(v1_arrays(run)))
+    bases.append((v1.read_bytes(), read_members(v1)))
+    originals.append(Trajectory.load(v1))
     path = tmp_path / "case.npz"
     failures: list[str] = []
     harmless_flips = 0
@@ -331,10 +394,10 @@ def test_inconsistent_file_names_the_problem(run, tmp_path):
     cases = [
         ({**arrays, "q": arrays["q"][:10]}, f"q has shape (10, 6, 2), expected (N, n, m) = ({N},"),
         ({k: a for k, a in arrays.items() if k != "tau"}, "array 'tau' is missing"),
-        (None, "format version 2 is newer: this lagcons reads versions [1]"),
+        (None, "format version 3 is newer: this lagcons reads versions [1, 2]"),
     ]
     for bad, expected in cases:
-        data = with_meta(arrays, {**meta_of(arrays), "version": 2}) if bad is None else None
+        data = with_meta(arrays, {**meta_of(arrays), "version": 3}) if bad is None else None
         path.write_bytes(data if data is not None else npz_bytes(bad))
         with pytest.raises(TrajectoryFileError, match=re.escape(expected)):
             Trajectory.load(path)
@@ -350,27 +413,47 @@ def test_save_refuses_a_directory(run, tmp_path):
 
 
 @pytest.mark.parametrize(
-    ("name", "cut"),
+    ("name", "cut", "named"),
     [
-        ("q", lambda a: a[:10]),
-        ("tau", lambda a: a[:, :, :1]),
-        ("graph_index", lambda a: a[:-1]),
-        ("graph_adjacency", lambda a: a[:, :5]),
-        ("s_energy", lambda a: a[..., None]),
-        ("theta_hat", lambda a: a[:, :3]),
-        ("theta_true", lambda a: a[:5]),
-        ("gamma_inverse", lambda a: [g[:1] for g in a]),
-        ("robot_names", lambda a: a[:4]),
+        ("q", lambda a: a[:10], "q"),
+        ("tau", lambda a: a[:, :, :1], "tau"),
+        ("y", lambda a: a[:-1], "y"),
+        ("x", lambda a: a[:, :3], "x"),
+        ("graph_index", lambda a: a[:-1], "graph_index"),
+        ("graph_adjacency", lambda a: a[:, :5], "graph_adjacency"),
+        ("outputs", lambda o: {**o, "s_energy": o["s_energy"][:5]}, "output 's_energy'"),
+        ("state_layout", lambda a: (("z", (2,) * 5), a[1]), "state_layout part 'z'"),
+        ("theta_true", lambda a: a[:5], "theta_true"),
+        ("gamma_inverse", lambda a: [g[:1] for g in a], "gamma_inverse"),
+        ("robot_names", lambda a: a[:4], "q"),  # n comes from robot_names: q disagrees
     ],
 )
-def test_inconsistent_trajectory_is_a_shape_error(run, name, cut):
+def test_inconsistent_trajectory_is_a_shape_error(run, name, cut, named):
     """A Trajectory built in Python with one inconsistent array raises ShapeError naming it."""
-    fields = {f: getattr(run, f) for f in (*ARRAYS, "theta_hat", "theta_true", "gamma_inverse")}
+    fields = {
+        f: getattr(run, f)
+        for f in (*ARRAYS, "state_layout", "outputs", "theta_true", "gamma_inverse")
+    }
     fields |= {"robot_names": run.robot_names, "settings": run.settings}
     fields[name] = cut(fields[name])
-    named = "q" if name == "robot_names" else name  # n comes from robot_names: q disagrees
-    with pytest.raises(ShapeError, match=rf"^{named}\b"):
+    with pytest.raises(ShapeError, match=rf"^{re.escape(named)}"):
         Trajectory(**fields)
+
+
+def test_parts_and_outputs_by_name(run, pd_run):
+    """The state parts and outputs are reachable by name; a missing one is an error naming
+    what the run has."""
+    assert run.state_parts == ("z", "theta_hat") and set(run.outputs) == {"s", "s_energy"}
+    np.testing.assert_array_equal(run.state("z"), run.z)
+    np.testing.assert_array_equal(run.state_of("theta_hat", 2), run.theta_hat_of(2))
+    np.testing.assert_array_equal(run.y, run.v + 3.0 * run.q)  # xi = v + alpha q, sent
+    with pytest.raises(InvalidArgumentError, match="no state part 'z'.*none"):
+        _ = pd_run.z
+    with pytest.raises(InvalidArgumentError, match="recorded no 's'"):
+        _ = pd_run.s
+    with pytest.raises(InvalidArgumentError, match=r"lyapunov\(\) needs an adaptive"):
+        pd_run.lyapunov()
+    np.testing.assert_array_equal(pd_run.y, pd_run.q)  # PD sends q
 
 
 # -- lagcons play on a damaged run folder -------------------------------------------------

@@ -162,6 +162,27 @@ class DynamicFeedbackConsensus(Controller):
         """lambda_max(K_i): the fast mode is s' ~ -M^-1 K s."""
         return float(np.linalg.eigvalsh(gain_for("K", self.K, i, int(robot.dof)))[-1])
 
+    def outputs(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> dict[str, np.ndarray | float]:
+        """s_i = v_i - z_i (4) and s_i^T M_i(q_i) s_i / 2 [J], the first term of V_i."""
+        s = v - x[: int(robot.dof)]
+        return {"s": s, "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s)}
+
+    def lyapunov_terms(
+        self, robots: Sequence[Robot]
+    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        """(theta_i, Gamma_i^-1) of V_i in the proof of Theorem 1."""
+        gains = self.bind(robots)
+        return [np.array(r.parameters, dtype=float) for r in robots], list(gains.Gamma_inverse())
+
     # -- the fleet -----------------------------------------------------------------------
     def bind(  # type: ignore[override]  # also takes (dofs, n_parameters), the older form
         self,

@@ -29,7 +29,7 @@ methods (``signal_size``, ``state_size``, ``initial_state``, ``signal``,
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -133,6 +133,33 @@ class Controller(ABC):
 
     def fleet_kernel(self, robots: Sequence[Robot]) -> Any | None:
         """A batched implementation for this fleet, or None (the per-robot path runs)."""
+        return None
+
+    # -- what a Trajectory records beyond q, v, tau, y and x (optional) -------------------
+    def outputs(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> Mapping[str, np.ndarray | float]:
+        """Extra per-robot quantities to record at each sample, by name (default none).
+
+        Every robot must return the same names and shapes. The adaptive controllers
+        return ``"s"`` (m,) and ``"s_energy"`` (s^T M(q) s / 2), which
+        :meth:`Trajectory.lyapunov <lagcons.sim.trajectory.Trajectory.lyapunov>` uses.
+        """
+        return {}
+
+    def lyapunov_terms(
+        self, robots: Sequence[Robot]
+    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        """(theta_i, Gamma_i^-1) per robot for an adaptive controller's Lyapunov function
+        V_i = s_energy_i + (theta_hat_i - theta_i)^T Gamma_i^-1 (theta_hat_i - theta_i) / 2
+        (state part ``"theta_hat"``); None (the default) when there is none."""
         return None
 
     def to_dict(self) -> dict[str, Any]:

@@ -267,3 +267,31 @@ class StaticFeedbackConsensus(Controller):
     def stiffness(self, i: int, robot: Robot) -> float:
         """lambda_max(K_i) [N m s/rad]."""
         return float(np.linalg.eigvalsh(self.gains.K[i])[-1])
+
+    # -- what is recorded --------------------------------------------------------------
+    def outputs(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> dict[str, np.ndarray | float]:
+        """s_i = v_i - q_r' (m,) and s_i^T M_i(q_i) s_i / 2 [J] (for the Lyapunov function)."""
+        s = v + self.alpha * e[: robot.dof]
+        return {"s": s, "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s)}
+
+    def lyapunov_terms(
+        self, robots: Sequence[Robot]
+    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        """(theta_i, Gamma_i^-1): V_i = s^T M s / 2 + dtheta^T Gamma^-1 dtheta / 2.
+
+        Under switching V_i jumps at every switch (s does); between switches
+        dV_i/dt = -s^T K s exactly as for the paper's law, up to the dropped term.
+        """
+        return (
+            [np.array(r.parameters, dtype=float) for r in robots],
+            list(self.gains.Gamma_inverse()),
+        )

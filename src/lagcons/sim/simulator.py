@@ -18,13 +18,15 @@ import math
 import sys
 import time as _time
 from collections.abc import Callable, Sequence
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
+import numpy.typing as npt
 import pinocchio as pin
 
 from .._validation import plural, positive_number, real_array
 from ..control.dynamic_feedback import BoundGains, DynamicFeedbackConsensus
+from ..control.protocol import Controller
 from ..errors import (
     DelayError,
     DofMismatchError,
@@ -35,7 +37,13 @@ from ..errors import (
     TopologyError,
 )
 from .history import XiHistory
+from .per_robot import PerRobotDynamics
 from .trajectory import Trajectory
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..models.robot import Robot
+    from ..network.graph import Digraph
+    from ..network.topology import Topology
 
 __all__ = [
     "NetworkDynamics",
@@ -313,6 +321,51 @@ class NetworkDynamics:
         """xi = v + alpha q, shape (n, m): what each robot transmits."""
         q, v, _, _ = self.split(x)
         return v + self.alpha * q
+
+    # -- the interface shared with PerRobotDynamics (what simulate uses) ---------------
+    def signal_of(self, x: np.ndarray) -> np.ndarray:
+        """The signal xi = v + alpha q (n, m) of state x."""
+        return self.xi(x)
+
+    @property
+    def k(self) -> int:
+        """Signal size: xi_i has m entries."""
+        return self.m
+
+    @property
+    def y(self) -> np.ndarray:
+        """The signal xi (n, m) of the last evaluated stage (a view, overwritten by the next)."""
+        return self._xi
+
+    @property
+    def state_layout(self) -> tuple[tuple[str, tuple[int, ...]], ...]:
+        """The controller state's parts: z (m per robot), then theta_hat (p_i)."""
+        return (("z", (self.m,) * self.n), ("theta_hat", tuple(self.p)))
+
+    @property
+    def n_state(self) -> int:
+        """Entries of the controllers' state: n m + sum p_i."""
+        return self.size - 2 * self.n * self.m
+
+    def controller_block(self, x: np.ndarray) -> np.ndarray:
+        """z then theta_hat, a view into ``x``."""
+        return x[2 * self.n * self.m :]
+
+    def robot_state(self, x: np.ndarray, i: int) -> np.ndarray:
+        """Robot i's (q_i, v_i, z_i, theta_hat_i), concatenated."""
+        q, v, z, theta = self.split(x)
+        th = theta[self.theta_offsets[i] : self.theta_offsets[i + 1]]
+        return np.concatenate([q[i], v[i], z[i], th])
+
+    def signal_rate_into(self, x: np.ndarray, dx: np.ndarray, out: np.ndarray) -> None:
+        """xi' = v' + alpha v into ``out`` (n, m)."""
+        nm = self.n * self.m
+        np.multiply(x[nm : 2 * nm].reshape(self.n, self.m), self.alpha, out=out)
+        out += dx[nm : 2 * nm].reshape(self.n, self.m)
+
+    def outputs(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """s (n, m) and s^T M s / 2 (n,) of state x (after :meth:`derivative` of x)."""
+        return {"s": self.s, "s_energy": self.s_energy(x)}
 
     # -- the derivative --------------------------------------------------------
     def coupling(self, t: float, xi: np.ndarray, graph_index: int) -> np.ndarray:
@@ -646,7 +699,7 @@ class _Group:
 
 
 def rk4_step(
-    dynamics: NetworkDynamics,
+    dynamics: NetworkDynamics | PerRobotDynamics,
     t: float,
     x: np.ndarray,
     h: float,
@@ -688,29 +741,40 @@ def rk4_step(
     return result
 
 
-def stability_step_limit(robots: Sequence[Any], gains: BoundGains) -> np.ndarray:
+def stability_step_limit(
+    robots: Sequence[Robot], controller: Controller | BoundGains
+) -> np.ndarray:
     """Per-robot estimate of the explicit RK4 step limit [s], shape (n,).
 
     h_max,i = 2.785 * lambda_min(M_i) / lambda_max(K_i + D_i + F_c,i / v_f,i): the
-    fast mode is s' = -M^-1 (K + D + F_c / v_f) s, where D is the joint damping
-    and the smoothed Coulomb friction F_c tanh(v / v_f) acts near v = 0 like a
-    damping of slope F_c / v_f (both diagonal). lambda_min(M_i) is estimated
-    over the joint range (see ``Robot.mass_matrix_min_eigenvalue``); a robot
-    object listed several times is sampled once. Other modes are slower for the
-    usual gains.
+    fast mode is s' = -M^-1 (K + D + F_c / v_f) s, where K is the controller's
+    velocity gain (``Controller.stiffness``: K_i for the adaptive designs, K_d,i for
+    PD; or the ``K`` of bound gains), D the joint damping, and the smoothed Coulomb
+    friction F_c tanh(v / v_f) acts near v = 0 like a damping of slope F_c / v_f
+    (both diagonal). lambda_min(M_i) is estimated over the joint range (see
+    ``Robot.mass_matrix_min_eigenvalue``); a robot object listed several times is
+    sampled once. Other modes are slower for the usual gains.
     """
     cache: dict[int, float] = {}
     lam_m = np.empty(len(robots))
     lam_k = np.empty(len(robots))
-    for i, (r, K) in enumerate(zip(robots, gains.K)):
+    for i, r in enumerate(robots):
         key = id(r)
         if key not in cache:
             cache[key] = float(r.mass_matrix_min_eigenvalue())
         lam_m[i] = cache[key]
         damping = np.asarray(r.damping, dtype=float)
         coulomb = np.asarray(r.coulomb_friction, dtype=float) / float(r.friction_velocity)
-        lam_k[i] = np.linalg.eigvalsh(np.asarray(K) + np.diag(damping + coulomb))[-1]
-    return RK4_STABILITY_CONSTANT * lam_m / lam_k
+        if isinstance(controller, BoundGains):
+            K = np.asarray(controller.K[i])
+            lam_k[i] = np.linalg.eigvalsh(K + np.diag(damping + coulomb))[-1]
+        else:
+            # the gain and the (diagonal) joint terms: an upper bound of lambda_max of the sum
+            lam_k[i] = float(controller.stiffness(i, r)) + float(np.max(damping + coulomb))
+    with np.errstate(divide="ignore"):
+        return np.where(
+            lam_k > 0, RK4_STABILITY_CONSTANT * lam_m / np.maximum(lam_k, 1e-300), np.inf
+        )
 
 
 class _ProgressBar:
@@ -826,7 +890,7 @@ def _fleet_dofs(robots: Sequence[Any]) -> int:
     return dofs[0]
 
 
-def _as_topology(topology: Any, n: int) -> Any:
+def _as_topology(topology: Any, n: int) -> Topology:
     from ..network.graph import Digraph
     from ..network.topology import FixedTopology
 
@@ -850,24 +914,25 @@ def _as_topology(topology: Any, n: int) -> Any:
 
 
 def simulate(
-    robots: Sequence[Any],
-    controller: DynamicFeedbackConsensus,
-    topology: Any,
-    q0: Any,
+    robots: Sequence[Robot],
+    controller: Controller,
+    topology: Topology | Digraph,
+    q0: npt.ArrayLike,
     *,
-    v0: Any = None,
+    v0: npt.ArrayLike | None = None,
     t_final: float,
     dt: float,
-    delays: Any = None,
+    delays: float | npt.ArrayLike | None = None,
     record_every: int = 1,
     external_torque: ExternalTorque | None = None,
     progress: Progress = None,
-    z0: Any = None,
-    theta_hat0: Any = None,
+    z0: npt.ArrayLike | None = None,
+    theta_hat0: str | Sequence[npt.ArrayLike] | None = None,
     initial_history: Callable[[float], np.ndarray] | None = None,
     step_check: Literal["error", "warn", "off"] = "error",
+    batched: bool = True,
 ) -> Trajectory:
-    """Simulate the fleet under the dynamic-feedback consensus controller.
+    """Simulate the fleet under a consensus controller on a switching, delayed network.
 
     Parameters
     ----------
@@ -875,7 +940,9 @@ def simulate(
         n robots (``lagcons.Robot``) with the same dof m; they may differ
         otherwise (different URDFs and parameter counts).
     controller:
-        The gains (:class:`DynamicFeedbackConsensus`).
+        Any :class:`~lagcons.control.protocol.Controller`: the paper's
+        :class:`DynamicFeedbackConsensus`, the baselines
+        (``StaticFeedbackConsensus``, ``PDConsensus``) or your own.
     topology:
         A ``Digraph`` (fixed) or a topology (``FixedTopology``,
         ``SwitchingTopology``, ``RandomSwitching``) on n vertices.
@@ -887,7 +954,8 @@ def simulate(
         split there; the last step is shortened to end at t_final.
     delays:
         ``None``, a scalar T [s] on every edge, or an (n, n) matrix T_ij:
-        robot i receives xi_j(t - T_ij). Positive delays must be >= dt.
+        robot i receives y_j(t - T_ij) (only the signal y is delayed).
+        Positive delays must be >= dt.
     record_every:
         Record one step in ``record_every`` (and always the last).
     external_torque:
@@ -896,19 +964,25 @@ def simulate(
         ``None`` (a bar on stderr when it is a terminal), ``True``,
         ``False``, or a callable ``(t, t_final)``.
     z0, theta_hat0:
-        Initial z (n, m) (default 0) and parameter estimates: ``None``
-        (zeros, the paper's), ``"nominal"`` (each robot's nominal
-        parameters) or one array (p_i,) per robot.
+        The paper's controller only: initial z (n, m) (default 0) and parameter
+        estimates: ``None`` (zeros, the paper's), ``"nominal"`` (each robot's
+        nominal parameters) or one array (p_i,) per robot. Other controllers
+        set their initial state themselves (``Controller.initial_state``).
     initial_history:
-        xi for t < 0 with delays: ``phi(t) -> (n, m)``; default the constant
-        xi(0) = v0 + alpha q0.
+        y for t < 0 with delays: ``phi(t) -> (n, k)``; default the constant y(0).
     step_check:
         What to do when dt exceeds the estimated RK4 stability limit:
         ``"error"`` (raise :class:`StepSizeError`), ``"warn"``, ``"off"``.
+    batched:
+        Use the controller's batched fleet implementation when it has one (the
+        paper's controller does); ``False`` runs the per-robot protocol methods
+        (the definition; slower), which the tests hold equal.
 
     Returns
     -------
     Trajectory
+        With ``settings["controller"]`` (its kind and gains) and
+        ``settings["path"]`` (``"batched"`` or ``"per_robot"``).
 
     Raises
     ------
@@ -918,15 +992,85 @@ def simulate(
     robots = list(robots)
     m = _fleet_dofs(robots)
     n = len(robots)
-    if not isinstance(controller, DynamicFeedbackConsensus):
-        raise InvalidArgumentError(
-            f"controller must be a DynamicFeedbackConsensus, got {type(controller).__name__}",
-            value=controller,
-            valid="DynamicFeedbackConsensus(alpha, K, Gamma)",
-        )
+    _check_controller(controller)
     topology = _as_topology(topology, n)
     t_final = positive_number(t_final, "t_final", unit="s")
     dt = positive_number(dt, "dt", unit="s")
+    _check_options(record_every, step_check, controller, z0, theta_hat0)
+    q0a = _as_fleet_array("q0", q0, n, m, "rad or m")
+    v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m, "rad/s or m/s")
+    controller.bind(robots)
+    delay_matrix = _delay_matrix(delays, topology, dt)
+
+    # sizes first: refuse (with the numbers) what would take days or all the memory
+    n_steps = _check_step_count(t_final, dt, n)
+    _check_switching(topology, t_final, dt)
+    switches = np.asarray(topology.switch_times(t_final), dtype=float)  # at most MAX_SWITCHES
+    limits = _check_step_size(robots, controller, dt, step_check)
+
+    dyn = _closed_loop(
+        robots, controller, topology, delay_matrix, external_torque, initial_history, batched
+    )
+    x = _initial_state(dyn, controller, robots, q0a, v0a, z0, theta_hat0)
+    if dyn.history is not None:
+        dyn.history.start(dyn.signal_of(x))  # y(0): the history before t = 0 by default
+    # the first stage tells the size of the controller's outputs
+    dyn.derivative(0.0, x, int(topology.index_at(0.0)))
+    shapes = {name: tuple(np.shape(a))[1:] for name, a in dyn.outputs(x).items()}
+    n_outputs = n * sum(math.prod(shape) for shape in shapes.values())
+    _check_memory(
+        _sample_bytes(n, m, dyn.k, dyn.n_state, n_outputs),
+        n,
+        dyn.k,
+        n_steps,
+        int(record_every),
+        dt,
+        t_final,
+        None if delay_matrix is None else float(delay_matrix.max()),
+        int(switches.size),
+    )
+    rec = _Recorder(_record_count(n_steps, record_every), dyn, shapes)
+
+    wall0 = _time.perf_counter()
+    x = _integrate(dyn, x, topology, switches, n_steps, dt, t_final, record_every, rec, progress)
+    wall = _time.perf_counter() - wall0
+
+    settings = {
+        "controller": controller.to_dict(),
+        "path": "batched" if isinstance(dyn, NetworkDynamics) else "per_robot",
+        "dt": dt,
+        "t_final": t_final,
+        "n_steps": n_steps,
+        "record_every": int(record_every),
+        "topology": topology.to_dict() if hasattr(topology, "to_dict") else repr(topology),
+        "delays": None if delay_matrix is None else delay_matrix.tolist(),
+        "robots": [getattr(r, "name", f"robot{i}") for i, r in enumerate(robots)],
+        "step_limit": float(limits.min()),
+        "theta_hat0": theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given",
+        "wall_time": wall,
+        "versions": _versions(),
+    }
+    return rec.finish(dyn, robots, topology, controller.lyapunov_terms(robots), settings)
+
+
+#: What simulate integrates: the paper's batched kernel or the per-robot loop.
+ClosedLoop = NetworkDynamics | PerRobotDynamics
+
+
+def _check_controller(controller: Any) -> None:
+    if not isinstance(controller, Controller):
+        raise InvalidArgumentError(
+            f"controller must be a lagcons.Controller (DynamicFeedbackConsensus, "
+            f"StaticFeedbackConsensus, PDConsensus or a subclass of your own), got "
+            f"{type(controller).__name__}",
+            value=controller,
+            valid="an instance of a lagcons.Controller subclass",
+        )
+
+
+def _check_options(
+    record_every: Any, step_check: Any, controller: Controller, z0: Any, theta_hat0: Any
+) -> None:
     if (
         isinstance(record_every, bool)
         or not isinstance(record_every, (int, np.integer))
@@ -941,72 +1085,124 @@ def simulate(
         raise InvalidArgumentError(
             f"step_check={step_check!r}", value=step_check, valid="'error', 'warn' or 'off'"
         )
-    q0a = _as_fleet_array("q0", q0, n, m, "rad or m")
-    v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m, "rad/s or m/s")
-    z0a = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m, "rad/s or m/s")
-    theta0 = _initial_theta(theta_hat0, robots)
-    gains = controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
+    if not isinstance(controller, DynamicFeedbackConsensus):
+        for name, value in (("z0", z0), ("theta_hat0", theta_hat0)):
+            if value is not None:
+                raise InvalidArgumentError(
+                    f"{name} is an option of the paper's controller (DynamicFeedbackConsensus); "
+                    f"{type(controller).__name__} sets its initial state itself "
+                    "(its initial_state method, or its own arguments)",
+                    value=name,
+                    valid=f"{name}=None",
+                )
 
-    delay_matrix = None
-    if delays is not None:
-        from ..network.delays import validate_delays
 
-        delay_matrix = np.array(validate_delays(delays, topology), dtype=float)
-        positive = delay_matrix[delay_matrix > 0]
-        if positive.size and positive.min() < dt * (1 - 1e-9):
-            raise DelayError(
-                f"the smallest positive delay ({positive.min():.6g} s) is shorter than dt "
-                f"({dt:.6g} s): the delayed signal would be needed inside the current step",
-                value=float(positive.min()),
-                valid=f"delays of 0 or >= dt; choose dt <= {positive.min():.6g} s",
-            )
+def _delay_matrix(delays: Any, topology: Topology, dt: float) -> np.ndarray | None:
+    """The (n, n) delays T_ij [s], checked against the topology and the step."""
+    if delays is None:
+        return None
+    from ..network.delays import validate_delays
 
-    # sizes first: refuse (with the numbers) what would take days or all the memory
-    n_steps = _check_step_count(t_final, dt, n)
-    _check_switching(topology, t_final, dt)
-    switches = np.asarray(topology.switch_times(t_final), dtype=float)  # at most MAX_SWITCHES
-    _check_memory(
-        n,
-        m,
-        sum(int(r.n_parameters) for r in robots),
-        n_steps,
-        int(record_every),
-        dt,
-        t_final,
-        None if delay_matrix is None else float(delay_matrix.max()),
-        int(switches.size),
-    )
+    delay_matrix = np.array(validate_delays(delays, topology), dtype=float)
+    positive = delay_matrix[delay_matrix > 0]
+    if positive.size and positive.min() < dt * (1 - 1e-9):
+        raise DelayError(
+            f"the smallest positive delay ({positive.min():.6g} s) is shorter than dt "
+            f"({dt:.6g} s): the delayed signal would be needed inside the current step",
+            value=float(positive.min()),
+            valid=f"delays of 0 or >= dt; choose dt <= {positive.min():.6g} s",
+        )
+    return delay_matrix
 
-    limits = stability_step_limit(robots, gains)
+
+def _check_step_size(
+    robots: Sequence[Robot], controller: Controller, dt: float, step_check: str
+) -> np.ndarray:
+    """The per-robot RK4 step limits; refuse (or warn about) a dt above the smallest."""
+    limits = stability_step_limit(robots, controller)
     if step_check != "off" and dt > limits.min():
         worst = int(np.argmin(limits))
         msg = (
             f"dt = {dt:.6g} s is above the estimated explicit RK4 stability limit "
             f"{limits[worst]:.4g} s of robot {worst} ({robots[worst].name}): "
-            f"2.785 * lambda_min(M) / lambda_max(K + D + F_c / v_f). "
-            f"Choose dt <= {0.8 * limits[worst]:.3g} s"
+            f"2.785 * lambda_min(M) / lambda_max(K + D + F_c / v_f), K the controller's "
+            f"velocity gain. Choose dt <= {0.8 * limits[worst]:.3g} s"
         )
         if step_check == "error":
             raise StepSizeError(msg, value=dt, valid=f"dt <= {limits[worst]:.4g}")
         import warnings
 
-        warnings.warn(msg, RuntimeWarning, stacklevel=2)
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+    return limits
 
-    dyn = NetworkDynamics(
+
+def _closed_loop(
+    robots: Sequence[Robot],
+    controller: Controller,
+    topology: Topology,
+    delays: np.ndarray | None,
+    external_torque: ExternalTorque | None,
+    initial_history: Callable[[float], np.ndarray] | None,
+    batched: bool,
+) -> ClosedLoop:
+    """The paper's batched kernel when the controller is the paper's (and ``batched``),
+    else the per-robot loop of the protocol."""
+    if batched and isinstance(controller, DynamicFeedbackConsensus):
+        return NetworkDynamics(
+            robots,
+            controller.bind(robots),
+            topology.graphs,
+            delays=delays,
+            external_torque=external_torque,
+            initial_history=initial_history,
+        )
+    return PerRobotDynamics(
         robots,
-        gains,
+        controller,
         topology.graphs,
-        delays=delay_matrix,
+        delays=delays,
         external_torque=external_torque,
         initial_history=initial_history,
     )
-    x = dyn.pack(q0a, v0a, z0a, theta0)
 
-    n_rec = _record_count(n_steps, record_every)
-    rec = _Recorder(n_rec, n, m, dyn.p)
+
+def _initial_state(
+    dyn: ClosedLoop,
+    controller: Controller,
+    robots: Sequence[Robot],
+    q0: np.ndarray,
+    v0: np.ndarray,
+    z0: Any,
+    theta_hat0: Any,
+) -> np.ndarray:
+    """The flat state at t = 0 (z0, theta_hat0: the paper's controller)."""
+    n, m = dyn.n, dyn.m
+    if isinstance(controller, DynamicFeedbackConsensus):
+        z = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m, "rad/s or m/s")
+        theta = _initial_theta(theta_hat0, robots)
+        x = np.concatenate([q0.ravel(), v0.ravel(), z.ravel(), *theta]).astype(float)
+        if x.size != dyn.size:  # pragma: no cover - the layouts are built alike
+            raise AssertionError("state layout mismatch")
+        return x
+    assert isinstance(dyn, PerRobotDynamics)
+    return dyn.initial_state(q0, v0)
+
+
+def _integrate(
+    dyn: ClosedLoop,
+    x: np.ndarray,
+    topology: Topology,
+    switches: np.ndarray,
+    n_steps: int,
+    dt: float,
+    t_final: float,
+    record_every: int,
+    rec: _Recorder,
+    progress: Progress,
+) -> np.ndarray:
+    """RK4 from t = 0 to t_final, steps split at switches, the signal history kept; the
+    samples go to ``rec``; returns the final state."""
     callback = _progress_callback(progress, t_final)
-
-    wall0 = _time.perf_counter()
     switch_list = [float(s) for s in switches]
     n_switches = len(switch_list)
     sw = 0  # next switch to consider
@@ -1015,16 +1211,12 @@ def simulate(
     g = int(topology.index_at(0.0))
     t = 0.0
     hist = dyn.history
-    if hist is not None:
-        hist.start(dyn.xi(x))
-    nm = n * m
-    alpha = dyn.alpha
     k1 = np.zeros(dyn.size)
     left = np.zeros(dyn.size)
     x_next = np.zeros(dyn.size)
-    for k in range(n_steps):
-        t = k * dt
-        t_end = min((k + 1) * dt, t_final)
+    for step in range(n_steps):
+        t = step * dt
+        t_end = min((step + 1) * dt, t_final)
         # sub-steps split at the switch instants strictly inside (t, t_end)
         cuts = None
         crossed = False
@@ -1045,27 +1237,23 @@ def simulate(
                 # the graph is constant between switch instants: look it up only after one
                 g = int(topology.index_at(0.5 * (a + b)))
                 crossed = cuts is not None
-            if hist is not None and g_prev is not None and g != g_prev:
+            switched = hist is not None and g_prev is not None and g != g_prev
+            if switched:
                 # the left derivative at this switch instant, with the old graph
+                assert g_prev is not None
                 dyn.derivative(a, x, g_prev, out=left)
-                d_left: np.ndarray | None = left[nm : 2 * nm]
-            else:
-                d_left = None
             dyn.derivative(a, x, g, out=k1)
-            if a == t and k % record_every == 0:
+            if a == t and step % record_every == 0:
                 rec.record(a, x, dyn, g)
             if hist is not None:
-                # xi(a) is in the stage buffer; xi' = v' + alpha v
+                # y(a) is in the stage buffer; its one-sided rates from k1 (and the left one)
                 y, dl, dr = hist.next_slot(a)
-                np.copyto(y, dyn._xi)
-                v_flat = x[nm : 2 * nm].reshape(n, m)
-                np.multiply(v_flat, alpha, out=dr)
-                dr += k1[nm : 2 * nm].reshape(n, m)
-                if d_left is None:
-                    np.copyto(dl, dr)
+                np.copyto(y, dyn.y)
+                dyn.signal_rate_into(x, k1, dr)
+                if switched:
+                    dyn.signal_rate_into(x, left, dl)
                 else:
-                    np.multiply(v_flat, alpha, out=dl)
-                    dl += d_left.reshape(n, m)
+                    np.copyto(dl, dr)
             rk4_step(dyn, a, x, b - a, g, k1=k1, out=x_next)
             x, x_next = x_next, x
             g_prev = g
@@ -1078,23 +1266,7 @@ def simulate(
     g = int(topology.index_at(t_final))
     dyn.derivative(t_final, x, g)
     rec.record(t_final, x, dyn, g)
-    wall = _time.perf_counter() - wall0
-
-    settings = {
-        "controller": controller.to_dict(),
-        "dt": dt,
-        "t_final": t_final,
-        "n_steps": n_steps,
-        "record_every": int(record_every),
-        "topology": topology.to_dict() if hasattr(topology, "to_dict") else repr(topology),
-        "delays": None if delay_matrix is None else delay_matrix.tolist(),
-        "robots": [getattr(r, "name", f"robot{i}") for i, r in enumerate(robots)],
-        "step_limit": float(limits.min()),
-        "theta_hat0": theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given",
-        "wall_time": wall,
-        "versions": _versions(),
-    }
-    return rec.finish(dyn, robots, topology, gains, settings)
+    return x
 
 
 def _record_count(n_steps: int, record_every: int) -> int:
@@ -1102,9 +1274,10 @@ def _record_count(n_steps: int, record_every: int) -> int:
     return n_steps // record_every + (1 if n_steps % record_every else 0) + 1
 
 
-def _sample_bytes(n: int, m: int, p_total: int) -> int:
-    """Bytes of one recorded sample: t, q, v, z, s, tau, graph index, energy, theta_hat."""
-    return 8 * (1 + 5 * n * m + 1 + n + p_total)
+def _sample_bytes(n: int, m: int, k: int, n_state: int, n_outputs: int) -> int:
+    """Bytes of one recorded sample: t, q, v, tau, y (n k), the controller state x
+    (n_state), the graph index and the controller's outputs (n_outputs floats)."""
+    return 8 * (1 + 3 * n * m + n * k + n_state + 1 + n_outputs)
 
 
 def _history_bytes(n: int, m: int, max_delay: float | None, dt: float) -> int:
@@ -1177,9 +1350,9 @@ def _check_switching(topology: Any, t_final: float, dt: float) -> None:
 
 
 def _check_memory(
+    sample: int,
     n: int,
-    m: int,
-    p_total: int,
+    k: int,
     n_steps: int,
     record_every: int,
     dt: float,
@@ -1188,8 +1361,7 @@ def _check_memory(
     n_switches: int,
 ) -> None:
     """Refuse a run whose record would exceed the memory limit, suggesting what would fit."""
-    sample = _sample_bytes(n, m, p_total)
-    history = _history_bytes(n, m, max_delay, dt)
+    history = _history_bytes(n, k, max_delay, dt)
     switch_list = 40 * n_switches  # an array and a list of Python floats
     fixed = history + switch_list
     samples = _record_count(n_steps, record_every)
@@ -1220,12 +1392,9 @@ def _check_memory(
     )
 
 
-def _raise_diverged(dyn: NetworkDynamics, x: np.ndarray, t: float) -> None:
-    q, v, z, theta = dyn.split(x)
+def _raise_diverged(dyn: ClosedLoop, x: np.ndarray, t: float) -> None:
     for i in range(dyn.n):
-        block = np.concatenate(
-            [q[i], v[i], z[i], theta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]]]
-        )
+        block = dyn.robot_state(x, i)
         if not (np.abs(block).max() < 1e10):
             raise SimulationDiverged(
                 f"the simulation diverged at t = {t:.6g} s: robot {i} "
@@ -1241,41 +1410,46 @@ def _raise_diverged(dyn: NetworkDynamics, x: np.ndarray, t: float) -> None:
 
 
 class _Recorder:
-    """Preallocated storage for the recorded samples."""
+    """Preallocated storage for the recorded samples (sized by :func:`_sample_bytes`)."""
 
-    def __init__(self, capacity: int, n: int, m: int, p: list[int]) -> None:
+    def __init__(
+        self, capacity: int, dyn: ClosedLoop, output_shapes: dict[str, tuple[int, ...]]
+    ) -> None:
+        n, m, k = dyn.n, dyn.m, dyn.k
         self.k = 0
         self.t = np.empty(capacity)
         self.q = np.empty((capacity, n, m))
         self.v = np.empty((capacity, n, m))
-        self.z = np.empty((capacity, n, m))
-        self.s = np.empty((capacity, n, m))
         self.tau = np.empty((capacity, n, m))
+        self.y = np.empty((capacity, n, k))
+        self.x = np.empty((capacity, dyn.n_state))
         self.g = np.empty(capacity, dtype=np.int64)
-        self.energy = np.empty((capacity, n))
-        self.theta = np.empty((capacity, int(sum(p))))
+        self.outputs = {
+            name: np.empty((capacity, n, *shape)) for name, shape in output_shapes.items()
+        }
 
-    def record(self, t: float, x: np.ndarray, dyn: NetworkDynamics, g: int) -> None:
-        """Store the sample at time t [s]; dyn's s and tau must be those of state x."""
+    def record(self, t: float, x: np.ndarray, dyn: ClosedLoop, g: int) -> None:
+        """Store the sample at time t [s]; dyn's last stage must be that of state x."""
         k = self.k
-        q, v, z, theta = dyn.split(x)
+        nm = dyn.n * dyn.m
         self.t[k] = t
-        self.q[k] = q
-        self.v[k] = v
-        self.z[k] = z
-        self.s[k] = dyn.s
+        self.q[k] = x[:nm].reshape(dyn.n, dyn.m)
+        self.v[k] = x[nm : 2 * nm].reshape(dyn.n, dyn.m)
         self.tau[k] = dyn.tau
+        self.y[k] = dyn.y
+        self.x[k] = dyn.controller_block(x)
         self.g[k] = g
-        self.theta[k] = theta
-        self.energy[k] = dyn.s_energy(x)
+        if self.outputs:
+            for name, value in dyn.outputs(x).items():
+                self.outputs[name][k] = value
         self.k = k + 1
 
     def finish(
         self,
-        dyn: NetworkDynamics,
-        robots: Any,
+        dyn: ClosedLoop,
+        robots: Sequence[Any],
         topology: Any,
-        gains: BoundGains,
+        lyapunov_terms: tuple[list[np.ndarray], list[np.ndarray]] | None,
         settings: dict[str, Any],
     ) -> Trajectory:
         k = self.k
@@ -1285,24 +1459,19 @@ class _Recorder:
             # the buffers are sized exactly: hand them out without a second copy
             return a[:k] if full else a[:k].copy()
 
-        off = dyn.theta_offsets
-        if len(set(dyn.p)) == 1:
-            theta_hat: Any = take(self.theta).reshape(k, dyn.n, dyn.p[0])
-        else:
-            theta_hat = [self.theta[:k, off[i] : off[i + 1]].copy() for i in range(dyn.n)]
         return Trajectory(
             t=take(self.t),
             q=take(self.q),
             v=take(self.v),
-            z=take(self.z),
-            s=take(self.s),
             tau=take(self.tau),
-            theta_hat=theta_hat,
+            y=take(self.y),
+            x=take(self.x),
+            state_layout=dyn.state_layout,
             graph_index=take(self.g),
             graph_adjacency=np.stack([np.asarray(g.adjacency) for g in topology.graphs]),
-            s_energy=take(self.energy),
-            theta_true=[np.array(r.parameters, dtype=float) for r in robots],
-            gamma_inverse=list(gains.Gamma_inverse()),
             robot_names=[str(getattr(r, "name", f"robot{i}")) for i, r in enumerate(robots)],
+            outputs={name: take(a) for name, a in self.outputs.items()},
+            theta_true=None if lyapunov_terms is None else lyapunov_terms[0],
+            gamma_inverse=None if lyapunov_terms is None else lyapunov_terms[1],
             settings=settings,
         )

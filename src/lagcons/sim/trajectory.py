@@ -16,7 +16,7 @@ import struct
 import tokenize
 import zipfile
 import zlib
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
@@ -29,65 +29,86 @@ from ..errors import InvalidArgumentError, ShapeError, TrajectoryFileError
 __all__ = ["Trajectory"]
 
 _FORMAT = "lagcons-trajectory"
-_FORMAT_VERSION = 1
+_FORMAT_VERSION = 2
 _READABLE_VERSIONS = range(1, _FORMAT_VERSION + 1)
-_ARRAYS = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
-_META_KEYS = ("format", "version", "robot_names", "theta_hat_stacked", "settings")
+#: version 2: any controller (the signal y and the controller state x by named parts)
+_ARRAYS = ("t", "q", "v", "tau", "y", "x", "graph_index", "graph_adjacency")
+_META_KEYS = ("format", "version", "robot_names", "settings")
+_META_KEYS_V2 = ("state_layout", "outputs", "adaptive")
+#: version 1 (the dynamic-feedback controller only): read and converted
+_ARRAYS_V1 = ("t", "q", "v", "z", "s", "tau", "graph_index", "graph_adjacency", "s_energy")
 # the members of a trajectory .npz (without .npy); any other member is never read
 _MEMBER = re.compile(
-    "|".join(_ARRAYS) + r"|meta_json|(theta_hat|theta_true|gamma_inverse)_\d+|theta_hat"
+    "|".join(sorted({*_ARRAYS, *_ARRAYS_V1}))
+    + r"|meta_json|(theta_hat|theta_true|gamma_inverse)_\d+|theta_hat|output_\w+"
 )
+
+#: One part of the controller state: its name and its size for each robot.
+StateLayout = tuple[tuple[str, tuple[int, ...]], ...]
 
 
 @dataclass(frozen=True, eq=False)
 class Trajectory:
-    """A simulation record.
+    """A simulation record, for any controller.
 
     Attributes
     ----------
     t: (N,) recorded times [s].
     q, v: (N, n, m) joint positions [rad or m] and velocities.
-    z: (N, n, m) the dynamic-feedback states z_i.
-    s: (N, n, m) s_i = v_i - z_i.
     tau: (N, n, m) control torques [N m or N] (without any external torque).
-    theta_hat: (N, n, p) parameter estimates, or a list of n arrays (N, p_i)
-        when the robots have different parameter counts.
+    y: (N, n, k) the signal each robot sent (the paper's xi = v + alpha q).
+    x: (N, R) the controllers' states, part by part (see ``state_layout``):
+        for each part, robot 0's entries, then robot 1's, ...
+    state_layout: ((name, (r_0, ..., r_{n-1})), ...) the parts of the
+        controller state and their size on each robot; e.g. the paper's
+        controller has ``("z", (m,) * n)`` then ``("theta_hat", (p_i, ...))``.
+        :meth:`state` returns a part by name.
     graph_index: (N,) index of the graph active on [t_k, next switch).
     graph_adjacency: (K, n, n) adjacency matrices of the topology's graphs;
         w_ij > 0 means robot i receives from robot j.
-    s_energy: (N, n) s_i^T M_i(q_i) s_i / 2 at each recorded time.
-    theta_true: the robots' true parameters (n arrays (p_i,)).
-    gamma_inverse: Gamma_i^-1 (n arrays (p_i, p_i)).
     robot_names: (n,) names.
-    settings: the run's settings (gains, dt, topology and seed, delays,
+    outputs: other per-robot quantities the controller recorded, by name,
+        each (N, n, ...): the adaptive controllers record ``"s"`` (N, n, m)
+        and ``"s_energy"`` (N, n), s_i^T M_i(q_i) s_i / 2.
+    theta_true: the robots' true parameters (n arrays (p_i,)), for the
+        adaptive controllers' Lyapunov function; None otherwise.
+    gamma_inverse: Gamma_i^-1 (n arrays (p_i, p_i)), likewise.
+    settings: the run's settings (controller, dt, topology and seed, delays,
         library versions, wall time), JSON-compatible.
+
+    The paper's quantities have their own names: :attr:`z`, :attr:`theta_hat`
+    (:meth:`theta_hat_of`), :attr:`s`, :attr:`s_energy`.
     """
 
     t: np.ndarray
     q: np.ndarray
     v: np.ndarray
-    z: np.ndarray
-    s: np.ndarray
     tau: np.ndarray
-    theta_hat: np.ndarray | list[np.ndarray]
+    y: np.ndarray
+    x: np.ndarray
+    state_layout: StateLayout
     graph_index: np.ndarray
     graph_adjacency: np.ndarray
-    s_energy: np.ndarray
-    theta_true: list[np.ndarray]
-    gamma_inverse: list[np.ndarray]
     robot_names: list[str]
+    outputs: Mapping[str, np.ndarray] = field(default_factory=dict)
+    theta_true: list[np.ndarray] | None = None
+    gamma_inverse: list[np.ndarray] | None = None
     settings: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in _ARRAYS:
-            arr = np.asarray(getattr(self, name))
-            arr.setflags(write=False)
-            object.__setattr__(self, name, arr)
-        if isinstance(self.theta_hat, np.ndarray):
-            self.theta_hat.setflags(write=False)
-        else:
-            for a in self.theta_hat:
-                a.setflags(write=False)
+            object.__setattr__(self, name, _frozen(getattr(self, name)))
+        layout = tuple(
+            (str(name), tuple(int(r) for r in sizes)) for name, sizes in self.state_layout
+        )
+        object.__setattr__(self, "state_layout", layout)
+        object.__setattr__(
+            self, "outputs", {str(k): _frozen(a) for k, a in dict(self.outputs).items()}
+        )
+        for name in ("theta_true", "gamma_inverse"):
+            arrays = getattr(self, name)
+            if arrays is not None:
+                object.__setattr__(self, name, [_frozen(a) for a in arrays])
         self._check_shapes()
 
     def _check_shapes(self) -> None:
@@ -95,25 +116,36 @@ class Trajectory:
         (N,) = _shape("t", self.t, (None,), "N")
         n = len(self.robot_names)
         m = _shape("q", self.q, (N, n, None), "N n m")[2]
-        for name in ("v", "z", "s", "tau"):
+        for name in ("v", "tau"):
             _shape(name, getattr(self, name), (N, n, m), "N n m")
-        if isinstance(self.theta_hat, np.ndarray):
-            p = _shape("theta_hat", self.theta_hat, (N, n, None), "N n p")[2]
-            ps = [p] * n
-        else:
-            _count("theta_hat", self.theta_hat, n)
-            ps = [
-                _shape(f"theta_hat[{i}]", a, (N, None), "N p_i")[1]
-                for i, a in enumerate(self.theta_hat)
-            ]
+        _shape("y", self.y, (N, n, None), "N n k")
+        for name, sizes in self.state_layout:
+            _count(f"state_layout part {name!r}", sizes, n)
+        R = sum(sum(sizes) for _, sizes in self.state_layout)
+        _shape("x", self.x, (N, R), "N R")
         _shape("graph_index", self.graph_index, (N,), "N")
         _shape("graph_adjacency", self.graph_adjacency, (None, n, n), "K n n")
-        _shape("s_energy", self.s_energy, (N, n), "N n")
-        _count("theta_true", self.theta_true, n)
-        _count("gamma_inverse", self.gamma_inverse, n)
-        for i, (p_i, th, gi) in enumerate(zip(ps, self.theta_true, self.gamma_inverse)):
-            _shape(f"theta_true[{i}]", th, (p_i,), "p_i")
-            _shape(f"gamma_inverse[{i}]", gi, (p_i, p_i), "p_i p_i")
+        for name, a in self.outputs.items():
+            if a.ndim < 2 or a.shape[:2] != (N, n):
+                raise ShapeError(
+                    f"output {name!r} has shape {a.shape}, expected (N, n, ...) = ({N}, {n}, ...)",
+                    value=a.shape,
+                    valid=(N, n),
+                )
+        if (self.theta_true is None) != (self.gamma_inverse is None):
+            raise ShapeError(
+                "theta_true and gamma_inverse are given together or not at all",
+                value=(self.theta_true is None, self.gamma_inverse is None),
+                valid="both or neither",
+            )
+        if self.theta_true is not None and self.gamma_inverse is not None:
+            _count("theta_true", self.theta_true, n)
+            _count("gamma_inverse", self.gamma_inverse, n)
+            ps = dict(self.state_layout).get("theta_hat")
+            for i, (th, gi) in enumerate(zip(self.theta_true, self.gamma_inverse)):
+                p_i = None if ps is None else ps[i]
+                _shape(f"theta_true[{i}]", th, (p_i,), "p_i")
+                _shape(f"gamma_inverse[{i}]", gi, (p_i, p_i), "p_i p_i")
 
     # -- sizes ---------------------------------------------------------------
     @property
@@ -126,11 +158,89 @@ class Trajectory:
         """m."""
         return int(self.q.shape[2])
 
+    @property
+    def signal_size(self) -> int:
+        """k, the length of each robot's signal y_i."""
+        return int(self.y.shape[2])
+
+    @property
+    def state_parts(self) -> tuple[str, ...]:
+        """The names of the controller state's parts (e.g. ``("z", "theta_hat")``)."""
+        return tuple(name for name, _ in self.state_layout)
+
+    @property
+    def controller_kind(self) -> str:
+        """The recorded controller's kind (``"dynamic_feedback"``, ``"pd"``, ...)."""
+        ctrl = self.settings.get("controller")
+        kind = ctrl.get("kind") if isinstance(ctrl, dict) else None
+        return str(kind) if kind else "unknown"
+
+    # -- the controller state by name ------------------------------------------
+    def _part(self, name: str) -> tuple[int, tuple[int, ...]]:
+        start = 0
+        for part, sizes in self.state_layout:
+            if part == name:
+                return start, sizes
+            start += sum(sizes)
+        raise InvalidArgumentError(
+            f"this run's controller ({self.controller_kind}) has no state part {name!r}; "
+            f"its parts: {', '.join(self.state_parts) or 'none'}",
+            value=name,
+            valid=list(self.state_parts),
+        )
+
+    def state(self, name: str) -> np.ndarray | list[np.ndarray]:
+        """A part of the controller state: (N, n, r) when every robot has r entries of it,
+        else a list of n arrays (N, r_i)."""
+        start, sizes = self._part(name)
+        block = self.x[:, start : start + sum(sizes)]
+        if len(set(sizes)) == 1:
+            return block.reshape(block.shape[0], len(sizes), sizes[0])
+        edges = np.concatenate([[0], np.cumsum(sizes)])
+        return [block[:, a:b] for a, b in zip(edges[:-1], edges[1:])]
+
+    def state_of(self, name: str, i: int) -> np.ndarray:
+        """Robot i's entries of state part ``name``, shape (N, r_i)."""
+        start, sizes = self._part(name)
+        a = start + sum(sizes[:i])
+        return self.x[:, a : a + sizes[i]]
+
+    def output(self, name: str) -> np.ndarray:
+        """A recorded output by name, (N, n, ...)."""
+        if name not in self.outputs:
+            raise InvalidArgumentError(
+                f"this run's controller ({self.controller_kind}) recorded no {name!r}; "
+                f"it recorded: {', '.join(self.outputs) or 'nothing beyond q, v, tau, y, x'}",
+                value=name,
+                valid=list(self.outputs),
+            )
+        return self.outputs[name]
+
+    @property
+    def z(self) -> np.ndarray:
+        """(N, n, m) the dynamic-feedback states z_i (the paper's controller)."""
+        z = self.state("z")
+        assert isinstance(z, np.ndarray)  # one size per robot: m
+        return z
+
+    @property
+    def theta_hat(self) -> np.ndarray | list[np.ndarray]:
+        """Parameter estimates: (N, n, p), or n arrays (N, p_i) when p_i differ."""
+        return self.state("theta_hat")
+
     def theta_hat_of(self, i: int) -> np.ndarray:
         """Robot i's parameter estimates, shape (N, p_i)."""
-        if isinstance(self.theta_hat, np.ndarray):
-            return self.theta_hat[:, i, :]
-        return self.theta_hat[i]
+        return self.state_of("theta_hat", i)
+
+    @property
+    def s(self) -> np.ndarray:
+        """(N, n, m) the adaptive controllers' s_i (the paper's: v_i - z_i)."""
+        return self.output("s")
+
+    @property
+    def s_energy(self) -> np.ndarray:
+        """(N, n) s_i^T M_i(q_i) s_i / 2 at each recorded time."""
+        return self.output("s_energy")
 
     # -- metrics -------------------------------------------------------------
     def consensus_error(self) -> np.ndarray:
@@ -158,12 +268,30 @@ class Trajectory:
             return None
         return float(self.t[above[-1] + 1])
 
+    @property
+    def has_lyapunov(self) -> bool:
+        """Whether :meth:`lyapunov` is available (an adaptive controller with Gamma_i > 0)."""
+        return (
+            self.theta_true is not None
+            and "s_energy" in self.outputs
+            and "theta_hat" in self.state_parts
+        )
+
     def lyapunov(self) -> np.ndarray:
         """V_i = s_i^T M_i s_i / 2 + dtheta_i^T Gamma_i^-1 dtheta_i / 2, shape (N, n).
 
         dtheta_i = theta_hat_i - theta_i with the robots' true parameters.
-        Along a run, dV_i/dt = -s_i^T K_i s_i (proof of Theorem 1).
+        Along a run, dV_i/dt = -s_i^T K_i s_i (proof of Theorem 1). Offered by the
+        adaptive controllers (dynamic and static feedback, Gamma_i positive definite).
         """
+        if not self.has_lyapunov or self.gamma_inverse is None or self.theta_true is None:
+            raise InvalidArgumentError(
+                f"lyapunov() needs an adaptive controller's record (s_energy, theta_hat, "
+                f"theta_true and Gamma^-1); this run's controller ({self.controller_kind}) "
+                "did not record them",
+                value=self.controller_kind,
+                valid="a run of DynamicFeedbackConsensus or StaticFeedbackConsensus, Gamma > 0",
+            )
         out = np.array(self.s_energy, dtype=float, copy=True)
         for i in range(self.n_robots):
             d = self.theta_hat_of(i) - self.theta_true[i]
@@ -172,7 +300,8 @@ class Trajectory:
 
     # -- files ---------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the trajectory to ``path`` (.npz), atomically; return the absolute path.
+        """Write the trajectory to ``path`` (.npz, format version 2), atomically; return the
+        absolute path.
 
         The file appears complete or not at all: it is written to a temporary
         file in the same folder, flushed, then renamed over ``path`` (an existing
@@ -185,20 +314,21 @@ class Trajectory:
                 f"trajectory files end in .npz, got {path.name!r}", value=str(path), valid="*.npz"
             )
         arrays: dict[str, np.ndarray] = {name: np.asarray(getattr(self, name)) for name in _ARRAYS}
-        if isinstance(self.theta_hat, np.ndarray):
-            arrays["theta_hat"] = self.theta_hat
-        else:
-            for i, a in enumerate(self.theta_hat):
-                arrays[f"theta_hat_{i}"] = a
-        for i, (th, gi) in enumerate(zip(self.theta_true, self.gamma_inverse)):
-            arrays[f"theta_true_{i}"] = np.asarray(th)
-            arrays[f"gamma_inverse_{i}"] = np.asarray(gi)
+        for name, a in self.outputs.items():
+            arrays[f"output_{name}"] = a
+        adaptive = self.theta_true is not None and self.gamma_inverse is not None
+        if self.theta_true is not None and self.gamma_inverse is not None:
+            for i, (th, gi) in enumerate(zip(self.theta_true, self.gamma_inverse)):
+                arrays[f"theta_true_{i}"] = np.asarray(th)
+                arrays[f"gamma_inverse_{i}"] = np.asarray(gi)
         meta = {
             "format": _FORMAT,
             "version": _FORMAT_VERSION,
             "robot_names": list(self.robot_names),
-            "theta_hat_stacked": isinstance(self.theta_hat, np.ndarray),
             "settings": self.settings,
+            "state_layout": [[name, list(sizes)] for name, sizes in self.state_layout],
+            "outputs": list(self.outputs),
+            "adaptive": adaptive,
         }
         arrays["meta_json"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
 
@@ -210,7 +340,11 @@ class Trajectory:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:
-        """Read a file written by :meth:`save`, checking everything it reads.
+        """Read a file written by :meth:`save` (format version 1 or 2), checking everything.
+
+        Version 1 files (lagcons 0.1, the dynamic-feedback controller only) are
+        converted: z and theta_hat become the state parts, s and s_energy the
+        outputs, y = v + alpha q with the recorded alpha.
 
         Raises
         ------
@@ -227,26 +361,12 @@ class Trajectory:
         members = file.members()
         meta = file.meta(members)
         n = len(meta["robot_names"])
-        stacked = meta["theta_hat_stacked"]
-        theta_hat_keys = ["theta_hat"] if stacked else [f"theta_hat_{i}" for i in range(n)]
-        true_keys = [f"theta_true_{i}" for i in range(n)]
-        gamma_keys = [f"gamma_inverse_{i}" for i in range(n)]
-        floats = [k for k in _ARRAYS if k != "graph_index"]
-        floats += theta_hat_keys + true_keys + gamma_keys
-        a = {key: file.array(members, key) for key in [*floats, "graph_index"]}
-        for key in floats:
-            file.dtype(key, a[key], np.floating)
-            file.nowhere(~np.isfinite(a[key]), f"{key} is not finite", a[key])
-        file.dtype("graph_index", a["graph_index"], np.integer)
+        if meta["version"] == 1:
+            fields = _read_v1(file, members, meta, n)
+        else:
+            fields = _read_v2(file, members, meta, n)
         try:
-            traj = cls(
-                theta_hat=a["theta_hat"] if stacked else [a[k] for k in theta_hat_keys],
-                theta_true=[a[k] for k in true_keys],
-                gamma_inverse=[a[k] for k in gamma_keys],
-                robot_names=list(meta["robot_names"]),
-                settings=meta["settings"],
-                **{k: a[k] for k in _ARRAYS},
-            )
+            traj = cls(robot_names=list(meta["robot_names"]), settings=meta["settings"], **fields)
         except ShapeError as exc:
             file.fail(exc.message, exc.value, exc.valid)
         gi, K = traj.graph_index, traj.graph_adjacency.shape[0]
@@ -254,6 +374,104 @@ class Trajectory:
         file.nowhere(np.diff(traj.t) <= 0, "t does not strictly increase: t[k + 1] <= t[k]")
         file.nowhere((gi < 0) | (gi >= K), f"graph_index is not in [0, K = {K})", gi)
         return traj
+
+
+def _frozen(a: Any) -> np.ndarray:
+    arr = np.asarray(a)
+    arr.setflags(write=False)
+    return arr
+
+
+def _read_floats(
+    file: _TrajectoryFile, members: dict[str, bytes], keys: Sequence[str]
+) -> dict[str, np.ndarray]:
+    out = {}
+    for key in keys:
+        a = file.array(members, key)
+        file.dtype(key, a, np.floating)
+        file.nowhere(~np.isfinite(a), f"{key} is not finite", a)
+        out[key] = a
+    return out
+
+
+def _read_v2(
+    file: _TrajectoryFile, members: dict[str, bytes], meta: dict[str, Any], n: int
+) -> dict[str, Any]:
+    floats = [k for k in _ARRAYS if k != "graph_index"]
+    outputs = [f"output_{name}" for name in meta["outputs"]]
+    constants = (
+        [f"theta_true_{i}" for i in range(n)] + [f"gamma_inverse_{i}" for i in range(n)]
+        if meta["adaptive"]
+        else []
+    )
+    # every member the format knows must be accounted for by the metadata
+    known = {*_ARRAYS, "meta_json", *outputs, *constants}
+    stray = sorted(
+        k
+        for k in members
+        if k not in known and re.fullmatch(r"output_\w+|(theta_true|gamma_inverse)_\d+", k)
+    )
+    file.check(
+        not stray, f"arrays {stray} are not described by meta_json (outputs, adaptive)", stray
+    )
+    a = _read_floats(file, members, [*floats, *outputs, *constants])
+    a["graph_index"] = file.array(members, "graph_index")
+    file.dtype("graph_index", a["graph_index"], np.integer)
+    fields: dict[str, Any] = {k: a[k] for k in _ARRAYS}
+    fields["state_layout"] = tuple((name, tuple(sizes)) for name, sizes in meta["state_layout"])
+    fields["outputs"] = {name: a[f"output_{name}"] for name in meta["outputs"]}
+    if meta["adaptive"]:
+        fields["theta_true"] = [a[f"theta_true_{i}"] for i in range(n)]
+        fields["gamma_inverse"] = [a[f"gamma_inverse_{i}"] for i in range(n)]
+    return fields
+
+
+def _read_v1(
+    file: _TrajectoryFile, members: dict[str, bytes], meta: dict[str, Any], n: int
+) -> dict[str, Any]:
+    """A version-1 file (the dynamic-feedback controller) as version-2 fields."""
+    stacked = meta.get("theta_hat_stacked")
+    file.check(isinstance(stacked, bool), "theta_hat_stacked is not bool", stacked)
+    theta_keys = ["theta_hat"] if stacked else [f"theta_hat_{i}" for i in range(n)]
+    true_keys = [f"theta_true_{i}" for i in range(n)]
+    gamma_keys = [f"gamma_inverse_{i}" for i in range(n)]
+    floats = [k for k in _ARRAYS_V1 if k != "graph_index"]
+    a = _read_floats(file, members, [*floats, *theta_keys, *true_keys, *gamma_keys])
+    a["graph_index"] = file.array(members, "graph_index")
+    file.dtype("graph_index", a["graph_index"], np.integer)
+    ctrl = meta["settings"].get("controller")
+    alpha = ctrl.get("alpha") if isinstance(ctrl, dict) else None
+    ok = isinstance(alpha, (int, float)) and not isinstance(alpha, bool) and alpha > 0
+    file.check(ok, "a version-1 file needs settings.controller.alpha > 0", alpha)
+    assert isinstance(alpha, (int, float))
+    q, z = a["q"], a["z"]
+    N = q.shape[0] if q.ndim else 0
+    try:
+        thetas = (
+            [a["theta_hat"][:, i, :] for i in range(a["theta_hat"].shape[1])]
+            if stacked
+            else [a[k] for k in theta_keys]
+        )
+        p = [int(th.shape[1]) for th in thetas]
+        x = np.concatenate([z.reshape(N, -1), *thetas], axis=1)
+        y = a["v"] + float(alpha) * q
+    except (ValueError, IndexError) as exc:  # shapes that do not fit together
+        file.fail(f"inconsistent arrays: {exc}")
+    m = int(q.shape[2]) if q.ndim == 3 else 0
+    return {
+        "t": a["t"],
+        "q": q,
+        "v": a["v"],
+        "tau": a["tau"],
+        "y": y,
+        "x": x,
+        "state_layout": (("z", (m,) * n), ("theta_hat", tuple(p))),
+        "graph_index": a["graph_index"],
+        "graph_adjacency": a["graph_adjacency"],
+        "outputs": {"s": a["s"], "s_energy": a["s_energy"]},
+        "theta_true": [a[k] for k in true_keys],
+        "gamma_inverse": [a[k] for k in gamma_keys],
+    }
 
 
 def _shape(
@@ -421,6 +639,25 @@ class _TrajectoryFile:
         names = meta["robot_names"]
         ok = isinstance(names, list) and all(isinstance(x, str) for x in names)
         self.check(ok, "robot_names is not a list of strings", names, "a list of strings")
-        self.check(isinstance(meta["theta_hat_stacked"], bool), "theta_hat_stacked is not bool")
         self.check(isinstance(meta["settings"], dict), "settings is not a JSON object")
+        if v >= 2:
+            for key in _META_KEYS_V2:
+                self.check(key in meta, f"meta_json has no {key!r}", key, list(_META_KEYS_V2))
+            layout = meta["state_layout"]
+            ok = isinstance(layout, list) and all(
+                isinstance(part, list)
+                and len(part) == 2
+                and isinstance(part[0], str)
+                and isinstance(part[1], list)
+                and len(part[1]) == len(names)
+                and all(type(r) is int and r >= 0 for r in part[1])
+                for part in layout
+            )
+            self.check(ok, "state_layout is not [[name, [size per robot]], ...]", layout)
+            outs = meta["outputs"]
+            ok = isinstance(outs, list) and all(
+                isinstance(o, str) and re.fullmatch(r"\w+", o) for o in outs
+            )
+            self.check(ok, "outputs is not a list of names", outs)
+            self.check(isinstance(meta["adaptive"], bool), "adaptive is not true or false")
         return meta
