@@ -148,3 +148,23 @@ def test_console_entry_point_module():
         timeout=60,
     )
     assert proc.returncode == 0 and proc.stdout.strip() == f"lagcons {lagcons.__version__}"
+
+
+@pytest.mark.parametrize(
+    "controller",
+    [
+        'kind = "static_feedback"\nalpha = 3.0\nK = 30.0\nGamma = 6.0',
+        'kind = "pd"\nKp = 90.0\nKd = 30.0\ngravity = "nominal"',
+    ],
+    ids=["static_feedback", "pd"],
+)
+def test_run_writes_every_output_for_the_baselines(tmp_path, controller):
+    """`lagcons run --html` on a baseline controller writes all the figures, the summary and the
+    page; the convergence figure shows speeds when there is no Lyapunov function."""
+    text = SHORT.replace("alpha = 3.0\nK = 30.0\nGamma = 6.0", controller)
+    out = tmp_path / "out"
+    assert main(["run", str(scenario(tmp_path, text)), "--out", str(out), "--quiet", "--html"]) == 0
+    assert {"playback.html", "summary.json", *RUN_FIGURES} <= {p.name for p in out.iterdir()}
+    traj = lagcons.Trajectory.load(out / "trajectory.npz")
+    assert traj.controller_kind == controller.split('"')[1]
+    assert traj.has_lyapunov == (traj.controller_kind == "static_feedback")

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 import lagcons
-from conftest import DynamicFeedbackProtocol
 from lagcons.sim.reference import simulate_reference
 
 Q0 = lagcons.paper_initial_positions()[:3]
@@ -98,7 +97,7 @@ def test_reference_reproduces_simulate_for_dynamic_feedback(fleet):
     delays = np.array([[0.0, 0.02, 0.0], [0.05, 0.0, 0.02], [0.0, 0.01, 0.0]])
     kw = dict(t_final=0.4, dt=0.005, delays=delays)
     fast = lagcons.simulate(fleet, ctrl, topo, Q0, **kw)
-    ref = simulate_reference(fleet, DynamicFeedbackProtocol(ctrl), topo, Q0, **kw)
+    ref = simulate_reference(fleet, ctrl, topo, Q0, **kw)
     np.testing.assert_allclose(fast.t, ref["t"], atol=1e-12)
     for name in ("q", "v", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
@@ -135,7 +134,7 @@ def _controllers(fleet):
     return [
         lagcons.StaticFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0, theta_hat0="nominal"),
         lagcons.PDConsensus(Kp=50.0, Kd=20.0, gravity_model=fleet),
-        DynamicFeedbackProtocol(lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)),
+        lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0),
     ]
 
 

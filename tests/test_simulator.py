@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 import lagcons
-from conftest import DynamicFeedbackProtocol
 from lagcons.sim.reference import simulate_reference
 
 PAPER_Q0 = lagcons.paper_initial_positions()
@@ -15,7 +14,8 @@ PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
 
 def reference(robots, ctrl, topology, q0, theta_hat0=None, **kw):
     """The per-robot reference with the paper's law; z (N, n, m) and theta_hat stacked out."""
-    run = simulate_reference(robots, DynamicFeedbackProtocol(ctrl, theta_hat0), topology, q0, **kw)
+    per_robot = lagcons.DynamicFeedbackConsensus(ctrl.alpha, ctrl.K, ctrl.Gamma, theta_hat0)
+    run = simulate_reference(robots, per_robot, topology, q0, **kw)
     return {**run, "z": np.stack(run["state"]["z"], axis=1), "theta_hat": run["state"]["theta_hat"]}
 
 
@@ -674,3 +674,40 @@ def test_batched_kernel_equals_the_per_robot_protocol(mixed_fleet, delays, monke
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-9)
     assert fast.state_layout == slow.state_layout
     np.testing.assert_allclose(fast.lyapunov(), slow.lyapunov(), rtol=1e-9)
+
+
+def test_gamma_zero_freezes_the_estimates(fleet, paper_topology):
+    """Gamma = 0 (an ablation) keeps theta_hat at theta_hat0 for the whole run, on both
+    paths; such a run has no Lyapunov function and says so."""
+    ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 0.0, theta_hat0="nominal")
+    for batched in (True, False):
+        traj = lagcons.simulate(
+            fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.3, dt=0.005, batched=batched
+        )
+        for i, r in enumerate(fleet):
+            np.testing.assert_array_equal(
+                traj.theta_hat_of(i), np.tile(r.nominal_parameters, (61, 1))
+            )
+        assert not traj.has_lyapunov
+    with pytest.raises(lagcons.InvalidArgumentError, match="lyapunov"):
+        traj.lyapunov()
+    with pytest.raises(lagcons.ControllerError, match="non-negative"):
+        lagcons.DynamicFeedbackConsensus(3.0, 30.0, -1.0)
+    with pytest.raises(lagcons.ControllerError, match="positive"):
+        lagcons.DynamicFeedbackConsensus(3.0, 0.0, 6.0)  # K = 0 stays refused
+
+
+def test_initial_estimates_from_the_controller_or_the_call(fleet, paper_topology):
+    """theta_hat0 given to the controller is used; simulate(theta_hat0=...) overrides it."""
+    theta0 = [np.full(r.n_parameters, 0.1 * (i + 1)) for i, r in enumerate(fleet)]
+    ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0, theta_hat0=theta0)
+    traj = lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.01, dt=0.005)
+    for i in range(6):
+        np.testing.assert_array_equal(traj.theta_hat_of(i)[0], theta0[i])
+    traj = lagcons.simulate(
+        fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.01, dt=0.005, theta_hat0="nominal"
+    )
+    np.testing.assert_array_equal(traj.theta_hat_of(0)[0], fleet[0].nominal_parameters)
+    bad = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0, theta_hat0=theta0[:2])
+    with pytest.raises(lagcons.ControllerError, match="theta_hat0"):
+        lagcons.simulate(fleet, bad, paper_topology, PAPER_Q0, t_final=0.01, dt=0.005)

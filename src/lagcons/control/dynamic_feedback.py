@@ -30,6 +30,13 @@ import numpy as np
 
 from .._validation import blame, positive_number
 from ..errors import ControllerError
+from .estimates import (
+    ThetaHat0,
+    check_theta_hat0,
+    expand_theta_hat0,
+    initial_theta_hat,
+    theta_hat0_json,
+)
 from .gains import (
     BoundGains,
     Gain,
@@ -67,6 +74,12 @@ class DynamicFeedbackConsensus(Controller):
         Adaptation gain Gamma_i: a scalar (times I_p), a (p, p) symmetric
         positive definite matrix, or a list with one per robot (needed when
         robots have different parameter counts p_i and a matrix is wanted).
+        ``Gamma = 0`` freezes the estimates at theta_hat0 (an ablation: the
+        same feedback without adaptation); the run then has no V_i.
+    theta_hat0:
+        Initial estimates: ``None`` (zeros, the paper's), ``"nominal"`` (each
+        robot's nominal parameters) or one array (p_i,) per robot.
+        ``simulate(..., theta_hat0=...)`` overrides it for one run.
 
     The sizes are checked against the fleet by :meth:`bind`.
 
@@ -77,13 +90,15 @@ class DynamicFeedbackConsensus(Controller):
 
     kind = "dynamic_feedback"
 
-    def __init__(self, alpha: float, K: Gain, Gamma: Gain) -> None:
+    def __init__(self, alpha: float, K: Gain, Gamma: Gain, theta_hat0: ThetaHat0 = None) -> None:
         with blame("alpha"):
             self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
         with blame("K"):
             self.K = check_gain_form("K", K)
         with blame("Gamma"):
-            self.Gamma = check_gain_form("Gamma", Gamma)
+            self.Gamma = check_gain_form("Gamma", Gamma, allow_zero=True)
+        with blame("theta_hat0"):
+            self.theta_hat0 = check_theta_hat0(theta_hat0)
 
     def __repr__(self) -> str:
         return (
@@ -98,6 +113,7 @@ class DynamicFeedbackConsensus(Controller):
             "alpha": self.alpha,
             "K": gain_json(self.K),
             "Gamma": gain_json(self.Gamma),
+            "theta_hat0": theta_hat0_json(self.theta_hat0),
         }
 
     # -- the protocol: the law for robot i, as in the paper ------------------------------
@@ -114,8 +130,9 @@ class DynamicFeedbackConsensus(Controller):
         return [("z", int(robot.dof)), ("theta_hat", int(robot.n_parameters))]
 
     def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
-        """z_i(0) = 0, theta_hat_i(0) = 0 (the paper's Simulation 1)."""
-        return np.zeros(self.state_size(robot))
+        """z_i(0) = 0 and theta_hat_i(0) (zeros in the paper's Simulation 1)."""
+        theta = initial_theta_hat(self.theta_hat0, i, robot)
+        return np.concatenate([np.zeros(int(robot.dof)), theta])
 
     def signal(
         self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
@@ -179,8 +196,10 @@ class DynamicFeedbackConsensus(Controller):
     def lyapunov_terms(
         self, robots: Sequence[Robot]
     ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
-        """(theta_i, Gamma_i^-1) of V_i in the proof of Theorem 1."""
+        """(theta_i, Gamma_i^-1) of V_i in the proof of Theorem 1 (None when Gamma = 0)."""
         gains = self.bind(robots)
+        if not gains.adaptive:
+            return None
         return [np.array(r.parameters, dtype=float) for r in robots], list(gains.Gamma_inverse())
 
     # -- the fleet -----------------------------------------------------------------------
@@ -202,6 +221,8 @@ class DynamicFeedbackConsensus(Controller):
             robots: list[Any] = list(robots_or_dofs)
             dofs = [int(r.dof) for r in robots]
             n_parameters = [int(r.n_parameters) for r in robots]
+            with blame("theta_hat0"):
+                expand_theta_hat0(self.theta_hat0, robots)
         else:
             dofs = [int(d) for d in robots_or_dofs]  # type: ignore[arg-type]
         n = len(dofs)

@@ -42,23 +42,44 @@ class BoundGains:
     Gamma_scalar: float | None
 
     def Gamma_inverse(self) -> tuple[np.ndarray, ...]:
-        """Gamma_i^-1 for each robot (for the Lyapunov function)."""
+        """Gamma_i^-1 for each robot (for the Lyapunov function); ControllerError when a
+        Gamma_i is zero (no adaptation: there is no such V_i)."""
+        if not self.adaptive:
+            raise ControllerError(
+                "Gamma = 0 (the estimates are frozen): V_i has no Gamma^-1 term",
+                value=0.0,
+                valid="Gamma > 0 for the Lyapunov function",
+            )
         return tuple(np.linalg.inv(g) for g in self.Gamma)
 
+    @property
+    def adaptive(self) -> bool:
+        """Whether every Gamma_i is nonzero (positive definite)."""
+        return all(np.any(g) for g in self.Gamma)
 
-def check_gain_form(name: str, gain: Gain) -> Any:
-    """Refuse gains that are malformed whatever the fleet; keep the form."""
+
+def check_gain_form(name: str, gain: Gain, *, allow_zero: bool = False) -> Any:
+    """Refuse gains that are malformed whatever the fleet; keep the form.
+
+    With ``allow_zero``, the scalar 0 is accepted too (e.g. Gamma = 0: no adaptation).
+    """
     if isinstance(gain, (list, tuple)):
         if len(gain) == 0:
             raise ControllerError(
                 f"{name}: an empty list of gains", value=gain, valid="one gain per robot"
             )
-        return [check_gain_form(f"{name}[{i}]", g) for i, g in enumerate(gain)]
+        return [
+            check_gain_form(f"{name}[{i}]", g, allow_zero=allow_zero) for i, g in enumerate(gain)
+        ]
     arr = real_array(gain, name, finite=False, error=ControllerError)
     if arr.ndim == 0:
-        if not np.isfinite(arr) or arr <= 0:
+        if not np.isfinite(arr) or arr < 0 or (arr == 0 and not allow_zero):
+            valid = f"{name} >= 0" if allow_zero else f"{name} > 0"
             raise ControllerError(
-                f"{name} must be positive, got {float(arr)!r}", value=gain, valid=f"{name} > 0"
+                f"{name} must be {'non-negative' if allow_zero else 'positive'}, got "
+                f"{float(arr)!r}",
+                value=gain,
+                valid=valid,
             )
         return float(arr)
     if arr.ndim == 1:

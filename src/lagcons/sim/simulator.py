@@ -1046,7 +1046,9 @@ def simulate(
         "delays": None if delay_matrix is None else delay_matrix.tolist(),
         "robots": [getattr(r, "name", f"robot{i}") for i, r in enumerate(robots)],
         "step_limit": float(limits.min()),
-        "theta_hat0": theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given",
+        "theta_hat0": (
+            theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given"
+        ),
         "wall_time": wall,
         "versions": _versions(),
     }
@@ -1179,7 +1181,12 @@ def _initial_state(
     n, m = dyn.n, dyn.m
     if isinstance(controller, DynamicFeedbackConsensus):
         z = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m, "rad/s or m/s")
-        theta = _initial_theta(theta_hat0, robots)
+        if theta_hat0 is None:  # the controller's own (zeros unless it was given one)
+            theta = [
+                controller.initial_state(i, r, q0[i], v0[i])[m:] for i, r in enumerate(robots)
+            ]
+        else:
+            theta = _initial_theta(theta_hat0, robots)
         x = np.concatenate([q0.ravel(), v0.ravel(), z.ravel(), *theta]).astype(float)
         if x.size != dyn.size:  # pragma: no cover - the layouts are built alike
             raise AssertionError("state layout mismatch")

@@ -177,7 +177,9 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     t = np.asarray(trajectory.t)
     err = np.asarray(trajectory.consensus_error())
     g = np.asarray(trajectory.graph_index)
-    V = np.asarray(trajectory.lyapunov())
+    # V_i for the adaptive controllers; the speeds |v_i| for the others (no Lyapunov record)
+    adaptive = trajectory.has_lyapunov
+    V = np.asarray(trajectory.lyapunov() if adaptive else np.linalg.norm(trajectory.v, axis=2))
     n = V.shape[1]
     k_graphs = np.asarray(trajectory.graph_adjacency).shape[0]
     fig, axes = plt.subplots(
@@ -190,7 +192,10 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     if ttc is not None:
         ax.axvline(ttc, color="tab:red", lw=0.8, ls=":", label=f"below 1e-3 from t = {ttc:.2f} s")
     ax.set_ylabel("max$_{i,j,k}$ |q$_{i,k}$ - q$_{j,k}$| [rad]")
-    ax.set_title(f"Consensus error, switching signal, V_i ({_run_label(trajectory)})", fontsize=11)
+    last = "V_i" if adaptive else "speeds"
+    ax.set_title(
+        f"Consensus error, switching signal, {last} ({_run_label(trajectory)})", fontsize=11
+    )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     ax = axes[1]
@@ -204,13 +209,27 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     ax = axes[2]
     colours = _colours(n)
     for i in range(n):
-        ax.semilogy(t, np.maximum(V[:, i], 1e-16), color=colours[i], lw=1.1, label=str(i))
-    ax.set_ylabel("$V_i$")
-    ax.set_title(
-        "$V_i = s_i^T M_i s_i / 2 + \\tilde\\theta_i^T \\Gamma_i^{-1} \\tilde\\theta_i / 2$"
-        " (non-increasing: Theorem 1)",
-        fontsize=10,
-    )
+        if adaptive:
+            ax.semilogy(t, np.maximum(V[:, i], 1e-16), color=colours[i], lw=1.1, label=str(i))
+        else:
+            ax.plot(t, V[:, i], color=colours[i], lw=1.1, label=str(i))
+    if adaptive:
+        ax.set_ylabel("$V_i$")
+        ax.set_title(
+            "$V_i = s_i^T M_i s_i / 2 + \\tilde\\theta_i^T \\Gamma_i^{-1} \\tilde\\theta_i / 2$"
+            + (
+                " (non-increasing: Theorem 1)"
+                if trajectory.controller_kind == "dynamic_feedback"
+                else ""
+            ),
+            fontsize=10,
+        )
+    else:
+        ax.set_ylabel("$|v_i|$ [rad/s]")
+        ax.set_title(
+            f"speeds $|v_i|$ (the {trajectory.controller_kind} controller has no Lyapunov record)",
+            fontsize=10,
+        )
     ax.set_xlabel("t [s]")
     ax.legend(loc="upper right", fontsize=8, ncol=min(n, 6), title="robot i", title_fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
