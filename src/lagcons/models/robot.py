@@ -37,7 +37,7 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -55,7 +55,7 @@ from .base_parameters import BaseParameters, find_base_parameters
 from .example_robots import example_robot
 from .urdf import UrdfJoint, UrdfSource, read_urdf
 
-__all__ = ["Robot", "RegressorLayout", "BODY_PARAMETER_NAMES"]
+__all__ = ["Robot", "RegressorLayout", "JointTermColumns", "BODY_PARAMETER_NAMES"]
 
 BODY_PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 _PARAMETERIZATIONS = ("base", "full")
@@ -137,6 +137,78 @@ class RegressorLayout:
             tuple(self.plain_q.tolist()),
             tuple(self.cos_q.tolist()),
         )
+
+
+class _TermIndices(NamedTuple):
+    """Where one robot's joint terms go in its (m, p_full) regressor (see RegressorLayout)."""
+
+    damping_rows: np.ndarray
+    damping_flat: np.ndarray
+    coulomb_rows: np.ndarray
+    coulomb_flat: np.ndarray
+    armature_rows: np.ndarray
+    armature_flat: np.ndarray
+    friction_velocity: float
+
+
+@dataclasses.dataclass(frozen=True)
+class JointTermColumns:
+    """The joint-term columns of regressors held in one flat row-major buffer.
+
+    Entry ``damping_pos[k]`` of the buffer is ``v[damping_src[k]]``, entry
+    ``coulomb_pos[k]`` is ``tanh(v[coulomb_src[k]] * coulomb_inv_vf[k])`` and entry
+    ``armature_pos[k]`` is ``zeta_dot[armature_src[k]]`` (v and zeta_dot flat too).
+    One robot's (used by :meth:`Robot.regressor`) and a stack of robots'
+    (:meth:`stacked`, used by the batched simulator) are filled by the same
+    :meth:`fill`: the columns are assembled in one place.
+    """
+
+    damping_pos: np.ndarray
+    damping_src: np.ndarray
+    coulomb_pos: np.ndarray
+    coulomb_src: np.ndarray
+    coulomb_inv_vf: np.ndarray
+    armature_pos: np.ndarray
+    armature_src: np.ndarray
+
+    @classmethod
+    def stacked(
+        cls, members: Sequence[tuple[RegressorLayout | _TermIndices, int, int]]
+    ) -> JointTermColumns:
+        """Columns of several regressors stacked in one buffer: for each member, its layout,
+        the offset of its (m, p_full) block in the buffer and the offset of its joints in
+        the flat v and zeta_dot."""
+        parts: dict[str, list[np.ndarray]] = {
+            k: [] for k in ("dp", "ds", "cp", "cs", "cv", "ap", "as")
+        }
+        for lay, block, joints in members:
+            parts["dp"].append(block + lay.damping_flat)
+            parts["ds"].append(joints + lay.damping_rows)
+            parts["cp"].append(block + lay.coulomb_flat)
+            parts["cs"].append(joints + lay.coulomb_rows)
+            parts["cv"].append(np.full(lay.coulomb_rows.size, 1.0 / lay.friction_velocity))
+            parts["ap"].append(block + lay.armature_flat)
+            parts["as"].append(joints + lay.armature_rows)
+        cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
+        idx = {k: _read_only(cat[k].astype(np.intp)) for k in ("dp", "ds", "cp", "cs", "ap", "as")}
+        return cls(
+            damping_pos=idx["dp"],
+            damping_src=idx["ds"],
+            coulomb_pos=idx["cp"],
+            coulomb_src=idx["cs"],
+            coulomb_inv_vf=_read_only(cat["cv"].astype(float)),
+            armature_pos=idx["ap"],
+            armature_src=idx["as"],
+        )
+
+    def fill(self, flat: np.ndarray, v: np.ndarray, zeta_dot: np.ndarray) -> None:
+        """Write v (damping), tanh(v / v_f) (Coulomb) and zeta_dot (armature) into ``flat``."""
+        if self.damping_pos.size:
+            flat[self.damping_pos] = v[self.damping_src]
+        if self.coulomb_pos.size:
+            flat[self.coulomb_pos] = np.tanh(v[self.coulomb_src] * self.coulomb_inv_vf)
+        if self.armature_pos.size:
+            flat[self.armature_pos] = zeta_dot[self.armature_src]
 
 
 class Robot:
@@ -295,6 +367,23 @@ class Robot:
             flat.append(term_rows * p_full + cols)
             start += term_rows.size
         self._damping_flat, self._coulomb_flat, self._armature_flat = flat
+        self._joint_terms = JointTermColumns.stacked(
+            [
+                (
+                    _TermIndices(
+                        self._damping_rows,
+                        self._damping_flat,
+                        self._coulomb_rows,
+                        self._coulomb_flat,
+                        self._armature_rows,
+                        self._armature_flat,
+                        float(self.friction_velocity),
+                    ),
+                    0,
+                    0,
+                )
+            ]
+        )
         self._full = np.zeros((m, p_full))
         self._full_flat = self._full.reshape(-1)
         self._full_body = self._full[:, : self._n_body]
@@ -869,13 +958,7 @@ class Robot:
             r_g -= r_0
             return r_g
         np.subtract(r_g, r_0, out=self._full_body)
-        flat = self._full_flat
-        if self._damping_rows.size:
-            flat[self._damping_flat] = v[self._damping_rows]
-        if self._coulomb_rows.size:
-            flat[self._coulomb_flat] = np.tanh(v[self._coulomb_rows] / self.friction_velocity)
-        if self._armature_rows.size:
-            flat[self._armature_flat] = zeta_dot[self._armature_rows]
+        self._joint_terms.fill(self._full_flat, v, zeta_dot)
         return self._full
 
     # ------------------------------------------------------------------ checks and samples

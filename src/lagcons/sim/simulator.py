@@ -36,6 +36,7 @@ from ..errors import (
     StepSizeError,
     TopologyError,
 )
+from ..models.robot import JointTermColumns
 from .history import XiHistory
 from .per_robot import PerRobotDynamics
 from .trajectory import Trajectory
@@ -644,28 +645,16 @@ class _Group:
         self.args_g: list[tuple[Any, ...]] = []
         self.args_0: list[tuple[Any, ...]] = []
         self.out: list[np.ndarray] = []
-        parts: dict[str, list[np.ndarray]] = {
-            k: [] for k in ("th", "fu", "dp", "ds", "cp", "cs", "cv", "ap", "as")
-        }
+        theta_idx, full_idx = [], []
         for a, i in enumerate(members):
-            r = robots[i].layout
-            base = a * m * p_full
-            parts["th"].append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
-            parts["fu"].append(a * p_full + r.columns)
-            parts["dp"].append(base + r.damping_flat)
-            parts["ds"].append(i * m + r.damping_rows)
-            parts["cp"].append(base + r.coulomb_flat)
-            parts["cs"].append(i * m + r.coulomb_rows)
-            parts["cv"].append(np.full(r.coulomb_rows.size, 1.0 / r.friction_velocity))
-            parts["ap"].append(base + r.armature_flat)
-            parts["as"].append(i * m + r.armature_rows)
-        cat = {k: np.concatenate(v) for k, v in parts.items()}
-        self.theta_pos = _as_index(cat["th"])
-        self.full_pos = cat["fu"].astype(np.intp)
-        self.damping_pos, self.damping_src = cat["dp"].astype(np.intp), cat["ds"].astype(np.intp)
-        self.coulomb_pos, self.coulomb_src = cat["cp"].astype(np.intp), cat["cs"].astype(np.intp)
-        self.coulomb_inv_vf = cat["cv"]
-        self.armature_pos, self.armature_src = cat["ap"].astype(np.intp), cat["as"].astype(np.intp)
+            theta_idx.append(np.arange(theta_offsets[i], theta_offsets[i + 1]))
+            full_idx.append(a * p_full + robots[i].layout.columns)
+        self.theta_pos = _as_index(np.concatenate(theta_idx))
+        self.full_pos = np.concatenate(full_idx).astype(np.intp)
+        # the joint-term columns, assembled as Robot.regressor assembles its own
+        self.terms = JointTermColumns.stacked(
+            [(robots[i].layout, a * m * p_full, i * m) for a, i in enumerate(members)]
+        )
         self.has_terms = self.p_full > self.n_body
         self.continuous = bool(first.layout.has_continuous)
         if self.continuous:
@@ -689,13 +678,7 @@ class _Group:
 
     def fill_terms(self, v_flat: np.ndarray, zd_flat: np.ndarray) -> None:
         """Joint-term columns: v_j (damping), tanh(v_j / v_f) (Coulomb), zeta_dot_j (armature)."""
-        y = self.Y_flat
-        if self.damping_pos.size:
-            y[self.damping_pos] = v_flat[self.damping_src]
-        if self.coulomb_pos.size:
-            y[self.coulomb_pos] = np.tanh(v_flat[self.coulomb_src] * self.coulomb_inv_vf)
-        if self.armature_pos.size:
-            y[self.armature_pos] = zd_flat[self.armature_src]
+        self.terms.fill(self.Y_flat, v_flat, zd_flat)
 
 
 def rk4_step(
@@ -1182,9 +1165,7 @@ def _initial_state(
     if isinstance(controller, DynamicFeedbackConsensus):
         z = np.zeros((n, m)) if z0 is None else _as_fleet_array("z0", z0, n, m, "rad/s or m/s")
         if theta_hat0 is None:  # the controller's own (zeros unless it was given one)
-            theta = [
-                controller.initial_state(i, r, q0[i], v0[i])[m:] for i, r in enumerate(robots)
-            ]
+            theta = [controller.initial_state(i, r, q0[i], v0[i])[m:] for i, r in enumerate(robots)]
         else:
             theta = _initial_theta(theta_hat0, robots)
         x = np.concatenate([q0.ravel(), v0.ravel(), z.ravel(), *theta]).astype(float)
