@@ -18,6 +18,7 @@ CASES = {
     "ur_fleet_consensus.py": (["--t-final", "0.2", "--quiet"], "RK4 step limit"),
     "horizontal_vs_vertical.py": (["--t-final", "0.3"], "horizontal gravity"),
     "push_one_arm.py": (["--t-final", "6.0"], "invariant's prediction"),
+    "user_controller.py": (["--t-final", "0.5"], "your controller vs lagcons.PDConsensus"),
 }
 
 
