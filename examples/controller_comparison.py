@@ -393,7 +393,7 @@ def draw_figure(rows: list[Row], trajs: Runs, path: Path) -> None:
     ax.legend(fontsize=7)
     for col, (c, name) in enumerate(CONTROLLERS.items()):
         ax = fig.add_subplot(grid[1, 3 + 3 * col : 6 + 3 * col])
-        ax.set_title(f"(a) {name}: robot 0's torques [N m]", fontsize=10)
+        ax.set_title(f"(a) {name}: robot 0, $\\tau_0$ [N m]", fontsize=10)
         ax.set_xlabel("t [s]")
         ax.grid(True, alpha=0.3)
         traj = trajs.get(("switching", c))
@@ -453,7 +453,7 @@ def draw_figure(rows: list[Row], trajs: Runs, path: Path) -> None:
     ax.set_title("(a) $V_i$ rise over each switch step, all robots", fontsize=10)
     ax.set_xlabel("t [s]")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=7, loc="upper right")
+    ax.legend(fontsize=7, loc="lower left")
     dts = sorted({r.dt for r in rows})
     fig.suptitle(
         "Dynamic feedback (the paper) vs static feedback vs PD, the paper's six 2-link arms; "
@@ -490,20 +490,25 @@ def main() -> None:
     )
     parser.add_argument("--force", action="store_true", help="write into a non-lagcons folder")
     args = parser.parse_args()
-    # refuse a folder in the way before the runs, not after them
-    folder = OutputFolder(args.out, force=args.force, hint="another --out", force_hint="--force")
-    wall0 = time.perf_counter()
-    rows, trajs = run_all(args.t_final, args.dt)
-    text = markdown(rows, notes_for(rows))
-    print()
-    print(text)
-    writers: dict[str, Callable[[Path], Any]] = {
-        FIGURE: lambda p: draw_figure(rows, trajs, p),
-        TABLE: lambda p: p.write_text(text, encoding="utf-8"),
-        CSV: lambda p: p.write_text(csv_text(rows), encoding="utf-8"),
-    }
-    for path in folder.write_files(writers):
-        print("wrote", path)
+    try:
+        # refuse a folder in the way before the runs, not after them
+        folder = OutputFolder(
+            args.out, force=args.force, hint="another --out", force_hint="--force"
+        )
+        wall0 = time.perf_counter()
+        rows, trajs = run_all(args.t_final, args.dt)
+        text = markdown(rows, notes_for(rows))
+        print()
+        print(text)
+        writers: dict[str, Callable[[Path], Any]] = {
+            FIGURE: lambda p: draw_figure(rows, trajs, p),
+            TABLE: lambda p: p.write_text(text, encoding="utf-8"),
+            CSV: lambda p: p.write_text(csv_text(rows), encoding="utf-8"),
+        }
+        for path in folder.write_files(writers):
+            print("wrote", path)
+    except lagcons.LagconsError as exc:  # a folder in the way, a bad file: one line, exit 1
+        raise SystemExit(f"{Path(__file__).name}: {exc}") from None
     print(f"total wall time {time.perf_counter() - wall0:.1f} s")
 
 
