@@ -203,7 +203,15 @@ class StaticFeedbackConsensus(Controller):
         return tau, theta_dot
 
     def stiffness(self, i: int, robot: Robot) -> float:
-        """lambda_max(K_i) [N m s/rad]."""
+        """lambda_max(K_i) [N m s/rad].
+
+        A lower bound for this design: its q_r'' = -alpha e_v feeds the neighbours'
+        velocities back through Y(q, v, q_r', q_r'') theta_hat, whose implied inertia
+        grows with the estimates, so the fast mode stiffens while theta_hat
+        overshoots. Measured with the paper's gains on its six arms: RK4 diverges
+        at dt = 5 ms and 2.5 ms on a fixed graph although this bound allows 10.6 ms;
+        1 ms and 0.5 ms agree to ~1 % (``examples/controller_comparison.py``).
+        """
         return float(np.linalg.eigvalsh(self.gains.K[i])[-1])
 
     # -- what is recorded --------------------------------------------------------------

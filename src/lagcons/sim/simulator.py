@@ -738,6 +738,8 @@ def stability_step_limit(
     ``Robot.mass_matrix_min_eigenvalue``); a robot object listed several times is
     sampled once. Other modes are slower for the usual gains.
     """
+    if isinstance(controller, Controller):
+        controller.bind(robots)  # the per-robot gains (idempotent)
     cache: dict[int, float] = {}
     lam_m = np.empty(len(robots))
     lam_k = np.empty(len(robots))
