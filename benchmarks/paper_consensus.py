@@ -1,5 +1,9 @@
 """The paper's two simulations: consensus error at 10, 20, 40 s, consensus value, wall times.
 
+Both forms: the paper's (horizontal arms, 3 parameters; the shipped
+``paper_switching*.toml``) and the gravity variant (vertical arms, 6;
+``paper_switching*_gravity.toml``).
+
 Run: python benchmarks/paper_consensus.py   (about a minute on 2 cores)
 """
 
@@ -16,8 +20,11 @@ import lagcons
 PAPER_Q0 = lagcons.paper_initial_positions()
 
 
-def run(delays: float | None, t_final: float, dt: float) -> tuple[lagcons.Trajectory, float]:
-    fleet = lagcons.load_paper_fleet()
+def run(
+    delays: float | None, t_final: float, dt: float, plane: str = "horizontal"
+) -> tuple[lagcons.Trajectory, float]:
+    """One simulation of the paper fleet in form ``plane``; the trajectory and the wall time [s]."""
+    fleet = lagcons.load_paper_fleet(plane=plane)  # type: ignore[arg-type]
     ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
     t0 = time.perf_counter()
@@ -32,16 +39,21 @@ def main() -> None:
     parser.add_argument("--t-final", type=float, default=40.0, help="horizon [s] (default 40)")
     args = parser.parse_args()
     print(f"lagcons {lagcons.__version__}, {os.cpu_count()} cores")
-    print(f"{'case':<22} {'err@10s':>9} {'err@20s':>9} {'err@40s':>9} {'|v|@end':>9}  value")
-    for name, delays in (("switching", None), ("switching + 1 s delay", 1.0)):
-        traj, _ = run(delays, args.t_final, 0.005)
+    print(f"{'case':<34} {'err@10s':>9} {'err@20s':>9} {'err@40s':>9} {'|v|@end':>9}  value")
+    cases = [
+        (f"{form}: {name}", delays, plane)
+        for form, plane in (("paper", "horizontal"), ("gravity", "vertical"))
+        for name, delays in (("switching", None), ("switching + 1 s delay", 1.0))
+    ]
+    for name, delays, plane in cases:
+        traj, _ = run(delays, args.t_final, 0.005, plane)
         err = traj.consensus_error()
         at = [err[np.searchsorted(traj.t, s)] if s <= traj.t[-1] else np.nan for s in (10, 20, 40)]
         print(
-            f"{name:<22} {at[0]:9.2e} {at[1]:9.2e} {at[2]:9.2e} {traj.velocity_norm()[-1]:9.2e}"
+            f"{name:<34} {at[0]:9.2e} {at[1]:9.2e} {at[2]:9.2e} {traj.velocity_norm()[-1]:9.2e}"
             f"  {np.array2string(traj.consensus_value(), precision=4)}"
         )
-    print("\nwall time of a 20 s run (6 arms, random switching every 50 ms):")
+    print("\nwall time of a 20 s run (6 paper-form arms, random switching every 50 ms):")
     for dt in (0.005, 0.001):
         for name, delays in (("no delay", None), ("1 s delay", 1.0)):
             _, wall = run(delays, 20.0, dt)

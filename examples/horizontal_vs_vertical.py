@@ -15,7 +15,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--t-final", type=float, default=20.0, help="horizon [s]")
     args = parser.parse_args()
-    base = lagcons.load_scenario(lagcons.shipped_scenario("paper_switching"))
+    base = lagcons.load_scenario(lagcons.shipped_scenario("paper_switching_gravity"))
     for label, gravity in CASES.items():
         scenario = dataclasses.replace(base.with_t_final(args.t_final), gravity=gravity)
         built = scenario.build()

@@ -12,7 +12,7 @@ PAPER_Q0 = lagcons.paper_initial_positions()  # q_i(0) [rad]; the paper's robot 
 
 def run(t_final: float, delays: float | None = None) -> lagcons.Trajectory:
     """Simulate the paper's fleet for ``t_final`` [s], with an optional delay [s] on every edge."""
-    fleet = lagcons.load_paper_fleet()  # six arms of robots/, gravity in their plane
+    fleet = lagcons.load_paper_fleet(plane="horizontal")  # the paper's form: 3 parameters per arm
     controller = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
     topology = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)  # 50 ms
     print(lagcons.check_joint_connectivity(topology, t_final))

@@ -16,6 +16,14 @@ consistent (a slender rod along x). Joints are revolute with limits
 [-2 pi, 2 pi] rad (wide enough for the paper's initial positions, |q| <= 2 pi / 3),
 effort 200 N m, velocity 10 rad/s, no friction.
 
+The paper's form (``horizontal_2link_{k}.urdf``, the same table with
+delta_e = 0): the classical 3-parameter arm. Both joint axes are +z
+(vertical), the links extend along +x at q = 0 on a short pedestal, so the
+arm moves in a horizontal plane and gravity (0, 0, -9.81) exerts no torque;
+each link's centre of mass lies on the link's axis (c_y = 0), which
+``lagcons.load_paper_fleet()`` declares as the structural zeros
+``link1.mcy``, ``link2.mcy``: three base parameters per arm.
+
 Run ``python robots/generate.py``: it writes ``robots/*.urdf`` (next to this
 script) and identical copies in ``src/lagcons/models/robots/`` (package data), and
 prints the parameter table of ``robots/README.md``.
@@ -76,9 +84,12 @@ ARMS = (
 )
 
 
-def file_name(index: int) -> str:
-    """File name of arm ``index`` (0-based)."""
-    return f"planar_2link_{index}.urdf"
+HORIZONTAL_PEDESTAL = 0.3  # m, visual only: the horizontal arms' pedestal height
+
+
+def file_name(index: int, plane: str = "vertical") -> str:
+    """File name of arm ``index`` (0-based) in the ``"vertical"`` or ``"horizontal"`` set."""
+    return f"{'planar' if plane == 'vertical' else 'horizontal'}_2link_{index}.urdf"
 
 
 def _pose(xyz=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -206,9 +217,85 @@ def build(index: int, arm: ArmParameters) -> ud.URDF:
     return ud.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
 
 
-def urdf_text(index: int, arm: ArmParameters) -> str:
-    """The indented URDF text of one arm, as written to disk."""
-    tree = ET.fromstring(build(index, arm).write_xml_string())
+def build_horizontal(index: int, arm: ArmParameters) -> ud.URDF:
+    """The URDF of one arm in the paper's form: horizontal plane, centres of mass on the axes."""
+    grey = _material("grey", (0.6, 0.6, 0.62, 1.0))
+    blue = _material("blue", (0.2, 0.4, 0.8, 1.0))
+    orange = _material("orange", (0.95, 0.55, 0.15, 1.0))
+    height = HORIZONTAL_PEDESTAL
+    base = ud.Link(
+        name="base_link",
+        visuals=[
+            ud.Visual(
+                name="pedestal",
+                origin=_pose((0, 0, height / 2)),
+                geometry=ud.Geometry(
+                    box=ud.Box(size=np.array([PEDESTAL_SIDE, PEDESTAL_SIDE, height]))
+                ),
+                material=grey,
+            )
+        ],
+    )
+
+    def hub(name: str) -> ud.Visual:
+        return ud.Visual(
+            name=name,
+            geometry=ud.Geometry(
+                cylinder=ud.Cylinder(radius=1.6 * LINK_RADIUS, length=4 * LINK_RADIUS)
+            ),
+            material=grey,
+        )
+
+    link1 = ud.Link(
+        name="link1",
+        inertial=_rod_inertia(arm.m1, arm.i1, (arm.lc1, 0.0, 0.0)),
+        visuals=[hub("hub1"), _rod_along_x("rod1", arm.l1, blue)],
+    )
+    com2 = (arm.lce, 0.0, 0.0)
+    link2 = ud.Link(
+        name="link2",
+        inertial=_rod_inertia(arm.me, arm.ie, com2),
+        visuals=[
+            hub("hub2"),
+            _rod_along_x("rod2", arm.l2, orange),
+            ud.Visual(
+                name="end_effector",
+                origin=_pose(com2),
+                geometry=ud.Geometry(sphere=ud.Sphere(radius=2.2 * LINK_RADIUS)),
+                material=orange,
+            ),
+        ],
+    )
+    limit = ud.Limit(effort=200.0, velocity=10.0, lower=-2 * math.pi, upper=2 * math.pi)
+    axis = np.array([0.0, 0.0, 1.0])
+    joints = [
+        ud.Joint(
+            name="joint1",
+            type="revolute",
+            parent="base_link",
+            child="link1",
+            origin=_pose((0, 0, height + 2 * LINK_RADIUS)),
+            axis=axis,
+            limit=limit,
+        ),
+        ud.Joint(
+            name="joint2",
+            type="revolute",
+            parent="link1",
+            child="link2",
+            origin=_pose((arm.l1, 0, 0)),
+            axis=axis,
+            limit=limit,
+        ),
+    ]
+    robot = ud.Robot(name=f"horizontal_2link_{index}", links=[base, link1, link2], joints=joints)
+    return ud.URDF(robot=robot, build_scene_graph=False, load_meshes=False)
+
+
+def urdf_text(index: int, arm: ArmParameters, plane: str = "vertical") -> str:
+    """The indented URDF text of one arm (``plane`` "vertical" or "horizontal"), as written."""
+    urdf = build(index, arm) if plane == "vertical" else build_horizontal(index, arm)
+    tree = ET.fromstring(urdf.write_xml_string())
     ET.indent(tree, space="  ")
     return '<?xml version="1.0"?>\n' + ET.tostring(tree, encoding="unicode") + "\n"
 
@@ -229,10 +316,11 @@ def table() -> str:
 def main() -> None:
     """Write every arm's URDF into each output directory and print the table."""
     for k, arm in enumerate(ARMS):
-        text = urdf_text(k, arm)
-        for folder in OUTPUT_DIRS:
-            folder.mkdir(parents=True, exist_ok=True)
-            (folder / file_name(k)).write_text(text)
+        for plane in ("vertical", "horizontal"):
+            text = urdf_text(k, arm, plane)
+            for folder in OUTPUT_DIRS:
+                folder.mkdir(parents=True, exist_ok=True)
+                (folder / file_name(k, plane)).write_text(text)
     print(table())
 
 

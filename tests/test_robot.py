@@ -179,6 +179,55 @@ def test_paper_arm_base_parameter_counts():
     assert np.allclose(horizontal.gravity_torque(np.array([0.3, -1.0])), 0.0)
 
 
+def test_paper_form_arm_is_the_classical_three_parameter_model():
+    """The horizontal arm: 3 columns, Y theta = M zeta' + C zeta + g (Pinocchio's C), classical."""
+    fleet = lagcons.load_paper_fleet(plane="horizontal")
+    arm = fleet[0]
+    assert arm.n_parameters == 3 and arm.structural_zeros == ("link1.mcy", "link2.mcy")
+    for seed in range(4):
+        q, v, zeta, zeta_dot = random_state(arm, seed)
+        y = arm.regressor(q, v, zeta, zeta_dot)
+        assert y.shape == (2, 3)
+        expected = (
+            arm.mass_matrix(q) @ zeta_dot + arm.coriolis_matrix(q, v) @ zeta + arm.gravity_torque(q)
+        )
+        assert_close_relative(y @ arm.parameters, expected, rtol=1e-12)
+        assert_close_relative(pinocchio_reference(arm, q, v, zeta, zeta_dot), expected)
+    m1, l1, lc1, i1, me, lce, ie = 1.0, 1.0, 0.5, 0.12, 2.0, 0.6, 0.25  # the Slotine-Li arm
+    classical = [i1 + m1 * lc1**2 + me * l1**2, me * lce, ie + me * lce**2]
+    np.testing.assert_allclose(arm.parameters, classical, rtol=1e-12)
+    assert np.allclose(arm.gravity_torque(np.array([0.3, -1.0])), 0.0)
+
+
+def test_same_structure_robots_share_the_base_parameters():
+    """The six arms of each form (different lengths and inertias) share columns and names."""
+    for plane, size in (("horizontal", 3), ("vertical", 6)):
+        fleet = lagcons.load_paper_fleet(plane=plane)
+        assert {r.parameter_names for r in fleet} == {fleet[0].parameter_names}
+        assert all(r.n_parameters == size for r in fleet)
+        assert all(np.array_equal(r.layout.columns, fleet[0].layout.columns) for r in fleet)
+    ur5 = load("ur5")
+    scaled = ur5.with_parameters_scaled([0.5, 2.0, 1.3, 0.7, 1.1, 0.9])
+    assert scaled.parameter_names == ur5.parameter_names
+
+
+def test_structural_zeros_are_checked():
+    """A structural zero must name a full parameter whose model value is 0, else a clear error."""
+    path = lagcons.paper_arm_paths()[0]  # link 2's centre of mass is off its axis: mcz != 0
+    with pytest.raises(lagcons.InvalidArgumentError, match=r"link2.mcz = .* not a structural zero"):
+        Robot.from_urdf(path, structural_zeros=["link2.mcz"], load_geometry=False)
+    with pytest.raises(lagcons.InvalidArgumentError, match="'link9.m', not a full parameter"):
+        Robot.from_urdf(path, structural_zeros=["link9.m"], load_geometry=False)
+    with pytest.raises(lagcons.InvalidArgumentError, match="not a list"):
+        Robot.from_urdf(path, structural_zeros="link2.mcy", load_geometry=False)
+    with pytest.raises(lagcons.InvalidArgumentError, match="'sideways'"):
+        lagcons.paper_arm_paths("sideways")  # type: ignore[arg-type]
+    four = Robot.from_urdf(
+        lagcons.paper_arm_paths("horizontal")[0], load_geometry=False
+    )  # without the declaration link2.mcy stays a (structurally zero) base parameter
+    assert four.n_parameters == 4 and "link2.mcy" in four.parameter_names
+
+
 def test_slotine_li_arm_matches_its_closed_form():
     """Arm 0's M equals the Slotine-Li closed form (a1 + 2 a3 cos q2 + 2 a4 sin q2 ...)."""
     robot = load("planar_2link_0.urdf")
@@ -194,7 +243,7 @@ def test_slotine_li_arm_matches_its_closed_form():
 
 def test_paper_fleet_and_package_copies():
     """load_paper_fleet gives six 2-DOF arms; the package URDFs equal robots/'s."""
-    paths = lagcons.paper_arm_paths()
+    paths = lagcons.paper_arm_paths("horizontal") + lagcons.paper_arm_paths()
     assert [p.name for p in paths] == [p.name for p in PAPER_URDFS]
     for packaged, top in zip(paths, PAPER_URDFS, strict=True):
         assert packaged.read_bytes() == top.read_bytes()
@@ -214,7 +263,9 @@ def test_generator_output_is_current(monkeypatch):
     monkeypatch.setitem(sys.modules, "generate", generate)  # dataclasses look it up
     spec.loader.exec_module(generate)
     for k, arm in enumerate(generate.ARMS):
-        assert (REPO / "robots" / generate.file_name(k)).read_text() == generate.urdf_text(k, arm)
+        for plane in ("vertical", "horizontal"):
+            text = generate.urdf_text(k, arm, plane)
+            assert (REPO / "robots" / generate.file_name(k, plane)).read_text() == text
     assert generate.table() in (REPO / "robots" / "README.md").read_text()
 
 
@@ -307,7 +358,7 @@ def test_limits_and_names():
 
 
 # ---------------------------------------------------------------- bad input
-ARM_XML = (PAPER_URDFS[0]).read_text() if PAPER_URDFS else ""
+ARM_XML = (REPO / "robots" / "planar_2link_0.urdf").read_text()  # the vertical Slotine-Li arm
 
 
 def test_missing_file():

@@ -52,6 +52,13 @@ def test_shipped_paper_scenarios_match_the_paper():
     assert built.topology.period == 0.05
     assert built.topology.graphs == lagcons.paper_graphs()
     assert s1.delays is None and s2.delays == 1.0 and s2.t_final == 40.0
+    for scenario in (s1, s2):  # the paper's form: horizontal arms, 3 parameters
+        assert all(spec.plane == "horizontal" for spec in scenario.robots)
+    assert {r.n_parameters for r in built.robots} == {3}
+    for stem in ("paper_switching_gravity", "paper_switching_delays_gravity"):
+        gravity = load_scenario(shipped_scenario(stem))
+        assert all(spec.plane == "vertical" for spec in gravity.robots)
+        assert {r.n_parameters for r in gravity.build().robots} == {6}
 
 
 def test_build_gives_a_runnable_simulation(tmp_path):
@@ -374,3 +381,21 @@ def test_bad_controller_tables_name_the_key(tmp_path, table, key, fragment):
     with pytest.raises(lagcons.ScenarioError) as info:
         load_scenario(write(tmp_path, text)).build()
     assert info.value.key == key and fragment in str(info.value), str(info.value)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("stem", "t_check", "bound"),
+    [("paper_switching", 20.0, 1e-3), ("paper_switching_delays", 40.0, 1e-6)],
+)
+def test_paper_form_simulations_reach_consensus(stem, t_check, bound):
+    """Both shipped paper-form simulations (3-parameter horizontal arms) reach consensus."""
+    built = load_scenario(shipped_scenario(stem)).build()
+    assert {r.n_parameters for r in built.robots} == {3}
+    traj = lagcons.simulate(
+        built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
+    )
+    err = traj.consensus_error()
+    assert err[0] > 1.0
+    assert err[np.searchsorted(traj.t, t_check)] < bound
+    assert traj.velocity_norm()[-1] < 1e-3

@@ -134,9 +134,10 @@ def _order_errors(fleet, delays):
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     graph = ring(6)
     kw = dict(t_final=0.6, delays=delays, progress=False)
-    fine = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=0.00025, **kw)
+    # dt = 4 ms is still pre-asymptotic for the vertical fleet (ratio ~11): start at 2 ms
+    fine = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=0.000125, **kw)
     errs = []
-    for dt in (0.004, 0.002, 0.001):
+    for dt in (0.002, 0.001, 0.0005):
         run = lagcons.simulate(fleet, ctrl, graph, PAPER_Q0, dt=dt, **kw)
         errs.append(max(np.abs(run.q[-1] - fine.q[-1]).max(), np.abs(run.v[-1] - fine.v[-1]).max()))
     return np.array(errs)

@@ -106,8 +106,9 @@ def _parser() -> argparse.ArgumentParser:
         "demo",
         help="the paper's Simulation 1 and Simulation 2 (shipped scenarios)",
         description=(
-            "Run the shipped scenarios paper_switching (Simulation 1: six 2-link arms, "
-            "random switching among three graphs every 50 ms) and paper_switching_delays "
+            "Run the shipped scenarios paper_switching (Simulation 1 in the paper's form: six "
+            "horizontal 2-link arms with 3 parameters each, random switching among three graphs "
+            "every 50 ms) and paper_switching_delays "
             "(Simulation 2: the same with 1 s delays), each into its own subfolder of the "
             "output folder, with figures, summaries and playback pages."
         ),

@@ -240,6 +240,7 @@ class Robot:
         joint_terms: str,
         base: BaseParameters | None = None,
         nominal_full_parameters: np.ndarray | None = None,
+        structural_zeros: Sequence[str] = (),
     ) -> None:
         """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
         self.name = name
@@ -252,6 +253,7 @@ class Robot:
         self._set_joint_terms(joints, coulomb_friction)
         self._check_inertias()
         self._set_full_parameterisation(joint_terms)
+        self._set_structural_zeros(structural_zeros)
         self._set_parameterisation(parameterization, base, nominal_full_parameters)
         self._set_layout()
 
@@ -393,6 +395,36 @@ class Robot:
         self._zeros = np.zeros(m)
         self._tau = np.zeros(m)
 
+    def _set_structural_zeros(self, structural_zeros: Sequence[str]) -> None:
+        """Check the full parameters declared zero by construction: known names, value 0."""
+        with blame("structural_zeros"):
+            if isinstance(structural_zeros, str) or not all(
+                isinstance(z, str) for z in structural_zeros
+            ):
+                raise InvalidArgumentError(
+                    f"{self.name}: structural_zeros={structural_zeros!r} is not a list of "
+                    "full parameter names",
+                    value=structural_zeros,
+                    valid=f"names from {list(self.full_parameter_names)}",
+                )
+            values = dict(zip(self.full_parameter_names, self._current_full_parameters()))
+            for z in structural_zeros:
+                if z not in values:
+                    raise InvalidArgumentError(
+                        f"{self.name}: structural_zeros names {z!r}, not a full parameter",
+                        value=z,
+                        valid=f"names from {list(self.full_parameter_names)}",
+                    )
+                if abs(values[z]) > 1e-12:
+                    raise InvalidArgumentError(
+                        f"{self.name}: {z} = {values[z]:.6g} in the model, so it is not a "
+                        "structural zero (e.g. a centre of mass off the link's axis)",
+                        value=z,
+                        valid="parameters whose value in the model is 0",
+                    )
+        #: Full parameters declared zero by construction (dropped from the base set).
+        self.structural_zeros = tuple(structural_zeros)
+
     def _set_parameterisation(
         self,
         parameterization: str,
@@ -408,7 +440,9 @@ class Robot:
         if parameterization == "base":
             if base is None:
                 base = find_base_parameters(
-                    self._sample_full_regressors(), self.full_parameter_names
+                    self._sample_full_regressors(),
+                    self.full_parameter_names,
+                    structural_zeros=self.structural_zeros,
                 )
             self._base: BaseParameters | None = base
             self._columns = np.ascontiguousarray(base.columns)
@@ -475,6 +509,7 @@ class Robot:
         friction_velocity: float = 0.01,
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
+        structural_zeros: Sequence[str] = (),
     ) -> Robot:
         """Load a robot from a URDF file or URDF text.
 
@@ -514,6 +549,11 @@ class Robot:
         load_geometry:
             Load the visual and collision geometry (meshes); ``False`` skips
             it (faster; ``visual_model``/``collision_model`` are then ``None``).
+        structural_zeros:
+            Full parameter names (from :attr:`full_parameter_names`, e.g.
+            ``"link2.mcy"``) that are zero by construction, e.g. a link's centre
+            of mass on its axis: the base set drops them (``theta_base`` does not
+            estimate them). Each must be 0 in the model, or the load is refused.
         """
         _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
         _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
@@ -620,6 +660,7 @@ class Robot:
             coulomb_friction=coulomb_friction,
             friction_velocity=friction_velocity,
             joint_terms=joint_terms,
+            structural_zeros=structural_zeros,
         )
 
     @classmethod
@@ -636,6 +677,7 @@ class Robot:
         friction_velocity: float = 0.01,
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
+        structural_zeros: Sequence[str] = (),
     ) -> Robot:
         """Load a model of the example-robot-data package by name (ur5, panda, kinova, ...).
 
@@ -656,6 +698,7 @@ class Robot:
             friction_velocity=friction_velocity,
             joint_terms=joint_terms,
             load_geometry=load_geometry,
+            structural_zeros=structural_zeros,
         )
 
     @staticmethod
@@ -792,6 +835,7 @@ class Robot:
             joint_terms=self.joint_terms,
             base=self._base,
             nominal_full_parameters=self.nominal_full_parameters,
+            structural_zeros=self.structural_zeros,
         )
 
     # ------------------------------------------------------------------ properties

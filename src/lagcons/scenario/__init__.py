@@ -45,6 +45,9 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     locked_joints = ["finger"]        # or a table name -> position
     parameterization = "base"         # or "full"
     armature = 0.05                   # rotor inertia per joint [kg m^2], scalar or one per joint
+    plane = "horizontal"              # paper_arm only: the paper's form (3 parameters), or
+                                      #   "vertical" (default; the gravity variant, 6)
+    structural_zeros = ["link2.mcy"]  # full parameters zero by construction (dropped from the base)
 
     [topology]                        # required
     kind = "random"                   # "fixed", "schedule" or "random"

@@ -68,6 +68,8 @@ _ROBOT_KEYS = (
     "locked_joints",
     "parameterization",
     "armature",
+    "plane",
+    "structural_zeros",
 )
 _BASE_KEYS = ("xyz", "rpy")
 _PERTURB_KEYS = ("spread", "seed")
@@ -105,6 +107,8 @@ class RobotSpec:
     """One robot of the fleet as written in the file (copies already expanded).
 
     ``source`` is ``("paper_arm", k)``, ``("example", name)`` or ``("urdf", path)``;
+    ``plane`` picks the paper arm's form (``"horizontal"``: the paper's);
+    ``structural_zeros`` full parameter names zero by construction;
     ``q0``/``v0`` are (m,) tuples or None (zeros); ``base`` a (4, 4) transform
     [m] or None (default layout); ``perturb`` (spread, seed) or None.
     """
@@ -119,6 +123,8 @@ class RobotSpec:
     locked_joints: Any
     parameterization: Literal["base", "full"]
     armature: float | tuple[float, ...] | None = None
+    plane: Literal["horizontal", "vertical"] = "vertical"
+    structural_zeros: tuple[str, ...] = ()
 
 
 class _FleetOptions(TypedDict):
@@ -223,7 +229,7 @@ class Scenario:
         ``robots[k].armature``, ``robots[k].perturb``, ``gravity``, or the
         source key (``paper_arm``, ``example``, ``urdf``) for the model itself.
         """
-        from ..models.paper_arms import paper_arm_paths
+        from ..models.paper_arms import HORIZONTAL_STRUCTURAL_ZEROS, paper_arm_paths
         from ..models.robot import Robot
 
         robots = []
@@ -235,26 +241,34 @@ class Scenario:
                 "armature": spec.armature,
             }
             try:
+                zeros = spec.structural_zeros
                 if kind == "paper_arm":
+                    if spec.plane == "horizontal":
+                        zeros = tuple(dict.fromkeys((*HORIZONTAL_STRUCTURAL_ZEROS, *zeros)))
                     robot = Robot.from_urdf(
-                        paper_arm_paths()[what],
+                        paper_arm_paths(spec.plane)[what],
                         name=spec.name,
                         locked_joints=spec.locked_joints or (),
+                        structural_zeros=zeros,
                         **common,
                     )
                 elif kind == "example":
                     robot = Robot.from_example_robot_data(
-                        what, locked_joints=spec.locked_joints, **common
+                        what, locked_joints=spec.locked_joints, structural_zeros=zeros, **common
                     )
                     robot.name = spec.name
                 else:
                     robot = Robot.from_urdf(
-                        what, name=spec.name, locked_joints=spec.locked_joints or (), **common
+                        what,
+                        name=spec.name,
+                        locked_joints=spec.locked_joints or (),
+                        structural_zeros=zeros,
+                        **common,
                     )
             except LagconsError as exc:
                 if exc.argument == "gravity":
                     key, value = "gravity", list(self.gravity)
-                elif exc.argument in ("locked_joints", "armature"):
+                elif exc.argument in ("locked_joints", "armature", "structural_zeros"):
                     key, value = f"{spec.key}.{exc.argument}", getattr(spec, exc.argument)
                 else:  # the model itself (file, example name, mimic joints, inertias...)
                     key, value = f"{spec.key}.{kind}", what
@@ -830,6 +844,25 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
             armature = r.vector(a, akey) if isinstance(a, list) else r.number(a, akey)
             if min(np.atleast_1d(armature)) < 0:
                 r.error(f"{a!r} has a negative entry", akey, a, "rotor inertias >= 0 [kg m^2]")
+        plane = cast(
+            Literal["horizontal", "vertical"],
+            r.choice(t.get("plane", "vertical"), f"{key}.plane", ("horizontal", "vertical")),
+        )
+        if "plane" in t and kind != "paper_arm":
+            r.error(
+                "plane chooses the form of a paper arm; this entry is not a paper_arm",
+                f"{key}.plane",
+                t["plane"],
+                "plane only with paper_arm",
+            )
+        zeros = t.get("structural_zeros", [])
+        if not (isinstance(zeros, list) and all(isinstance(z, str) for z in zeros)):
+            r.error(
+                f"{zeros!r} is not a list of parameter names",
+                f"{key}.structural_zeros",
+                zeros,
+                'a list of full parameter names, e.g. ["link2.mcy"]',
+            )
         for c in range(count):
             placement = None
             if base is not None:
@@ -848,6 +881,8 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     locked_joints=locked,
                     parameterization=param,
                     armature=armature,
+                    plane=plane,
+                    structural_zeros=tuple(zeros),
                 )
             )
     return out
