@@ -5,8 +5,14 @@ are read), draws one figure with matplotlib's Agg backend (no display needed)
 and returns the ``Figure``; :func:`save_run_figures` writes them all as PNG.
 
 Robots are numbered from 0 in every figure, as everywhere in lagcons (the
-paper's robot k is robot k - 1 here). An arrow j -> i means robot i receives
-from robot j (j is in N_i, w_ij > 0).
+paper's robot k is robot k - 1 here); graphs are named G_1 ... G_K as in the
+paper's Fig. 1 (G_k is graph index k - 1). An arrow j -> i means robot i
+receives from robot j (j is in N_i, w_ij > 0).
+
+The paper's Figs. 3-8 (positions, torques) are drawn over the paper's horizon,
+the first :data:`PAPER_HORIZON` s of a run; the convergence figure (beyond the
+paper) over the whole run. Switch instants are the recorded instants at which
+``graph_index`` changes.
 """
 
 from __future__ import annotations
@@ -35,13 +41,22 @@ __all__ = [
     "plot_torques",
     "plot_convergence",
     "save_run_figures",
+    "graph_shares",
+    "switch_instants",
+    "theorem",
     "RUN_FIGURES",
+    "PAPER_HORIZON",
+    "ZOOM",
 ]
 
 RUN_FIGURES = ("graphs.png", "positions.png", "torques.png", "convergence.png")
 """The files :func:`save_run_figures` writes."""
 
 _DPI = 150
+PAPER_HORIZON = 20.0
+"""[s]: the paper's simulations last 20 s; positions and torques are drawn over it."""
+ZOOM = 1.0
+"""[s]: the torque figure's zoom panels show the first ``ZOOM`` s, every switch marked."""
 
 
 def _colours(n: int) -> list[Any]:
@@ -111,25 +126,94 @@ def plot_graphs(trajectory: Trajectory) -> Figure:
     return fig
 
 
-def _per_joint(
-    trajectory: Trajectory, values: np.ndarray, ylabel: str, title: str, unit: str
-) -> Figure:
+def _horizon(trajectory: Trajectory) -> int:
+    """Number of recorded instants within the paper's horizon (all of a shorter run)."""
     t = np.asarray(trajectory.t)
+    return int(np.searchsorted(t, PAPER_HORIZON + 1e-9, side="right"))
+
+
+def switch_instants(trajectory: Trajectory) -> np.ndarray:
+    """The recorded instants [s] at which the active graph changes, shape (S,)."""
+    t = np.asarray(trajectory.t)
+    g = np.asarray(trajectory.graph_index)
+    return t[1:][g[1:] != g[:-1]]
+
+
+def _horizon_note(trajectory: Trajectory, shown: int) -> str:
+    t = np.asarray(trajectory.t)
+    if shown >= t.size:
+        return ""
+    return f"; the paper's first {PAPER_HORIZON:g} s of a {t[-1]:g} s run"
+
+
+def _per_joint(
+    trajectory: Trajectory,
+    values: np.ndarray,
+    ylabel: str,
+    title: str,
+    unit: str,
+    *,
+    zoom: bool = False,
+) -> Figure:
+    """One row per joint over the paper's horizon; with ``zoom``, a panel on [0, ZOOM] s.
+
+    Every axes is labelled (``ax.get_label()``): ``"joint c"`` for the main panel of
+    joint c (1-based, as the paper's q_{i,c}) and ``"zoom joint c"`` for its zoom.
+    """
+    end = _horizon(trajectory)
+    t = np.asarray(trajectory.t)[:end]
+    values = values[:end]
     n, m = values.shape[1], values.shape[2]
-    fig, axes = plt.subplots(m, 1, figsize=(7.0, 1.0 + 2.1 * m), sharex=True, squeeze=False)
+    switches = switch_instants(trajectory)
+    switches = switches[switches <= t[-1]]
+    cols, ratios = (2, [3.2, 1.0]) if zoom else (1, [1.0])
+    fig, axes = plt.subplots(
+        m,
+        cols,
+        figsize=(7.0 + 2.4 * (cols - 1), 1.0 + 2.1 * m),
+        squeeze=False,
+        gridspec_kw={"width_ratios": ratios},
+    )
     colours = _colours(n)
     names = list(trajectory.robot_names)
     for c in range(m):
         ax = axes[c, 0]
+        ax.set_label(f"joint {c + 1}")
         for i in range(n):
             ax.plot(t, values[:, i, c], color=colours[i], lw=1.1, label=f"{i}: {names[i]}")
         ax.set_ylabel(f"${ylabel}_{{i,{c + 1}}}$ [{unit}]")
+        ax.set_xlim(t[0], t[-1])
         ax.grid(True, alpha=0.3)
-    axes[-1, 0].set_xlabel("t [s]")
+        if zoom:
+            # the switch instants as a rug along the top edge (x in data, y in axes units)
+            ax.plot(
+                switches,
+                np.full(switches.shape, 0.985),
+                "|",
+                color="0.35",
+                ms=5,
+                mew=0.6,
+                transform=ax.get_xaxis_transform(),
+                label="_switches",
+            )
+            zax = axes[c, 1]
+            zax.set_label(f"zoom joint {c + 1}")
+            near = t <= ZOOM + 1e-9
+            for i in range(n):
+                zax.plot(t[near], values[near, i, c], color=colours[i], lw=1.0)
+            for sw in switches[switches <= ZOOM]:
+                zax.axvline(sw, color="0.55", lw=0.6, ls="-", zorder=0)
+            zax.set_xlim(0.0, min(ZOOM, float(t[-1])))
+            zax.grid(True, axis="y", alpha=0.3)
+            if c == 0:
+                zax.set_title(f"first {min(ZOOM, float(t[-1])):g} s: switches (grey)", fontsize=9)
+    axes[-1, 0].set_xlabel("$t$ [s]")
+    if zoom:
+        axes[-1, 1].set_xlabel("$t$ [s]")
     axes[0, 0].legend(
-        loc="upper right", fontsize=8, ncol=min(n, 3), title="robot i", title_fontsize=8
+        loc="upper right", fontsize=8, ncol=min(n, 3), title="robot $i$", title_fontsize=8
     )
-    axes[0, 0].set_title(title, fontsize=11)
+    axes[0, 0].set_title(title, fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -143,32 +227,113 @@ def _run_label(trajectory: Trajectory) -> str:
     if positive.size == 0:
         return "no delay"
     if np.allclose(positive, positive[0]):
-        return f"delays T_ij = {positive[0]:g} s"
-    return f"delays {positive.min():g} to {positive.max():g} s"
+        return f"delays $T_{{ij}}$ = {positive[0]:g} s"
+    return f"delays $T_{{ij}}$ from {positive.min():g} to {positive.max():g} s"
+
+
+def _has_delays(trajectory: Trajectory) -> bool:
+    delays = trajectory.settings.get("delays")
+    return delays is not None and bool(np.any(np.asarray(delays, dtype=float) > 0))
+
+
+def theorem(trajectory: Trajectory) -> str:
+    """The paper's theorem that covers a run of its controller.
+
+    Theorem 1: switching graphs, no delay; Theorem 2: delays on a fixed graph;
+    Theorem 3: delays and switching. (A fixed graph without delay is a case of
+    Theorem 1.)
+    """
+    switching = np.unique(np.asarray(trajectory.graph_index)).size > 1
+    if not _has_delays(trajectory):
+        return "Theorem 1"
+    return "Theorem 3" if switching else "Theorem 2"
 
 
 def plot_positions(trajectory: Trajectory) -> Figure:
     """Joint positions per coordinate, every robot (the paper's Figs. 3, 4; with delays 7, 8)."""
     _check(trajectory)
+    note = _horizon_note(trajectory, _horizon(trajectory))
     return _per_joint(
         trajectory,
         np.asarray(trajectory.q),
         "q",
-        f"Joint positions, one panel per coordinate ({_run_label(trajectory)})",
+        f"Joint positions, one panel per coordinate ({_run_label(trajectory)}{note})",
         "rad",
     )
 
 
 def plot_torques(trajectory: Trajectory) -> Figure:
-    """Control torques per coordinate, every robot (the paper's Figs. 5, 6)."""
+    """Control torques per coordinate, every robot (the paper's Figs. 5, 6).
+
+    The torques jump at each graph switch: ticks along each panel's top edge
+    mark the switch instants, and a zoom panel per joint shows the first
+    :data:`ZOOM` s with every switch drawn as a grey line.
+    """
     _check(trajectory)
+    note = _horizon_note(trajectory, _horizon(trajectory))
     return _per_joint(
         trajectory,
         np.asarray(trajectory.tau),
         "\\tau",
-        f"Control torques: the kinks are the graph switching ({_run_label(trajectory)})",
+        "Control torques: they jump at each graph switch (ticks on top)\n"
+        f"({_run_label(trajectory)}{note})",
         "N m",
+        zoom=True,
     )
+
+
+def graph_shares(
+    t: np.ndarray, graph_index: np.ndarray, k_graphs: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Fraction of each time bin spent in each graph.
+
+    ``t`` (N,) [s] and ``graph_index`` (N,) as recorded (graph k active on
+    [t_j, t_j+1) when ``graph_index[j] == k``). Bins are 1 s wide, wider for runs
+    over 60 s (at most 60 bins). Returns the bin edges (B + 1,) [s] and the
+    shares (K, B), each column summing to 1.
+    """
+    span = float(t[-1] - t[0])
+    width = 1.0 if span <= 60.0 else span / 60.0
+    n_bins = max(1, int(np.ceil(span / width - 1e-9)))
+    edges = t[0] + width * np.arange(n_bins + 1)
+    edges[-1] = max(edges[-1], float(t[-1]))
+    durations = np.diff(t)
+    starts = t[:-1]
+    shares = np.zeros((k_graphs, n_bins))
+    for k in range(k_graphs):
+        on = graph_index[:-1] == k
+        shares[k] = np.histogram(starts[on], bins=edges, weights=durations[on])[0]
+    total = shares.sum(axis=0)
+    shares = np.divide(shares, total, out=np.zeros_like(shares), where=total > 0)
+    return edges, shares
+
+
+def _draw_graph_shares(ax: Any, t: np.ndarray, g: np.ndarray, k_graphs: int) -> None:
+    """Stacked bars: the fraction of each bin (1 s) spent in each graph G_k."""
+    edges, shares = graph_shares(t, g, k_graphs)
+    cmap = plt.get_cmap("Set2")
+    bottom = np.zeros(shares.shape[1])
+    for k in range(k_graphs):
+        ax.bar(
+            edges[:-1],
+            shares[k],
+            width=np.diff(edges),
+            bottom=bottom,
+            align="edge",
+            color=cmap(k % 8),
+            edgecolor="white",
+            lw=0.3,
+            label=f"$G_{{{k + 1}}}$",
+        )
+        bottom += shares[k]
+    ax.set_ylim(0.0, 1.0)
+    ax.set_ylabel("share")
+    width = float(edges[1] - edges[0])
+    ax.set_title(
+        f"active graph $\\sigma(t)$: fraction of each {width:g} s spent in each graph",
+        fontsize=10,
+    )
+    ax.legend(loc="upper left", bbox_to_anchor=(1.0, 1.0), fontsize=8, frameon=False)
 
 
 def plot_convergence(trajectory: Trajectory) -> Figure:
@@ -187,25 +352,21 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     )
     ax = axes[0]
     ax.semilogy(t, np.maximum(err, 1e-16), color="black", lw=1.2)
-    ax.axhline(1e-3, color="tab:red", lw=0.8, ls="--", label="1e-3")
+    ax.axhline(1e-3, color="tab:red", lw=0.8, ls="--", label="$10^{-3}$ rad")
     ttc = trajectory.time_to_consensus(1e-3)
     if ttc is not None:
-        ax.axvline(ttc, color="tab:red", lw=0.8, ls=":", label=f"below 1e-3 from t = {ttc:.2f} s")
-    ax.set_ylabel("max$_{i,j,k}$ |q$_{i,k}$ - q$_{j,k}$| [rad]")
-    last = "V_i" if adaptive else "speeds"
+        ax.axvline(
+            ttc, color="tab:red", lw=0.8, ls=":", label=f"below $10^{{-3}}$ from $t$ = {ttc:.2f} s"
+        )
+    ax.set_ylabel("$\\max_{i,j,k} |q_{i,k} - q_{j,k}|$ [rad]")
+    ax.set_xlim(t[0], t[-1])
+    last = "$V_i$" if adaptive else "speeds"
     ax.set_title(
         f"Consensus error, switching signal, {last} ({_run_label(trajectory)})", fontsize=11
     )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
-    ax = axes[1]
-    ax.step(t, g + 1, where="post", color="tab:blue", lw=0.6)
-    ax.set_yticks(range(1, k_graphs + 1))
-    ax.set_yticklabels([f"$G_{{{k + 1}}}$" for k in range(k_graphs)])
-    ax.set_ylim(0.5, k_graphs + 0.5)
-    ax.set_ylabel("graph")
-    ax.set_title("active graph $\\sigma(t)$", fontsize=10)
-    ax.grid(True, axis="y", alpha=0.3)
+    _draw_graph_shares(axes[1], t, g, k_graphs)
     ax = axes[2]
     colours = _colours(n)
     for i in range(n):
@@ -218,7 +379,7 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
         ax.set_title(
             "$V_i = s_i^T M_i s_i / 2 + \\tilde\\theta_i^T \\Gamma_i^{-1} \\tilde\\theta_i / 2$"
             + (
-                " (non-increasing: Theorem 1)"
+                f" (non-increasing: {theorem(trajectory)})"
                 if trajectory.controller_kind == "dynamic_feedback"
                 else ""
             ),
@@ -230,8 +391,8 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
             f"speeds $|v_i|$ (the {trajectory.controller_kind} controller has no Lyapunov record)",
             fontsize=10,
         )
-    ax.set_xlabel("t [s]")
-    ax.legend(loc="upper right", fontsize=8, ncol=min(n, 6), title="robot i", title_fontsize=8)
+    ax.set_xlabel("$t$ [s]")
+    ax.legend(loc="upper right", fontsize=8, ncol=min(n, 6), title="robot $i$", title_fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     return fig
