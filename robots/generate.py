@@ -85,6 +85,7 @@ ARMS = (
 
 
 HORIZONTAL_PEDESTAL = 0.3  # m, visual only: the horizontal arms' pedestal height
+HORIZONTAL_RADIUS = 0.05  # m, visual only: thicker links, readable from a fleet-wide camera
 
 
 def file_name(index: int, plane: str = "vertical") -> str:
@@ -117,12 +118,14 @@ def _material(name: str, rgba) -> ud.Material:
     return ud.Material(name=name, color=ud.Color(rgba=np.array(rgba, dtype=float)))
 
 
-def _rod_along_x(name: str, length: float, material: ud.Material) -> ud.Visual:
+def _rod_along_x(
+    name: str, length: float, material: ud.Material, radius: float = LINK_RADIUS
+) -> ud.Visual:
     """A cylinder from x = 0 to x = length (a cylinder's own axis is z)."""
     return ud.Visual(
         name=name,
         origin=_pose((length / 2, 0, 0), (0, math.pi / 2, 0)),
-        geometry=ud.Geometry(cylinder=ud.Cylinder(radius=LINK_RADIUS, length=length)),
+        geometry=ud.Geometry(cylinder=ud.Cylinder(radius=radius, length=length)),
         material=material,
     )
 
@@ -241,7 +244,7 @@ def build_horizontal(index: int, arm: ArmParameters) -> ud.URDF:
         return ud.Visual(
             name=name,
             geometry=ud.Geometry(
-                cylinder=ud.Cylinder(radius=1.6 * LINK_RADIUS, length=4 * LINK_RADIUS)
+                cylinder=ud.Cylinder(radius=1.6 * HORIZONTAL_RADIUS, length=3 * HORIZONTAL_RADIUS)
             ),
             material=grey,
         )
@@ -249,7 +252,7 @@ def build_horizontal(index: int, arm: ArmParameters) -> ud.URDF:
     link1 = ud.Link(
         name="link1",
         inertial=_rod_inertia(arm.m1, arm.i1, (arm.lc1, 0.0, 0.0)),
-        visuals=[hub("hub1"), _rod_along_x("rod1", arm.l1, blue)],
+        visuals=[hub("hub1"), _rod_along_x("rod1", arm.l1, blue, HORIZONTAL_RADIUS)],
     )
     com2 = (arm.lce, 0.0, 0.0)
     link2 = ud.Link(
@@ -257,11 +260,11 @@ def build_horizontal(index: int, arm: ArmParameters) -> ud.URDF:
         inertial=_rod_inertia(arm.me, arm.ie, com2),
         visuals=[
             hub("hub2"),
-            _rod_along_x("rod2", arm.l2, orange),
+            _rod_along_x("rod2", arm.l2, orange, HORIZONTAL_RADIUS),
             ud.Visual(
                 name="end_effector",
                 origin=_pose(com2),
-                geometry=ud.Geometry(sphere=ud.Sphere(radius=2.2 * LINK_RADIUS)),
+                geometry=ud.Geometry(sphere=ud.Sphere(radius=1.8 * HORIZONTAL_RADIUS)),
                 material=orange,
             ),
         ],
@@ -274,7 +277,7 @@ def build_horizontal(index: int, arm: ArmParameters) -> ud.URDF:
             type="revolute",
             parent="base_link",
             child="link1",
-            origin=_pose((0, 0, height + 2 * LINK_RADIUS)),
+            origin=_pose((0, 0, height + 2 * HORIZONTAL_RADIUS)),
             axis=axis,
             limit=limit,
         ),

@@ -388,3 +388,93 @@ def test_browser_helpers_are_not_in_the_top_level_namespace():
     for name in ("render_screenshot", "page_state"):
         assert not hasattr(lagcons, name) and name not in lagcons.__all__
         assert callable(getattr(browser, name))
+
+
+# ---------------------------------------------------------------------------- issue 14: reading
+
+
+def test_page_manifest_holds_graphs_colours_and_options(tmp_path, fleet, paper_run):
+    """The page carries each graph's edges, robot colours, delays and the loop/autoplay options."""
+    import json
+
+    page = playback.export_html(
+        paper_run, fleet, tmp_path / "p.html", loop=True, autoplay=False, view="top"
+    )
+    text = page.read_text()
+    raw = re.search(r'id="lagcons-manifest">(.*?)</script>', text, re.S).group(1)
+    manifest = json.loads(raw.replace("<\\/", "</"))
+    expected = [
+        sorted([int(i), int(j)] for i, j in zip(*np.nonzero(a > 0), strict=True) if i != j)
+        for a in paper_run.graph_adjacency
+    ]
+    assert [sorted(g) for g in manifest["graph_edges"]] == expected
+    assert [r["colour"] for r in manifest["robots"]][:2] == ["#1f77b4", "#ff7f0e"]
+    assert (manifest["loop"], manifest["autoplay"], manifest["view"]) == (True, False, "top")
+    assert manifest["delays"] is None
+    assert 'id="lagcons-time"' in text and 'id="lagcons-legend"' in text
+    for bad, error in (
+        ({"loop": 1}, "loop = 1 is not a bool"),
+        ({"autoplay": "yes"}, "autoplay = 'yes'"),
+        ({"view": "below"}, "view = 'below' is not a preset view"),
+    ):
+        with pytest.raises(lagcons.InvalidArgumentError, match=error):
+            playback.export_html(paper_run, fleet, tmp_path / "bad.html", **bad)
+    assert not (tmp_path / "bad.html").exists()
+
+
+@pytest.fixture(scope="module")
+def delayed_page(tmp_path_factory):
+    """Three horizontal paper arms, 0.2 s delays, the graph switching at 0.3 s and 0.6 s."""
+    robots = lagcons.load_paper_fleet(plane="horizontal")[:3]
+    graphs = [_edges(3, [(1, 0), (2, 1)]), _edges(3, [(0, 2)]), _edges(3, [(0, 1), (2, 0)])]
+    topo = lagcons.SwitchingTopology(graphs, [0.3, 0.6], [0, 1, 2])
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    traj = lagcons.simulate(
+        robots, ctrl, topo, Q0[:3], t_final=0.9, dt=0.005, delays=0.2, progress=False
+    )
+    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("delayed") / "p.html")
+    return path, traj, robots
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_arrows_follow_the_graph_at_switch_instants(two_link_page, delayed_page):
+    """At exact switch times and just after, the arrows in the scene are the new graph's edges."""
+    for page, traj, times in (
+        (two_link_page[0], two_link_page[1], (1.0, 1.02, 2.0)),
+        (delayed_page[0], delayed_page[1], (0.3, 0.6, 0.62)),
+    ):
+        for time in times:
+            state = browser.page_state(page, time=time, size=SIZE)
+            k = int(np.searchsorted(traj.t, time + 1e-9, side="right") - 1)
+            g = int(traj.graph_index[k])
+            assert state["graph"] == g and state["graph_name"] == f"G{g + 1}"
+            assert {tuple(e) for e in state["edges"]} == active_edges(traj, time), time
+            assert f"graph G{g + 1}" in state["overlay"]
+            assert f"t = {time:.2f} s" in state["overlay"]
+    assert "delays Tij = 0.2 s" in state["overlay"]  # the delayed page says so
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("size", [(800, 500), (1280, 800), (600, 900)])
+def test_every_robot_and_label_on_screen_clear_of_the_panel(two_link_page, size):
+    """Each robot's box lies in the canvas and off the (collapsed) panel; each has its label."""
+    page, traj, robots = two_link_page
+    state = browser.page_state(page, time=0.0, size=size)
+    w, h = size
+    assert state["size"] == [w, h] and state["panel_open"] is False
+
+    def overlaps(a, b):
+        return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+    panel = state["panel"]
+    assert panel[2] - panel[0] > 50 and panel[3] - panel[1] > 5  # the collapsed panel's button
+    for i, r in enumerate(state["robots"]):
+        x0, y0, x1, y1 = r["screen_box"]
+        assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h, (size, r)
+        assert not overlaps(r["screen_box"], panel), (size, r, panel)
+        label = r["label"]
+        assert label["text"] == f"{i} {robots[i].name}"
+        lx0, ly0, lx1, ly1 = label["box"]
+        assert 0 <= lx0 < lx1 <= w and 0 <= ly0 < ly1 <= h, (size, label)

@@ -124,6 +124,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     _force_option(demo)
     _debug_option(demo)
+    _page_options(demo)
     demo.add_argument("--quiet", action="store_true", help="no progress bar, no tables")
     demo.add_argument(
         "--t-final",
@@ -187,10 +188,21 @@ def _force_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _page_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--loop", action="store_true", help="the playback page replays in a loop")
+    p.add_argument(
+        "--no-autoplay",
+        dest="autoplay",
+        action="store_false",
+        help="the playback page opens paused at the start",
+    )
+
+
 def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--html", action="store_true", help="also write playback.html (offline MeshCat page)"
     )
+    _page_options(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar, no tables")
     p.add_argument(
         "--t-final", type=float, default=None, metavar="T", help="override the horizon [s]"
@@ -211,7 +223,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _load(args.scenario, args.t_final)
     out = args.out if args.out is not None else Path("lagcons-runs") / scenario.name
-    run_scenario(scenario, out, html=args.html, quiet=args.quiet, force=args.force)
+    run_scenario(
+        scenario,
+        out,
+        html=args.html,
+        quiet=args.quiet,
+        force=args.force,
+        loop=args.loop,
+        autoplay=args.autoplay,
+    )
     return 0
 
 
@@ -228,7 +248,15 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         OutputFolder(args.out / name, force=args.force, hint="another --out", force_hint="--force")
         scenarios.append((name, scenario))
     for name, scenario in scenarios:
-        run_scenario(scenario, args.out / name, html=args.html, quiet=args.quiet, force=args.force)
+        run_scenario(
+            scenario,
+            args.out / name,
+            html=args.html,
+            quiet=args.quiet,
+            force=args.force,
+            loop=args.loop,
+            autoplay=args.autoplay,
+        )
     if not args.quiet:
         print(f"demo: both simulations written under {args.out.absolute()}")
     return 0

@@ -39,6 +39,8 @@ def run_scenario(
     quiet: bool = False,
     figures: bool = True,
     force: bool = False,
+    loop: bool = False,
+    autoplay: bool = True,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -46,7 +48,8 @@ def run_scenario(
     ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
     ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
     ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
-    manifest (:mod:`lagcons._io`). When the joint-connectivity condition fails,
+    manifest (:mod:`lagcons._io`); ``loop`` and ``autoplay`` are the playback
+    page's options (:func:`lagcons.export_html`). When the joint-connectivity condition fails,
     a warning goes to stderr even with ``quiet`` (the run still proceeds: a
     failing network is a legitimate experiment).
 
@@ -121,6 +124,8 @@ def run_scenario(
                 staging / "playback.html",
                 base_placements=built.base_placements,
                 title=f"lagcons: {scenario.name}",
+                loop=loop,
+                autoplay=autoplay,
             )
         files = folder.commit(staging)
     except OSError as exc:

@@ -19,7 +19,7 @@
     </inertial>
     <visual name="hub1">
       <geometry>
-        <cylinder radius="0.048" length="0.12" />
+        <cylinder radius="0.08000000000000002" length="0.15000000000000002" />
       </geometry>
       <material name="grey">
         <color rgba="0.6 0.6 0.62 1.0" />
@@ -27,7 +27,7 @@
     </visual>
     <visual name="rod1">
       <geometry>
-        <cylinder radius="0.03" length="1.05" />
+        <cylinder radius="0.05" length="1.05" />
       </geometry>
       <origin xyz="0.525 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <material name="blue">
@@ -43,7 +43,7 @@
     </inertial>
     <visual name="hub2">
       <geometry>
-        <cylinder radius="0.048" length="0.12" />
+        <cylinder radius="0.08000000000000002" length="0.15000000000000002" />
       </geometry>
       <material name="grey">
         <color rgba="0.6 0.6 0.62 1.0" />
@@ -51,7 +51,7 @@
     </visual>
     <visual name="rod2">
       <geometry>
-        <cylinder radius="0.03" length="1.2" />
+        <cylinder radius="0.05" length="1.2" />
       </geometry>
       <origin xyz="0.6 0.0 0.0" rpy="-0.0 1.5707963267948966 0.0" />
       <material name="orange">
@@ -60,7 +60,7 @@
     </visual>
     <visual name="end_effector">
       <geometry>
-        <sphere radius="0.066" />
+        <sphere radius="0.09000000000000001" />
       </geometry>
       <origin xyz="0.75 0.0 0.0" rpy="0.0 0.0 0.0" />
       <material name="orange">
@@ -71,7 +71,7 @@
   <joint name="joint1" type="revolute">
     <parent link="base_link" />
     <child link="link1" />
-    <origin xyz="0.0 0.0 0.36" rpy="0.0 0.0 0.0" />
+    <origin xyz="0.0 0.0 0.4" rpy="0.0 0.0 0.0" />
     <axis xyz="0.0 0.0 1.0" />
     <limit effort="200.0" velocity="10.0" lower="-6.283185307179586" upper="6.283185307179586" />
   </joint>

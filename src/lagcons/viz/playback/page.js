@@ -1,6 +1,10 @@
 (async function () {
   const manifest = JSON.parse(document.getElementById("lagcons-manifest").textContent);
-  const viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  const pane = document.getElementById("meshcat-pane");
+  // everything drawn over the canvas (MeshCat's panel too: it goes into the pane's parent)
+  // is positioned in this stage, the size of the canvas
+  const stage = document.getElementById("lagcons-stage");
+  const viewer = new MeshCat.Viewer(pane);
   window.viewer = viewer;
   let meshes = {};
   const handle = viewer.handle_command.bind(viewer);
@@ -12,6 +16,16 @@
           g.data = meshes[g.data.slice(__REFLEN__)];  // the loader copies the arrays
         }
       }
+    }
+    if (cmd.type === "set_animation") {
+      // The page sets the arrows' visibility itself, from the same frame as the overlay
+      // (the clip's float32 key times land just after an exact switch time: the arrows
+      // lagged one frame behind the graph there). The live viewer keeps the tracks.
+      cmd.animations = cmd.animations
+        .map(a => a.path.indexOf("/lagcons/edges/") < 0 ? a : {...a, clip: {...a.clip,
+          tracks: a.clip.tracks.filter(tr => tr.name !== ".visible")}})
+        .filter(a => a.clip.tracks.length > 0);
+      cmd.options = {...cmd.options, play: true, repetitions: manifest.loop ? Infinity : 1};
     }
     handle(cmd);
   };
@@ -26,16 +40,179 @@
     at += 4 + len;
   }
   meshes = {};
+  const THREE = MeshCat.THREE;
+  const animator = viewer.animator;
+  const duration = (manifest.frames - 1) / manifest.fps;
   const overlay = document.getElementById("lagcons-overlay");
+  const slider = document.getElementById("lagcons-time");
+  const clock = document.getElementById("lagcons-clock");
+  const playButton = document.getElementById("lagcons-play");
   const frameAt = (t) =>
     Math.max(0, Math.min(manifest.frames - 1, Math.floor(t * manifest.fps + 1e-6)));
+  const now = () => animator.actions.reduce((m, a) => Math.max(m, a.time), 0);
+  const robotNodes = manifest.robots.map(r =>
+    viewer.scene_tree.find(["lagcons", "robots", r.id]).object);
+  const edgeNodes = manifest.edges.map(([i, j]) =>
+    viewer.scene_tree.find(["lagcons", "edges", i + "_" + j]).object);
+  const graphSets = manifest.graph_edges.map(list => new Set(list.map(([i, j]) => i + "_" + j)));
+  const escape = s => String(s).replace(/&/g, "&amp;").replace(/</g, "&lt;");
+
+  // ---- labels: one per robot, "i name" in its colour, above its bounding box
+  const labels = manifest.robots.map((r, i) => {
+    const el = document.createElement("div");
+    el.className = "lagcons-label";
+    el.id = "lagcons-label-" + i;
+    el.dataset.robot = String(i);
+    el.style.borderColor = r.colour;
+    el.innerHTML = `<b style="color:${r.colour}">${i}</b> ${escape(r.name)}`;
+    stage.appendChild(el);
+    return el;
+  });
+  function canvasRect() { return viewer.renderer.domElement.getBoundingClientRect(); }
+  function placeLabels() {
+    const rect = canvasRect();
+    robotNodes.forEach((node, i) => {
+      // above the robot on screen: centred on its projected box, at the box's top edge
+      const box = new THREE.Box3().setFromObject(node);
+      let x0 = Infinity, x1 = -Infinity, y0 = Infinity;
+      for (const cx of [box.min.x, box.max.x]) for (const cy of [box.min.y, box.max.y])
+        for (const cz of [box.min.z, box.max.z]) {
+          const v = new THREE.Vector3(cx, cy, cz).project(viewer.camera);
+          x0 = Math.min(x0, v.x); x1 = Math.max(x1, v.x); y0 = Math.min(y0, -v.y);
+        }
+      const x = ((x0 + x1) / 2 + 1) / 2 * rect.width;
+      const y = (1 + y0) / 2 * rect.height - 2;
+      labels[i].style.left = x + "px";
+      labels[i].style.top = y + "px";
+    });
+  }
+
+  // ---- the arrows, the overlay and the slider follow one frame number
+  let dragging = false;
+  function sync() {
+    const t = now(), f = frameAt(t), g = manifest.frame_graph[f];
+    manifest.edges.forEach(([i, j], k) => { edgeNodes[k].visible = graphSets[g].has(i + "_" + j); });
+    const shown = (manifest.t0 + f / manifest.fps).toFixed(2);
+    overlay.innerHTML = `${escape(manifest.title)} &nbsp; <i>t</i> = ${shown} s &nbsp; ` +
+      `graph <b>G<sub>${g + 1}</sub></b>` +
+      (manifest.delays ? ` &nbsp; delays ${manifest.delays}` : "");
+    if (!dragging) slider.value = String(t);
+    clock.textContent = `${shown} / ${(manifest.t0 + duration).toFixed(2)} s`;
+    playButton.textContent = animator.playing ? "\u275a\u275a" : "\u25b6";
+    viewer.set_dirty();
+  }
+  const update = animator.update.bind(animator);
+  animator.update = function () { update(); if (animator.playing) sync(); };
+  const seek = animator.seek.bind(animator);
+  animator.seek = function (t) { seek(t); sync(); };
+  const render = viewer.render.bind(viewer);
+  viewer.render = function () { render(); placeLabels(); };
+
+  // ---- camera: fitted to the fleet's box over the run, the window's shape, the page's bars
+  const VIEWS = {iso: [0.45, -1.0, 0.75], front: [0.0, -1.0, 0.12], side: [1.0, 0.0, 0.12],
+                 top: [0.0, -0.02, 1.0]};
+  let currentView = manifest.view in VIEWS ? manifest.view : "iso";
+  function fleetBox() {
+    const box = new THREE.Box3(), saved = now();
+    const group = viewer.scene_tree.find(["lagcons", "robots"]).object;
+    for (let k = 0; k <= 12; k++) {
+      seek(duration * k / 12);
+      group.updateMatrixWorld(true);
+      box.union(new THREE.Box3().setFromObject(group));
+    }
+    seek(saved);
+    return box;
+  }
+  let box = null, lastFit = {};
+  function reserved() {
+    // pixels kept free at the top (legend, collapsed panel, labels) and bottom (bar, overlay)
+    const rect = canvasRect();
+    const bar = document.getElementById("lagcons-bar").getBoundingClientRect();
+    const legend = document.getElementById("lagcons-legend").getBoundingClientRect();
+    const over = overlay.getBoundingClientRect();
+    return {top: Math.max(legend.bottom - rect.top, 30) + 24,
+            bottom: rect.bottom - Math.min(bar.top, over.top || bar.top - 20) + 6};
+  }
+  function fit(name) {
+    currentView = name;
+    box = box || fleetBox();
+    const cam = viewer.camera;
+    const size = viewer.renderer.getSize(new THREE.Vector2());
+    const W = size.x, H = size.y, keep = reserved();
+    const d = new THREE.Vector3(...VIEWS[name]).normalize();
+    const f = d.clone().negate();
+    const r = new THREE.Vector3().crossVectors(f, new THREE.Vector3(0, 0, 1));
+    if (r.length() < 1e-6) r.set(1, 0, 0);
+    r.normalize();
+    const u = new THREE.Vector3().crossVectors(r, f).normalize();
+    const c = box.getCenter(new THREE.Vector3());
+    // the box's centre projects to the middle of the band between the bars (a view offset
+    // shifts the picture down by (top - bottom) / 2), and the box fills the band
+    const band = Math.max(0.15, (H - keep.top - keep.bottom) / H);
+    cam.setViewOffset(W, H, 0, (keep.bottom - keep.top) / 2, W, H);
+    const half = Math.tan(cam.fov * Math.PI / 360);
+    const ty = half * band * 0.96, tx = half * (W / H) * 0.94;
+    let D = 0;
+    for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y])
+      for (const z of [box.min.z, box.max.z]) {
+        const rel = new THREE.Vector3(x, y, z).sub(c);
+        const along = rel.dot(d);
+        D = Math.max(D, along + Math.abs(rel.dot(r)) / tx, along + Math.abs(rel.dot(u)) / ty);
+      }
+    const pos = c.clone().addScaledVector(d, D);
+    // the camera lives in a node rotated to y-up: world (x, y, z) -> local (x, z, -y)
+    lastFit = {view: name, size: [W, H], reserved: keep, distance: D, calls: (lastFit.calls || 0) + 1};
+    cam.position.set(pos.x, pos.z, -pos.y);
+    viewer.controls.target.set(c.x, c.z, -c.y);
+    cam.near = Math.max(1e-3, D / 200);
+    cam.far = D * 20;
+    cam.updateProjectionMatrix();
+    viewer.controls.update();
+    viewer.set_dirty();
+    document.querySelectorAll("#lagcons-views button").forEach(b => {
+      b.classList.toggle("on", b.dataset.view === name);
+    });
+  }
+  viewer.camera.fov = manifest.fov;
+  viewer.camera.updateProjectionMatrix();
+
+  // ---- the control bar: play/pause, a full-width time slider, speeds, loop, views
+  slider.max = String(duration);
+  slider.step = String(1 / manifest.fps);
+  slider.addEventListener("input", () => {
+    dragging = true;
+    animator.pause();
+    const t = parseFloat(slider.value);
+    animator.seek(t);
+    animator.display_progress(t);
+    dragging = false;
+  });
+  playButton.addEventListener("click", () => {
+    if (animator.playing) { animator.pause(); }
+    else {
+      if (now() >= duration - 1e-9) animator.seek(0);
+      animator.play();
+    }
+    sync();
+  });
+  const speed = document.getElementById("lagcons-speed");
+  speed.addEventListener("change", () => { animator.mixer.timeScale = parseFloat(speed.value); });
+  const loop = document.getElementById("lagcons-loop");
+  loop.checked = !!manifest.loop;
+  loop.addEventListener("change", () => {
+    for (const a of animator.actions) a.repetitions = loop.checked ? Infinity : 1;
+  });
+  document.querySelectorAll("#lagcons-views button").forEach(b => {
+    b.addEventListener("click", () => fit(b.dataset.view));
+  });
+
   function state(t) {
-    const THREE = MeshCat.THREE;
     viewer.render();
     const size = new THREE.Vector2();
     viewer.renderer.getSize(size);
-    const robots = manifest.robots.map(r => {
-      const node = viewer.scene_tree.find(["lagcons", "robots", r.id]).object;
+    const rect = canvasRect();
+    const robots = manifest.robots.map((r, i) => {
+      const node = robotNodes[i];
       let all = 0, shown = 0;
       node.traverse(o => { if (o.isMesh) all++; });
       node.traverseVisible(o => { if (o.isMesh) shown++; });
@@ -48,24 +225,42 @@
           x0 = Math.min(x0, px); x1 = Math.max(x1, px);
           y0 = Math.min(y0, py); y1 = Math.max(y1, py);
         }
+      const lr = labels[i].getBoundingClientRect();
       return {id: r.id, name: r.name, meshes: all, visible_meshes: shown,
-              screen_box: [x0, y0, x1, y1].map(Math.round)};
+              screen_box: [x0, y0, x1, y1].map(Math.round),
+              label: {text: labels[i].textContent,
+                      box: [lr.left - rect.left, lr.top - rect.top, lr.right - rect.left,
+                            lr.bottom - rect.top].map(Math.round)}};
     });
-    const edges = manifest.edges.filter(([i, j]) => {
-      let o = viewer.scene_tree.find(["lagcons", "edges", i + "_" + j]).object, on = true;
+    const edges = manifest.edges.filter((e, k) => {
+      let o = edgeNodes[k], on = true;
       for (; o; o = o.parent) on = on && o.visible;
       return on;
     });
     const f = frameAt(t);
-    return {time: t, frame: f, graph: manifest.frame_graph[f], robots: robots, edges: edges,
-            size: [size.x, size.y]};
+    // the panel's extent: its element and everything drawn inside it (collapsed: the button)
+    let panel = viewer.gui.domElement.getBoundingClientRect();
+    for (const el of [viewer.gui.domElement, ...viewer.gui.domElement.querySelectorAll("*")]) {
+      const b = el.getBoundingClientRect();
+      if (b.width > 0 && b.height > 0 && getComputedStyle(el).visibility !== "hidden") {
+        panel = panel.width > 0 && panel.height > 0 ? new DOMRect(
+          Math.min(panel.left, b.left), Math.min(panel.top, b.top),
+          Math.max(panel.right, b.right) - Math.min(panel.left, b.left),
+          Math.max(panel.bottom, b.bottom) - Math.min(panel.top, b.top)) : b;
+      }
+    }
+    return {time: t, frame: f, graph: manifest.frame_graph[f],
+            graph_name: "G" + (manifest.frame_graph[f] + 1), robots: robots, edges: edges,
+            size: [size.x, size.y], overlay: overlay.textContent, view: currentView,
+            panel: [panel.left - rect.left, panel.top - rect.top, panel.right - rect.left,
+                    panel.bottom - rect.top].map(Math.round),
+            panel_open: !viewer.gui.closed, fit: lastFit};
   }
   function seekFromHash() {
     const args = new URLSearchParams(location.hash.slice(1));
     const w = parseInt(args.get("w")), h = parseInt(args.get("h"));
     if (w > 0 && h > 0) {
-      const pane = document.getElementById("meshcat-pane");
-      pane.style.width = w + "px"; pane.style.height = h + "px";
+      stage.style.width = w + "px"; stage.style.height = h + "px";
       // the viewer resizes to the window on load and on resize: keep w x h instead
       const resize = Object.getPrototypeOf(viewer).set_3d_pane_size;
       viewer.set_3d_pane_size = (ww, hh) => resize.call(viewer, ww || w, hh || h);
@@ -76,29 +271,28 @@
         viewer.scene_tree.find(["lagcons", part]).object.visible = false;
       }
     }
+    const wanted = args.get("view");
+    fit(wanted in VIEWS ? wanted : currentView);
     const t = parseFloat(args.get("t"));
     if (!isFinite(t)) return false;
-    viewer.animator.pause();
-    viewer.animator.seek(t);
-    viewer.animator.display_progress(t);
+    animator.pause();
+    animator.seek(t);
+    animator.display_progress(t);
     const s = state(t);
     document.getElementById("lagcons-state").textContent = JSON.stringify(s);
     document.body.dataset.lagconsReady = "1";
     return true;
   }
   window.lagconsState = state;
+  window.lagconsFit = fit;
   if (!seekFromHash()) {
-    viewer.gui.open();
-    document.getElementById("lagcons-state").textContent = JSON.stringify(state(0));
+    if (!manifest.autoplay) animator.pause();
+    sync();
+    document.getElementById("lagcons-state").textContent = JSON.stringify(state(now()));
     document.body.dataset.lagconsReady = "1";
   }
   window.addEventListener("hashchange", seekFromHash);
-  (function tick() {
-    const f = frameAt(viewer.animator.time);
-    const g = manifest.frame_graph[f];
-    overlay.textContent = `${manifest.title}   t = ${(f / manifest.fps).toFixed(2)} s   graph ${g}`;
-    requestAnimationFrame(tick);
-  })();
+  window.addEventListener("resize", () => { viewer.set_3d_pane_size(); fit(currentView); });
 })().catch(e => {
   document.getElementById("lagcons-state").textContent = JSON.stringify({error: String(e)});
   document.body.dataset.lagconsReady = "error";

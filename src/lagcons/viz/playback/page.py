@@ -9,12 +9,20 @@ The page honours a URL fragment ``#t=<seconds>``: it seeks the animation to that
 time, pauses it, and writes the page state as JSON into the hidden element
 ``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
 Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
-those groups (for comparing a screenshot with an empty scene). The state::
+those groups (for comparing a screenshot with an empty scene), ``&view=top``
+picks a preset view. The state::
 
-    {"time": 3.2, "frame": 160, "graph": 1,
+    {"time": 3.2, "frame": 160, "graph": 1, "graph_name": "G2",
      "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
-                 "screen_box": [x0, y0, x1, y1]}, ...],   # pixels, origin top left
-     "edges": [[i, j], ...]}                               # edges drawn at that time
+                 "screen_box": [x0, y0, x1, y1],           # pixels, origin top left
+                 "label": {"text": "0 arm", "box": [x0, y0, x1, y1]}}, ...],
+     "edges": [[i, j], ...],                               # edges drawn at that time
+     "overlay": "... t = 3.20 s graph G2 ...", "view": "iso",
+     "panel": [x0, y0, x1, y1], "panel_open": false}       # MeshCat's control panel
+
+The arrows' visibility is set by the page from the frame shown, the same
+frame as the overlay's (not by the animation's visibility tracks, whose
+float32 key times fall just after an exact switch time).
 
 ``robots`` and ``edges`` are read back from the three.js scene itself (object
 visibility after the seek), not copied from the trajectory, so a test can
@@ -36,7 +44,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy.typing as npt
 
-from ...errors import PlaybackError
+from ...errors import InvalidArgumentError, PlaybackError
 from .scene import Colours, _build_scene, _Scene
 
 if TYPE_CHECKING:
@@ -98,9 +106,85 @@ def _encode_payload(scene: _Scene) -> tuple[bytes, int, int]:
     return gzip.compress(raw, compresslevel=6, mtime=0), len(table), refs
 
 
-def _page(scene: _Scene, title: str) -> tuple[str, dict[str, Any]]:
+_VIEWS = ("iso", "front", "side", "top")
+
+_CSS = """
+body { margin: 0; overflow: hidden; font: 12px sans-serif; }
+#lagcons-stage { position: relative; width: 100vw; height: 100vh; overflow: hidden; }
+#meshcat-pane { width: 100%; height: 100%; overflow: hidden; }
+#lagcons-overlay { position: absolute; left: 8px; bottom: 38px; font: 14px sans-serif;
+  height: 19px;
+  color: #fff; text-shadow: 0 0 3px #000; pointer-events: none; white-space: nowrap; }
+#lagcons-legend { position: absolute; left: 6px; top: 4px; padding: 2px 6px;
+  background: rgba(255,255,255,0.85); border-radius: 4px; font-size: 11px; line-height: 1.3;
+  pointer-events: none; max-width: calc(100% - 270px); }
+#lagcons-bar { position: absolute; left: 0; right: 0; bottom: 0; display: flex; gap: 4px;
+  flex-wrap: nowrap; align-items: center; padding: 4px 6px; background: rgba(20,20,30,0.8);
+  color: #fff; white-space: nowrap; }
+#lagcons-bar button, #lagcons-bar select { font: 12px sans-serif; padding: 1px 4px; }
+#lagcons-bar button.on { font-weight: bold; outline: 2px solid #8cf; }
+#lagcons-time { flex: 1 1 auto; min-width: 40px; margin: 0 2px; }
+#lagcons-clock { font-variant-numeric: tabular-nums; }
+.lagcons-label { position: absolute; transform: translate(-50%, -100%); padding: 0 4px;
+  background: rgba(255,255,255,0.88); border: 2px solid #444; border-radius: 8px;
+  font: 11px sans-serif; white-space: nowrap; pointer-events: none; }
+"""
+
+
+def _controls_html(fps: float) -> str:
+    """The legend and the control bar (play, a full-width time slider, speeds, loop, views)."""
+    speeds = "".join(
+        f'<option value="{v}"{" selected" if v == 1 else ""}>{v:g}x</option>'
+        for v in (0.25, 0.5, 1, 2, 4)
+    )
+    views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS)
+    return f"""<div id="lagcons-legend">arrow <b>j &rarr; i</b>: robot i receives from robot j,
+in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
+<div id="lagcons-bar"><button id="lagcons-play" title="play / pause">&#9654;</button>
+<input id="lagcons-time" type="range" min="0" value="0" step="{1 / fps:g}" title="time [s]">
+<span id="lagcons-clock"></span>
+<select id="lagcons-speed" title="playback speed">{speeds}</select>
+<label title="replay in a loop"><input id="lagcons-loop" type="checkbox">loop</label>
+<span id="lagcons-views">{views}</span></div>"""
+
+
+def _delays_text(trajectory: Any) -> str | None:
+    """The overlay's delay text (HTML), or None without delays."""
+    import numpy as np
+
+    settings = getattr(trajectory, "settings", None) or {}
+    delays = settings.get("delays")
+    if delays is None:
+        return None
+    d = np.asarray(delays, dtype=float)
+    positive = d[d > 0]
+    if positive.size == 0:
+        return None
+    if np.allclose(positive, positive[0]):
+        return f"<i>T<sub>ij</sub></i> = {positive[0]:g} s"
+    return f"<i>T<sub>ij</sub></i> from {positive.min():g} to {positive.max():g} s"
+
+
+def _page(
+    scene: _Scene,
+    title: str,
+    *,
+    delays: str | None = None,
+    loop: bool = False,
+    autoplay: bool = True,
+    view: str = "iso",
+    fov: float = 35.0,
+) -> tuple[str, dict[str, Any]]:
     payload, unique, refs = _encode_payload(scene)
-    manifest = {**scene.manifest, "title": title}
+    manifest = {
+        **scene.manifest,
+        "title": title,
+        "delays": delays,
+        "loop": loop,
+        "autoplay": autoplay,
+        "view": view,
+        "fov": fov,
+    }
     js = _page_js().replace("__REFLEN__", str(len(_MESH_REF))).replace("__REF__", _MESH_REF)
     esc_title = title.replace("&", "&amp;").replace("<", "&lt;")
     data = base64.b64encode(payload).decode()
@@ -108,15 +192,11 @@ def _page(scene: _Scene, title: str) -> tuple[str, dict[str, Any]]:
     html = f"""<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{esc_title}</title>
-<style>
-body {{ margin: 0; }}
-#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
-#lagcons-overlay {{ position: absolute; left: 8px; bottom: 8px; font: 14px sans-serif;
-  color: #fff; text-shadow: 0 0 3px #000; pointer-events: none; }}
-</style></head>
+<style>{_CSS}</style></head>
 <body>
-<div id="meshcat-pane"></div>
+<div id="lagcons-stage"><div id="meshcat-pane"></div>
 <div id="lagcons-overlay"></div>
+{_controls_html(float(scene.manifest["fps"]))}</div>
 <pre id="lagcons-state" hidden></pre>
 <script type="application/json" id="lagcons-manifest">{manifest_json}</script>
 <script type="application/octet-stream" id="lagcons-data">{data}</script>
@@ -130,6 +210,12 @@ body {{ margin: 0; }}
     return html, stats
 
 
+def _flag(value: object, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise InvalidArgumentError(f"{name} = {value!r} is not a bool", value=value, valid=bool)
+    return value
+
+
 def export_html(
     trajectory: Trajectory,
     robots: Sequence[Robot],
@@ -141,13 +227,21 @@ def export_html(
     colors: Colours = None,
     title: str | None = None,
     edge_height: float | None = None,
+    loop: bool = False,
+    autoplay: bool = True,
+    view: str = "iso",
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
 
     The page needs no network and no server: the MeshCat viewer's JavaScript is
     inlined, the scene is embedded (gzip, base64) and unpacked in the browser.
-    It has play, pause and a time scrubber ("Open Controls" > Animations), and
-    honours ``page.html#t=<seconds>`` (see the module docstring).
+    A bar along the bottom has play/pause, a time slider spanning the page,
+    preset speeds, a loop switch and preset views (iso, front, side, top; the
+    camera is fitted to the fleet's box over the run and to the window, clear
+    of the bars; MeshCat's own panel starts collapsed). Each robot carries a
+    label "i name"; a legend explains the arrows; the overlay shows the time,
+    the active graph G_k (graph index k - 1) and the delays. The page honours
+    ``page.html#t=<seconds>`` (see the module docstring).
 
     Parameters
     ----------
@@ -177,6 +271,12 @@ def export_html(
     edge_height:
         Height [m] added to the arrow ends; default 0.1 x the largest reach
         for bases, 0 for end effectors.
+    loop:
+        Replay from the start at the end (a switch on the page too).
+    autoplay:
+        Start playing when the page opens (else paused at the start).
+    view:
+        The first camera view: ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
 
     Returns
     -------
@@ -185,6 +285,11 @@ def export_html(
     from ..._io import atomic_write_text, check_file_target
 
     check_file_target(path)  # before the scene is built: a bad path fails fast
+    loop, autoplay = _flag(loop, "loop"), _flag(autoplay, "autoplay")
+    if view not in _VIEWS:
+        raise InvalidArgumentError(
+            f"view = {view!r} is not a preset view", value=view, valid=_VIEWS
+        )
     scene = _build_scene(
         trajectory,
         robots,
@@ -195,5 +300,7 @@ def export_html(
         edge_height=edge_height,
     )
     title = title if title is not None else f"lagcons: {_count(len(robots), 'robot')}"
-    html, _ = _page(scene, title)
+    html, _ = _page(
+        scene, title, delays=_delays_text(trajectory), loop=loop, autoplay=autoplay, view=view
+    )
     return atomic_write_text(path, html)

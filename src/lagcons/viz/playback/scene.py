@@ -522,8 +522,11 @@ def _build_scene(
                 )
         commands.append({"__animations__": animations})
 
+    # arrow sizes follow the typical robot (the median reach), so one large arm in a
+    # fleet of small ones does not make the arrows dwarf the others
+    typical = float(np.median([kinematic_reach(r.model) for r in robots]))
     edges, edge_commands, edge_animations = _edge_scene(
-        adj, gi[samples], anchors, palette, reach, edge_height
+        adj, gi[samples], anchors, palette, reach, edge_height, size=typical
     )
     commands.extend(edge_commands)
     animations = [a for c in commands if "__animations__" in c for a in c["__animations__"]]
@@ -545,8 +548,16 @@ def _build_scene(
         "fps": float(fps),
         "frames": int(n_frames),
         "t0": float(t[0]),
-        "robots": [{"id": r, "name": nm} for r, nm in zip(robot_ids, robot_names, strict=False)],
+        "robots": [
+            {"id": r, "name": nm, "colour": f"#{palette[i]:06x}"}
+            for i, (r, nm) in enumerate(zip(robot_ids, robot_names, strict=True))
+        ],
         "edges": [list(e) for e in edges],
+        # the edges (i, j) of each graph k (G_{k+1} in every display)
+        "graph_edges": [
+            [[int(i), int(j)] for i, j in zip(*np.nonzero(a > 0), strict=True) if i != j]
+            for a in adj
+        ],
         "frame_graph": gi[samples].tolist(),
     }
     return _Scene(commands, manifest)
@@ -565,14 +576,21 @@ def _edge_scene(
     palette: list[int],
     reach: float,
     lift: float,
+    *,
+    size: float | None = None,
 ) -> tuple[list[tuple[int, int]], list[dict], list[tuple[str, list[dict]]]]:
-    """Arrows j -> i for every edge (i, j) present in some graph; visibility per frame."""
+    """Arrows j -> i for every edge (i, j) present in some graph; visibility per frame.
+
+    ``reach`` [m] sets the end margins, ``size`` [m] (default ``reach``) the
+    shaft and head radii.
+    """
+    size = reach if size is None else size
     n = adj.shape[1]
     present = adj > 0
     present[:, np.arange(n), np.arange(n)] = False
     union = np.any(present, axis=0)
     edges = [(int(i), int(j)) for i, j in zip(*np.nonzero(union), strict=False)]
-    shaft_r, head_r = 0.018 * reach, 0.05 * reach
+    shaft_r, head_r = 0.018 * size, 0.05 * size
     commands: list[dict] = []
     animations: list[tuple[str, list[dict]]] = []
     up = np.array([0.0, 0.0, 1.0])
