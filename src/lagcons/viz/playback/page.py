@@ -18,7 +18,9 @@ picks a preset view. The state::
                  "label": {"text": "0 arm", "box": [x0, y0, x1, y1]}}, ...],
      "edges": [[i, j], ...],                               # edges drawn at that time
      "overlay": "... t = 3.20 s graph G2 ...", "view": "iso",
-     "panel": [x0, y0, x1, y1], "panel_open": false}       # MeshCat's control panel
+     "panel": [x0, y0, x1, y1], "panel_open": false,      # MeshCat's control panel
+     "fit": {"view": "iso", "size": [w, h], "reserved": {"top": px, "bottom": px},
+             "distance": m, "calls": 1}}                 # the last camera fit
 
 The arrows' visibility is set by the page from the frame shown, the same
 frame as the overlay's (not by the animation's visibility tracks, whose
