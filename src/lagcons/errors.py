@@ -36,6 +36,7 @@ __all__ = [
     "TrajectoryFileError",
     "PlaybackError",
     "OutputError",
+    "ClusterError",
 ]
 
 
@@ -168,3 +169,7 @@ class PlaybackError(LagconsError, RuntimeError):
 class OutputError(InvalidArgumentError):
     """An output path cannot be written: it is a file, a link or under a file, a folder
     holding files lagcons did not write (without ``force``), or not writable."""
+
+
+class ClusterError(LagconsError, RuntimeError):
+    """A study could not use its Dask cluster: no scheduler at the address, or workers lost."""

@@ -30,6 +30,8 @@ __all__ = [
     "Push",
     "BuiltScenario",
     "load_scenario",
+    "parse_scenario_document",
+    "read_scenario_document",
     "scenarios_dir",
     "shipped_scenario",
 ]
@@ -609,6 +611,28 @@ def load_scenario(path: str | os.PathLike[str], *, base_dir: str | Path | None =
     except tomllib.TOMLDecodeError as exc:
         reader.error(f"not valid TOML: {exc}", None, None, "a TOML document")
     return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, text)
+
+
+def read_scenario_document(path: str | os.PathLike[str]) -> tuple[dict[str, Any], str]:
+    """The TOML document of a scenario file, unvalidated, and its text (studies edit it).
+
+    Raises :class:`~lagcons.errors.ScenarioError` as :func:`load_scenario` does for
+    a missing, unreadable or malformed file.
+    """
+    scenario = load_scenario(path)  # the same checks, and the file itself must be valid
+    return tomllib.loads(scenario.text), scenario.text
+
+
+def parse_scenario_document(
+    doc: dict[str, Any], path: str | os.PathLike[str], *, base_dir: str | Path | None = None
+) -> Scenario:
+    """Validate a scenario given as a TOML document (a dict), as if read from ``path``.
+
+    Errors name ``path`` and the key, as :func:`load_scenario`'s do; relative
+    ``urdf`` paths are resolved against ``base_dir`` (default: ``path``'s folder).
+    """
+    p = Path(path)
+    return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, "")
 
 
 def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenario:
