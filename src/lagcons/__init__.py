@@ -123,3 +123,8 @@ __all__ += [
     "summarize",
     "format_summary",
 ]
+# --- studies and the paper's analysis quantities (issue 12) ---
+# dask, pandas and matplotlib are imported only when a study runs or is loaded.
+from .study import load_study, read_study, run_study  # noqa: E402
+
+__all__ += ["load_study", "read_study", "run_study"]

@@ -167,6 +167,39 @@ def _parser() -> argparse.ArgumentParser:
         help="stop the viewer after this many seconds (default: wait for Ctrl-C)",
     )
     _debug_option(play)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a study (grid, repeats, samples of a scenario) on a Dask cluster",
+        description=(
+            "Validate every run of a study file, then run those not finished yet in the "
+            "study folder on Dask: a local cluster of single-threaded worker processes "
+            "(one per core, or --workers) started and stopped here, or the cluster of "
+            "--scheduler. Each finished run's row is written at once to DIR/runs/; a rerun "
+            "skips finished runs; Ctrl-C or SIGTERM loses only the runs in flight. Then "
+            "writes DIR/study.parquet and the figures. A folder of another (or a changed) "
+            "study file is refused unless --force."
+        ),
+    )
+    sweep.add_argument("study", type=Path, help="the study file (.toml)")
+    sweep.add_argument("--out", type=Path, required=True, help="the study folder")
+    sweep.add_argument(
+        "--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler, tcp://HOST:PORT"
+    )
+    sweep.add_argument(
+        "--workers", type=int, default=None, metavar="N", help="local workers (default: cores)"
+    )
+    sweep.add_argument("--quiet", action="store_true", help="no progress line, no summary")
+    _force_option(sweep)
+    _debug_option(sweep)
+
+    plot_study = sub.add_parser(
+        "plot-study",
+        help="redraw a study's table and figures from its rows",
+        description="Rewrite DIR/study.parquet and the figures of a study folder from DIR/runs/.",
+    )
+    plot_study.add_argument("dir", type=Path, help="a folder written by 'lagcons sweep'")
+    _debug_option(plot_study)
     return p
 
 
@@ -307,7 +340,44 @@ def _cmd_play(args: argparse.Namespace) -> int:
     return 0
 
 
-_COMMANDS = {"run": _cmd_run, "demo": _cmd_demo, "check": _cmd_check, "play": _cmd_play}
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .study import read_study, run_study
+
+    study = read_study(args.study)
+    if not args.quiet:
+        print(f"study {study.name}: {len(study.runs)} runs over {', '.join(study.axes) or '-'}")
+    res = run_study(
+        study,
+        args.out,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        force=args.force,
+        progress=False if args.quiet else None,
+    )
+    if not args.quiet:
+        print(
+            f"study {study.name}: {res.total} runs: {res.ok} ok, {res.failed} failed, "
+            f"{res.skipped} skipped as finished; {res.wall_time:.1f} s; wrote {res.out_dir}"
+        )
+    return 0
+
+
+def _cmd_plot_study(args: argparse.Namespace) -> int:
+    from .study.table import write_outputs
+
+    files = write_outputs(args.dir)
+    print(f"wrote {', '.join(files)} in {args.dir}")
+    return 0
+
+
+_COMMANDS = {
+    "run": _cmd_run,
+    "demo": _cmd_demo,
+    "check": _cmd_check,
+    "play": _cmd_play,
+    "sweep": _cmd_sweep,
+    "plot-study": _cmd_plot_study,
+}
 
 
 class _Stopped(BaseException):

@@ -1,0 +1,398 @@
+"""Running a study on Dask distributed: a local cluster by default, or any scheduler.
+
+The study folder ``DIR`` holds ``study.json`` (the study's digest and run ids:
+it marks the folder as a study), ``study.toml`` (a copy of the study file),
+``runs/<run id>.json`` (one row per finished run, each written atomically as
+soon as the run finishes), ``study.parquet`` (the table) and the figures. A
+rerun skips every run whose row is on disk; an interruption loses only the runs
+in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import ClusterError, OutputError
+from .spec import Run, Study
+
+__all__ = ["StudyResult", "run_study", "execute_run", "run_metrics", "check_study_folder"]
+
+STUDY_MARKER = "study.json"
+"""The file that marks a folder as a study folder (its digest and run ids)."""
+_FORMAT = "lagcons-study"
+ROWS = "runs"
+"""The subfolder of the study folder holding one JSON row per finished run."""
+
+
+@dataclass(frozen=True)
+class StudyResult:
+    """What :func:`run_study` did: the folder, counts of runs, the wall time [s] and files."""
+
+    out_dir: Path
+    total: int
+    skipped: int
+    ok: int
+    failed: int
+    wall_time: float
+    files: tuple[str, ...]
+
+
+def run_metrics(
+    trajectory: Any, *, predict_decay: bool = False, topology: Any = None
+) -> dict[str, Any]:
+    """The metrics of one run, JSON-compatible (NaN for what does not apply).
+
+    ``final_consensus_error`` [rad], ``time_to_consensus`` (1e-3 rad, and stay;
+    NaN when never) [s], ``converged``, ``final_velocity_norm`` [rad/s],
+    ``peak_torque`` (per robot, max over time and joints) [N m] and
+    ``peak_torque_max``, ``consensus_value`` (m,) [rad], the L2 / L_inf norms of
+    :func:`lagcons.analysis.signal_norms`, ``decay_rate`` (measured, 1/s) and,
+    with ``predict_decay``, ``l2_predicted`` / ``l1_predicted`` (eq. (9) for
+    ``topology`` over the run's horizon).
+    """
+    from ..analysis import fit_decay_bound, measured_decay_rate, signal_norms
+    from ..sim.summary import summarize
+
+    summary = summarize(trajectory)
+    ttc = summary["time_to_1e-3"]
+    row: dict[str, Any] = {
+        "final_consensus_error": summary["final_consensus_error"],
+        "time_to_consensus": math.nan if ttc is None else float(ttc),
+        "converged": ttc is not None,
+        "final_velocity_norm": summary["final_velocity_norm"],
+        "peak_torque": summary["peak_torque"],
+        "peak_torque_max": max(summary["peak_torque"]),
+        "consensus_value": summary["consensus_value"],
+        **signal_norms(trajectory),
+        "decay_rate": measured_decay_rate(trajectory),
+    }
+    if predict_decay:
+        bound = fit_decay_bound(topology, float(trajectory.t[-1]))
+        row["l2_predicted"], row["l1_predicted"] = bound.l2, bound.l1
+    return row
+
+
+_METRIC_KEYS = (
+    "final_consensus_error",
+    "time_to_consensus",
+    "final_velocity_norm",
+    "peak_torque_max",
+    "s_L2",
+    "s_Linf",
+    "qE_L2",
+    "qE_Linf",
+    "xiE_L2",
+    "xiE_Linf",
+    "consensus_error_L2",
+    "decay_rate",
+)
+
+
+def execute_run(
+    document: dict[str, Any], scenario_path: str, run_id: str, predict_decay: bool
+) -> dict[str, Any]:
+    """Run one study run (on a Dask worker) and return its row; never raises for the run.
+
+    A run that raises (bad combination, step above the limit, divergence) gives
+    a row with ``status = "failed"``, the error's type and one-line message, and
+    ``diverged``/``diverged_at`` [s] for a :class:`~lagcons.SimulationDiverged`.
+    """
+    from .. import __version__
+    from ..errors import SimulationDiverged
+    from ..scenario.parse import parse_scenario_document
+    from ..sim.simulator import simulate
+
+    row: dict[str, Any] = {
+        "run_id": run_id,
+        "status": "ok",
+        "error_type": None,
+        "error": None,
+        "diverged": False,
+        "diverged_at": math.nan,
+        "worker": socket.gethostname(),
+        "pid": os.getpid(),
+        "versions": json.dumps({"lagcons": __version__}),
+    }
+    wall0 = time.perf_counter()
+    try:
+        scenario = parse_scenario_document(document, scenario_path)
+        built = scenario.build()
+        traj = simulate(
+            built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
+        )
+        row.update(run_metrics(traj, predict_decay=predict_decay, topology=built.topology))
+        row["versions"] = json.dumps(traj.settings.get("versions", {}), sort_keys=True, default=str)
+    except Exception as exc:  # recorded in the row: a failing run does not stop the study
+        row["status"] = "failed"
+        row["error_type"] = type(exc).__name__
+        row["error"] = " ".join(str(exc).split())
+        if isinstance(exc, SimulationDiverged):
+            row["diverged"] = True
+            row["diverged_at"] = float(exc.time)
+        for key in _METRIC_KEYS:
+            row.setdefault(key, math.nan)
+        row.setdefault("converged", False)
+    row["wall_time"] = time.perf_counter() - wall0
+    return row
+
+
+def _row_path(folder: Path, run_id: str) -> Path:
+    return folder / ROWS / f"{run_id}.json"
+
+
+def read_row(folder: Path, run_id: str) -> dict[str, Any] | None:
+    """The row of a finished run, or None when there is none (or it is unreadable)."""
+    path = _row_path(folder, run_id)
+    try:
+        row = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return row if isinstance(row, dict) and row.get("run_id") == run_id else None
+
+
+def check_study_folder(out_dir: str | os.PathLike[str], study: Study, *, force: bool) -> Path:
+    """Refuse an output folder a study may not write into; return it absolute.
+
+    Accepted: a new or empty folder, or a study folder of the same study (its
+    ``study.json`` digest equal). Refused (:class:`~lagcons.errors.OutputError`)
+    unless ``force``: a study folder of another study file (a changed study),
+    and a folder holding anything else (then ``force`` writes the study's files
+    beside what is there). A file, a link or a path under a file is always refused.
+    """
+    from .._io import check_file_target
+
+    p = Path(out_dir).absolute()
+    if p.is_symlink() or (p.exists() and not p.is_dir()):
+        raise OutputError(
+            f"{str(p)!r} is not a folder (a file or a link); choose another --out",
+            value=str(p),
+            valid="a new folder, an empty one, or a study folder",
+        )
+    check_file_target(p / STUDY_MARKER)  # parents must be folders
+    if not p.exists():
+        return p
+    present = sorted(q.name for q in p.iterdir())
+    if not present:
+        return p
+    marker = p / STUDY_MARKER
+    try:
+        doc = json.loads(marker.read_text(encoding="utf-8")) if marker.is_file() else None
+    except (OSError, ValueError):
+        doc = None
+    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
+        if force:
+            return p
+        raise OutputError(
+            f"{str(p)!r} holds files that are not a lagcons study ({', '.join(present[:4])}); "
+            "choose another --out, or pass --force to write the study beside them",
+            value=str(p),
+            valid="a new folder, an empty one, or a study folder",
+        )
+    if doc.get("digest") != study.digest and not force:
+        raise OutputError(
+            f"{str(p)!r} holds the study {doc.get('name')!r} of another study file (or of a "
+            f"changed one, {doc.get('study_file')!r}); choose another --out, or pass --force "
+            "to run this study there (rows of runs with the same scenario are kept)",
+            value=str(p),
+            valid="the same study file, or --force",
+        )
+    return p
+
+
+def _marker(study: Study) -> dict[str, Any]:
+    return {
+        "format": _FORMAT,
+        "version": 1,
+        "name": study.name,
+        "study_file": str(study.path),
+        "scenario": str(study.scenario_path),
+        "digest": study.digest,
+        "axes": {
+            "grid": list(study.grid),
+            "sample": list(study.sample),
+            "repeat": list(study.repeat),
+        },
+        "runs": [{"run_id": r.run_id, "varied": dict(r.varied)} for r in study.runs],
+    }
+
+
+def _eta(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+
+
+class _Progress:
+    """One line on stderr (a terminal): runs done / total, failed, ETA."""
+
+    def __init__(self, total: int, skipped: int, enabled: bool) -> None:
+        self.total, self.skipped, self.enabled = total, skipped, enabled
+        self.done = self.failed = 0
+        self.t0 = time.monotonic()
+
+    def update(self, failed: bool) -> None:
+        self.done += 1
+        self.failed += int(failed)
+        if not self.enabled:
+            return
+        todo = self.total - self.skipped
+        rate = self.done / max(time.monotonic() - self.t0, 1e-9)
+        eta = (todo - self.done) / rate if rate > 0 else math.inf
+        sys.stderr.write(
+            f"\rruns {self.skipped + self.done}/{self.total} done, {self.failed} failed, "
+            f"ETA {_eta(eta)} "
+        )
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.done:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
+    """(client, cluster or None): a new LocalCluster, or a Client of ``scheduler``."""
+    try:
+        from dask.distributed import Client, LocalCluster
+    except ImportError as exc:  # pragma: no cover - a dependency
+        raise ClusterError(
+            f"dask.distributed is not installed ({exc})",
+            value=None,
+            valid="pip install 'dask[distributed]'",
+        ) from exc
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout=10, set_as_default=False), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ClusterError(
+                f"no Dask scheduler answers at {scheduler!r} ({' '.join(str(exc).split())}); "
+                "start one with 'dask scheduler' and 'dask worker ADDRESS'",
+                value=scheduler,
+                valid="the address of a running scheduler, tcp://HOST:PORT",
+            ) from exc
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",  # a free port: no clash with other clusters (8787)
+        scheduler_port=0,
+        host="127.0.0.1",
+        silence_logs=50,  # logging.CRITICAL: the progress line stays readable
+    )
+    try:
+        return Client(cluster, set_as_default=False), cluster
+    except BaseException:
+        cluster.close()
+        raise
+
+
+def run_study(
+    study: Study,
+    out_dir: str | os.PathLike[str],
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    force: bool = False,
+    progress: bool | None = None,
+    figures: bool = True,
+    on_row: Callable[[dict[str, Any]], None] | None = None,
+) -> StudyResult:
+    """Run every run of ``study`` not yet finished in ``out_dir``, then write the table.
+
+    ``scheduler`` (``tcp://HOST:PORT``) submits to an existing Dask cluster
+    (its workers must import the same lagcons and reach the scenario's URDF
+    files); otherwise a ``LocalCluster`` of ``workers`` (default: the cores)
+    single-threaded worker processes is started and stopped here. Each finished
+    run's row is written atomically to ``out_dir/runs/<run id>.json`` at once; a
+    failing run is recorded with its error. ``progress`` (default: stderr is a
+    terminal) shows runs done / failed and the ETA. Raises
+    :class:`~lagcons.errors.OutputError` for a refused folder
+    (:func:`check_study_folder`) and :class:`~lagcons.errors.ClusterError`
+    for an unreachable scheduler or runs lost with their workers (rows of the
+    others are kept; rerun to compute the lost ones).
+    """
+    from .._io import atomic_write_text
+    from .table import write_outputs
+
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ClusterError(
+            f"workers = {workers!r} is not an integer >= 1", value=workers, valid=">= 1"
+        )
+    folder = check_study_folder(out_dir, study, force=force)
+    wall0 = time.perf_counter()
+    (folder / ROWS).mkdir(parents=True, exist_ok=True)
+    atomic_write_text(
+        folder / STUDY_MARKER, json.dumps(_marker(study), indent=1, default=str) + "\n"
+    )
+    atomic_write_text(folder / "study.toml", study.text)
+    todo: list[Run] = [r for r in study.runs if read_row(folder, r.run_id) is None]
+    skipped = len(study.runs) - len(todo)
+    bar = _Progress(len(study.runs), skipped, sys.stderr.isatty() if progress is None else progress)
+    lost: list[str] = []
+    if todo:
+        client, cluster = _client(scheduler, workers)
+        bar.t0 = time.monotonic()  # the ETA counts run time, not the cluster's start
+        try:
+            from dask.distributed import as_completed
+
+            futures: dict[Any, Run] = {}
+            for run in todo:
+                fut = client.submit(
+                    execute_run,
+                    dict(run.document),
+                    str(study.scenario_path),
+                    run.run_id,
+                    study.predict_decay,
+                    key=f"lagcons-run-{run.run_id}",
+                    pure=False,
+                )
+                futures[fut] = run
+            for fut in as_completed(list(futures), loop=client.loop):
+                run = futures.pop(fut)
+                if fut.status != "finished":  # the worker died or the scheduler lost it
+                    lost.append(run.run_id)
+                    continue
+                row = {**fut.result(), "index": run.index, **_varied_columns(run)}
+                atomic_write_text(
+                    _row_path(folder, run.run_id), json.dumps(row, default=str) + "\n"
+                )
+                bar.update(row["status"] != "ok")
+                if on_row is not None:
+                    on_row(row)
+        finally:
+            bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    files = write_outputs(folder, figures=figures)
+    rows = [read_row(folder, r.run_id) for r in study.runs]
+    failed = sum(1 for r in rows if r is not None and r["status"] != "ok")
+    ok = sum(1 for r in rows if r is not None and r["status"] == "ok")
+    if lost:
+        raise ClusterError(
+            f"{len(lost)} of {len(todo)} runs were lost with their workers (first: {lost[0]}); "
+            f"the {ok + failed} finished rows are kept in {str(folder)!r}: rerun for the rest",
+            value=lost,
+            valid="workers that stay up",
+        )
+    return StudyResult(
+        folder, len(study.runs), skipped, ok, failed, time.perf_counter() - wall0, files
+    )
+
+
+def _varied_columns(run: Run) -> dict[str, Any]:
+    """The varied keys as columns; lists (a delay matrix, a vector) as JSON text."""
+    return {k: (json.dumps(v) if isinstance(v, (list, dict)) else v) for k, v in run.varied.items()}

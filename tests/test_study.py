@@ -1,0 +1,394 @@
+"""Studies: study files, runs on a real Dask cluster, resume, failures, the table and figures."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import lagcons
+from lagcons.cli import main
+from lagcons.errors import OutputError, ScenarioError
+from lagcons.scenario.parse import read_scenario_document
+from lagcons.study import load_study, read_study, run_study
+from lagcons.study.run import execute_run, run_metrics
+from lagcons.study.spec import apply_overrides
+
+SRC = str(Path(lagcons.__file__).resolve().parents[1])
+ENV = {**os.environ, "PYTHONPATH": SRC}
+
+#: the issue's small study: a 2 x 2 grid x 2 seeds of a 1 s run of the paper's Simulation 2
+SMALL = """
+scenario = "paper_switching_delays"
+t_final = 1.0
+[grid]
+"delays" = [0.0, 0.5]
+"controller.alpha" = [1.0, 3.0]
+[repeat]
+"topology.seed" = { range = 2 }
+"""
+
+
+def write(tmp_path: Path, text: str, name: str = "study.toml") -> Path:
+    """Write a study file into tmp_path."""
+    path = tmp_path / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def same(a: object, b: object) -> bool:
+    """Equality with NaN equal to NaN (lists elementwise)."""
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b
+
+
+# -- study files -------------------------------------------------------------------------
+
+
+def test_runs_of_a_grid_with_repeats(tmp_path):
+    """A 2 x 2 grid with 2 repeats is 8 runs, repeats innermost, each with a distinct id."""
+    study = read_study(write(tmp_path, SMALL))
+    assert len(study.runs) == 8
+    assert study.axes == ("delays", "controller.alpha", "topology.seed")
+    assert [r.varied["topology.seed"] for r in study.runs[:4]] == [0, 1, 0, 1]
+    assert len({r.run_id for r in study.runs}) == 8
+    assert study.runs[3].overrides == {
+        "t_final": 1.0,
+        "delays": 0.0,
+        "controller.alpha": 3.0,
+        "topology.seed": 1,
+    }
+    scenario = study.scenario_of(study.runs[3])
+    assert scenario.controller["alpha"] == 3.0 and scenario.t_final == 1.0
+
+
+def test_run_ids_are_stable(tmp_path):
+    """The same run has the same id in two study files; a changed value changes it."""
+    a = read_study(write(tmp_path, SMALL, "a.toml"))
+    b = read_study(write(tmp_path, SMALL.replace("[0.0, 0.5]", "[0.5, 2.0]"), "b.toml"))
+    ids_a = {r.run_id: dict(r.varied) for r in a.runs}
+    ids_b = {r.run_id: dict(r.varied) for r in b.runs}
+    shared = set(ids_a) & set(ids_b)
+    assert len(shared) == 4 and all(ids_a[k]["delays"] == 0.5 for k in shared)
+
+
+def test_sampled_designs(tmp_path):
+    """[sample] draws count values per key inside the ranges, the same for the same seed."""
+    text = """
+    scenario = "paper_switching"
+    t_final = 1.0
+    [sample]
+    count = 6
+    seed = 3
+    "controller.alpha" = { uniform = [1.0, 4.0] }
+    "controller.Gamma" = { log_uniform = [0.1, 10.0] }
+    [repeat]
+    "topology.seed" = [5, 6]
+    """
+    study = read_study(write(tmp_path, text))
+    assert len(study.runs) == 12
+    alphas = [r.varied["controller.alpha"] for r in study.runs]
+    gammas = [r.varied["controller.Gamma"] for r in study.runs]
+    assert all(1.0 <= x <= 4.0 for x in alphas) and all(0.1 <= g <= 10.0 for g in gammas)
+    again = read_study(write(tmp_path, text, "again.toml"))
+    assert [r.run_id for r in again.runs] == [r.run_id for r in study.runs]
+
+
+def test_overrides_with_indices():
+    """apply_overrides sets dotted keys with list indices and leaves the document as it was."""
+    doc = {"robots": [{"paper_arm": 0}, {"paper_arm": 1}], "controller": {"alpha": 3.0}}
+    out = apply_overrides(doc, {"robots[1].perturb.spread": 0.2, "controller.K": 5.0})
+    assert out["robots"][1]["perturb"] == {"spread": 0.2}
+    assert out["controller"] == {"alpha": 3.0, "K": 5.0}
+    assert "perturb" not in doc["robots"][1]
+    with pytest.raises(ValueError, match=r"no element \[7\]"):
+        apply_overrides(doc, {"robots[7].paper_arm": 0})
+
+
+@pytest.mark.parametrize(
+    ("edit", "key", "words"),
+    [
+        (("controller.alpha", "controller.alpah"), "grid.controller.alpah", "did you mean 'alpha'"),
+        (("t_final = 1.0", "t_fianl = 1.0"), "t_fianl", "did you mean 't_final'"),
+        (("[grid]", "[gird]"), "gird", "did you mean 'grid'"),
+        (("[0.0, 0.5]", '["x", 0.5]'), "grid.delays", "'x' is not a number"),
+        (("[0.0, 0.5]", "[]"), "grid.delays", "not a non-empty list"),
+        (("{ range = 2 }", "{ rnage = 2 }"), "repeat.topology.seed", "did you mean 'range'"),
+        (("{ range = 2 }", "{ range = -1 }"), "repeat.topology.seed", "range = -1"),
+        (('"paper_switching_delays"', '"paper_swiching"'), "scenario", "no shipped scenario"),
+        (("t_final = 1.0", "t_final = -1.0"), "t_final", "is not > 0"),
+    ],
+)
+def test_bad_study_files(tmp_path, capsys, edit, key, words):
+    """A bad study file is refused before anything runs, with one line naming the key."""
+    path = write(tmp_path, SMALL.replace(*edit))
+    with pytest.raises(ScenarioError, match=words) as info:
+        read_study(path)
+    assert info.value.key == key and info.value.file == str(path)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"key '{key}'" in err and words in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_sample_tables(tmp_path):
+    """Unknown distributions and empty ranges in [sample] name the key."""
+    base = 'scenario = "paper_switching"\n[sample]\ncount = 2\n'
+    with pytest.raises(ScenarioError, match="did you mean 'log_uniform'"):
+        read_study(write(tmp_path, base + '"controller.K" = { loguniform = [1.0, 2.0] }\n'))
+    with pytest.raises(ScenarioError, match="0 < low < high") as info:
+        read_study(write(tmp_path, base + '"controller.K" = { log_uniform = [0.0, 2.0] }\n'))
+    assert info.value.key == "sample.controller.K"
+
+
+def test_folder_rules(tmp_path):
+    """A folder of other files, or of a changed study, is refused unless force."""
+    study = read_study(write(tmp_path, SMALL))
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="not a lagcons study"):
+        run_study(study, other)
+    assert (other / "notes.txt").read_text() == "mine" and len(list(other.iterdir())) == 1
+    with pytest.raises(lagcons.InvalidArgumentError, match="not a study folder"):
+        load_study(other)
+
+
+# -- running -----------------------------------------------------------------------------
+
+
+def test_a_failing_run_is_recorded():
+    """A run above the RK4 step limit gives a failed row with its error; it does not raise."""
+    study_doc = read_scenario_document(lagcons.shipped_scenario("paper_switching"))[0]
+    doc = apply_overrides(study_doc, {"t_final": 0.5, "controller.K": 3000.0})
+    row = execute_run(doc, str(lagcons.shipped_scenario("paper_switching")), "x", False)
+    assert row["status"] == "failed" and row["error_type"] == "StepSizeError"
+    assert "stability limit" in row["error"] and "\n" not in row["error"]
+    assert math.isnan(row["final_consensus_error"]) and row["converged"] is False
+
+
+@pytest.mark.slow
+def test_local_cluster_matches_simulate(tmp_path):
+    """8 runs on a local cluster of 2 workers: 8 rows, metrics bit-identical to simulate."""
+    study = read_study(write(tmp_path, SMALL))
+    res = run_study(study, tmp_path / "out", workers=2, progress=False)
+    assert (res.total, res.ok, res.failed, res.skipped) == (8, 8, 0, 0)
+    df = load_study(tmp_path / "out")
+    assert len(df) == 8 and (df["status"] == "ok").all()
+    assert len(set(df["pid"])) >= 1
+    table = __import__("pandas").read_parquet(tmp_path / "out" / "study.parquet")
+    assert list(table["run_id"]) == [r.run_id for r in study.runs]
+    assert (tmp_path / "out" / "stability_map.png").stat().st_size > 1000
+    for run, row in zip(study.runs, df.to_dict("records")):
+        built = study.scenario_of(run).build()
+        traj = lagcons.simulate(
+            built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
+        )
+        expected = run_metrics(traj)
+        summary = lagcons.summarize(traj)
+        assert row["final_consensus_error"] == summary["final_consensus_error"]
+        assert row["peak_torque_max"] == max(summary["peak_torque"])
+        for key, value in expected.items():
+            assert same(list(row[key]) if isinstance(value, list) else row[key], value), key
+        for key, value in run.varied.items():
+            assert row[key] == value
+
+
+def _free_port() -> int:
+    """A TCP port free on 127.0.0.1 now."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _gone(pid: int, timeout: float = 20.0) -> bool:
+    """Whether the process group ``pid`` has no process left within ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(0.1)
+    return False
+
+
+@pytest.mark.slow
+def test_sweep_on_a_scheduler(tmp_path, capsys):
+    """--scheduler runs the study on a 'dask scheduler' and one 'dask worker' started here."""
+    dask = str(Path(sys.executable).with_name("dask"))
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    common = {
+        "env": ENV,
+        "start_new_session": True,
+        "stdout": subprocess.DEVNULL,
+        "stderr": subprocess.DEVNULL,
+    }
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            **common,
+        )
+    ]
+    try:
+        procs.append(
+            subprocess.Popen(
+                [
+                    dask,
+                    "worker",
+                    address,
+                    "--nthreads",
+                    "1",
+                    "--no-nanny",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                **common,
+            )
+        )
+        from dask.distributed import Client
+
+        with Client(address, timeout=30) as client:
+            client.wait_for_workers(1, timeout=60)
+        path = write(tmp_path, SMALL)
+        assert (
+            main(
+                [
+                    "sweep",
+                    str(path),
+                    "--out",
+                    str(tmp_path / "out"),
+                    "--scheduler",
+                    address,
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
+        df = load_study(tmp_path / "out")
+        assert len(df) == 8 and (df["status"] == "ok").all()
+        assert set(df["pid"]) == {procs[1].pid}  # every run on the test's worker
+    finally:
+        for p in reversed(procs):
+            os.killpg(p.pid, signal.SIGTERM)
+            p.wait(timeout=30)
+    assert all(_gone(p.pid) for p in procs)
+    capsys.readouterr()
+
+
+@pytest.mark.slow
+def test_resume_after_interrupt(tmp_path):
+    """SIGINT mid-study keeps the finished rows; the rerun computes only the others."""
+    text = SMALL.replace("t_final = 1.0", "t_final = 8.0").replace("range = 2", "range = 4")
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "lagcons.cli",
+            "sweep",
+            str(path),
+            "--out",
+            str(out),
+            "--workers",
+            "2",
+            "--quiet",
+        ],
+        env=ENV,
+        start_new_session=True,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    rows = out / "runs"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not (rows.is_dir() and len(list(rows.glob("*.json")))):
+        time.sleep(0.02)
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert err.strip().count("\n") == 0 and "interrupted" in err
+    assert _gone(proc.pid)
+    assert not list(rows.glob(".*lagcons-tmp"))
+    finished = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in rows.glob("*.json")}
+    assert 1 <= len(finished) < 16
+    computed: list[str] = []
+    study = read_study(path)
+    res = run_study(
+        study, out, workers=2, progress=False, on_row=lambda r: computed.append(r["run_id"])
+    )
+    assert res.skipped == len(finished) and res.total == 16
+    assert not {f"{i}.json" for i in computed} & set(finished)
+    assert len(computed) == 16 - len(finished)
+    for name, (mtime, data) in finished.items():
+        assert (rows / name).stat().st_mtime_ns == mtime and (rows / name).read_bytes() == data
+    assert len(load_study(out)) == 16
+
+
+@pytest.mark.slow
+def test_failures_changed_study_and_redraw(tmp_path, capsys):
+    """A failing run is a row; a changed study is refused unless --force; plot-study redraws."""
+    text = """
+    scenario = "paper_switching"
+    t_final = 0.5
+    [grid]
+    "controller.K" = [30.0, 3000.0]
+    """
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    df = load_study(out)
+    assert list(df["status"]) == ["ok", "failed"]
+    assert df.loc[1, "error_type"] == "StepSizeError"
+    # the same command again: nothing to compute
+    res = run_study(read_study(path), out, workers=1, progress=False)
+    assert res.skipped == 2 and res.ok == 1 and res.failed == 1
+    changed = write(tmp_path, text.replace("0.5", "0.6"))
+    capsys.readouterr()
+    assert main(["sweep", str(changed), "--out", str(out), "--quiet"]) == 1
+    assert "another study file" in capsys.readouterr().err
+    assert (
+        main(["sweep", str(changed), "--out", str(out), "--workers", "1", "--quiet", "--force"])
+        == 0
+    )
+    forced = load_study(out)
+    assert list(forced["run_id"]) == [r.run_id for r in read_study(changed).runs]
+    assert len(list((out / "runs").glob("*.json"))) == 4  # the old study's rows are kept
+    for png in out.glob("*.png"):
+        png.unlink()
+    (out / "study.parquet").unlink()
+    assert main(["plot-study", str(out)]) == 0
+    assert (out / "study.parquet").is_file()
+    info = json.loads((out / "study.json").read_text())
+    assert len(info["runs"]) == 2
+
+
+def test_load_study_of_partial_rows(tmp_path):
+    """load_study reads the rows on disk, in study order, for an unfinished study too."""
+    study = read_study(write(tmp_path, SMALL))
+    out = tmp_path / "out"
+    from lagcons.study.run import _marker
+
+    (out / "runs").mkdir(parents=True)
+    (out / "study.json").write_text(json.dumps(_marker(study)))
+    for run in (study.runs[5], study.runs[2]):
+        row = {"run_id": run.run_id, "index": run.index, "status": "ok", **run.varied}
+        (out / "runs" / f"{run.run_id}.json").write_text(json.dumps(row))
+    df = load_study(out)
+    assert list(df["index"]) == [2, 5] and df.attrs["total"] == 8
+    assert np.all(df["delays"].to_numpy() == [0.0, 0.5])
