@@ -392,3 +392,28 @@ def test_load_study_of_partial_rows(tmp_path):
     df = load_study(out)
     assert list(df["index"]) == [2, 5] and df.attrs["total"] == 8
     assert np.all(df["delays"].to_numpy() == [0.0, 0.5])
+
+
+def test_shipped_stability_map_study():
+    """examples/stability_map.toml is valid: 5 delays x 4 alphas x 20 seeds = 400 runs."""
+    path = Path(__file__).resolve().parents[1] / "examples" / "stability_map.toml"
+    study = read_study(path)
+    assert len(study.runs) == 400 and list(study.grid) == ["delays", "controller.alpha"]
+
+
+def test_predicted_decay_in_a_row():
+    """predict_decay adds eq. (9)'s fitted l2 > 0 (the paper's switching) beside the measured."""
+    path = lagcons.shipped_scenario("paper_switching")
+    doc = apply_overrides(read_scenario_document(path)[0], {"t_final": 2.0})
+    row = execute_run(doc, str(path), "x", True)
+    assert row["status"] == "ok" and row["l2_predicted"] > 0 and row["l1_predicted"] >= 1
+
+
+@pytest.mark.slow
+def test_no_scheduler_at_the_address(tmp_path, capsys):
+    """--scheduler with nothing listening is one line naming the address, exit code 1."""
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    path = write(tmp_path, SMALL)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler", address]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"no Dask scheduler answers at {address!r}" in err
