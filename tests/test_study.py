@@ -417,3 +417,52 @@ def test_no_scheduler_at_the_address(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler", address]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"no Dask scheduler answers at {address!r}" in err
+
+
+def _table(rows: list[dict], grid: list[str]) -> object:
+    """A study table as load_study returns it, from hand-written rows."""
+    import pandas as pd
+
+    df = pd.DataFrame(rows)
+    df.attrs.update(name="t", axes={"grid": grid, "sample": [], "repeat": ["topology.seed"]})
+    return df
+
+
+def test_figures_of_one_and_two_keys(tmp_path):
+    """One grid key gives metric-vs-key plots; two give a stability map marking bad cells."""
+    from lagcons.study.figures import save_study_figures
+
+    nan = float("nan")
+    rows = []
+    for k, (d, a, ttc, status, div) in enumerate(
+        [
+            (0.0, 1.0, 3.0, "ok", False),
+            (0.0, 1.0, 4.0, "ok", False),
+            (0.0, 3.0, nan, "ok", False),  # never converged
+            (0.0, 3.0, nan, "ok", False),
+            (1.0, 1.0, 9.0, "ok", False),
+            (1.0, 1.0, nan, "failed", True),  # diverged
+            (1.0, 3.0, 6.0, "ok", False),
+            (1.0, 3.0, 7.0, "ok", False),
+        ]
+    ):
+        rows.append(
+            {
+                "index": k,
+                "delays": d,
+                "controller.alpha": a,
+                "topology.seed": k % 2,
+                "time_to_consensus": ttc,
+                "final_consensus_error": 1e-4 * (k + 1),
+                "status": status,
+                "diverged": div,
+            }
+        )
+    one = save_study_figures(_table(rows, ["delays"]), tmp_path / "one")
+    assert sorted(p.name for p in one) == [
+        "final_consensus_error_vs_delays.png",
+        "time_to_consensus_vs_delays.png",
+    ]
+    two = save_study_figures(_table(rows, ["delays", "controller.alpha"]), tmp_path / "two")
+    assert [p.name for p in two] == ["stability_map.png"] and two[0].stat().st_size > 5000
+    assert save_study_figures(_table(rows, []), tmp_path / "none") == []
