@@ -466,3 +466,22 @@ def test_figures_of_one_and_two_keys(tmp_path):
     two = save_study_figures(_table(rows, ["delays", "controller.alpha"]), tmp_path / "two")
     assert [p.name for p in two] == ["stability_map.png"] and two[0].stat().st_size > 5000
     assert save_study_figures(_table(rows, []), tmp_path / "none") == []
+
+
+def test_scenario_by_path_and_nested_tables(tmp_path, scenario_file):
+    """A scenario path relative to the study file, and [grid.controller] tables, are read."""
+    scenario_file()  # tmp_path/short.toml, three arms
+    text = """
+    scenario = "short.toml"
+    [controller]
+    K = 20.0
+    [grid.controller]
+    alpha = [1.0, 2.0]
+    """
+    study = read_study(write(tmp_path, text))
+    assert study.scenario_path == (tmp_path / "short.toml").resolve()
+    assert [dict(r.overrides) for r in study.runs] == [
+        {"controller.K": 20.0, "controller.alpha": 1.0},
+        {"controller.K": 20.0, "controller.alpha": 2.0},
+    ]
+    assert study.scenario_of(study.runs[1]).controller["K"] == 20.0

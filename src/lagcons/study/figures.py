@@ -134,7 +134,7 @@ def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
                 ha="center",
                 va="center",
                 fontsize=7,
-                color="white" if np.isfinite(med[a, b]) else "black",
+                bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.75, "lw": 0},
             )
     ax.set_xticks(range(len(xs)), [str(v) for v in xs])
     ax.set_yticks(range(len(ys)), [str(v) for v in ys])

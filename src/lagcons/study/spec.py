@@ -42,7 +42,7 @@ import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
@@ -180,7 +180,9 @@ class _StudyReader:
     def __init__(self, path: Path) -> None:
         self.file = str(path)
 
-    def error(self, message: str, key: str | None, value: Any = None, valid: Any = None) -> Any:
+    def error(
+        self, message: str, key: str | None, value: Any = None, valid: Any = None
+    ) -> NoReturn:
         raise ScenarioError(message, file=self.file, key=key, value=value, valid=valid)
 
     def values(self, raw: Any, key: str) -> tuple[Any, ...]:
@@ -335,12 +337,14 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         raw = doc["sample"]
         if not isinstance(raw, dict):
             r.error(f"{raw!r} is not a table", "sample", raw, "a [sample] table")
-        count = raw.get("count")
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            r.error(f"count = {count!r} is not an integer >= 1", "sample.count", count, ">= 1")
-        seed = raw.get("seed", 0)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            r.error(f"seed = {seed!r} is not an integer >= 0", "sample.seed", seed, ">= 0")
+        raw_count, raw_seed = raw.get("count"), raw.get("seed", 0)
+        if isinstance(raw_count, bool) or not isinstance(raw_count, int) or raw_count < 1:
+            r.error(
+                f"count = {raw_count!r} is not an integer >= 1", "sample.count", raw_count, ">= 1"
+            )
+        if isinstance(raw_seed, bool) or not isinstance(raw_seed, int) or raw_seed < 0:
+            r.error(f"seed = {raw_seed!r} is not an integer >= 0", "sample.seed", raw_seed, ">= 0")
+        count, seed = raw_count, raw_seed
         for k, spec in raw.items():
             if k in _SAMPLE_KEYS:
                 continue
