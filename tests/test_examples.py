@@ -19,6 +19,7 @@ CASES = {
     "horizontal_vs_vertical.py": (["--t-final", "0.3"], "horizontal gravity"),
     "push_one_arm.py": (["--t-final", "6.0"], "invariant's prediction"),
     "user_controller.py": (["--t-final", "0.5"], "your controller vs lagcons.PDConsensus"),
+    "decay_rates.py": (["--t-final", "2.0", "--seeds", "1"], "predicted l2"),
 }
 
 

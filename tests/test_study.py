@@ -322,7 +322,7 @@ def test_resume_after_interrupt(tmp_path):
     os.kill(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
-    assert err.strip().count("\n") == 0 and "interrupted" in err
+    assert err.strip().count("\n") == 0 and "interrupted" in err and "rows are kept" in err
     assert _gone(proc.pid)
     assert not list(rows.glob(".*lagcons-tmp"))
     finished = {p.name: (p.stat().st_mtime_ns, p.read_bytes()) for p in rows.glob("*.json")}

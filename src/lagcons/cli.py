@@ -416,6 +416,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     after = (
         "the viewer is closed"
         if args.command == "play"
+        else "the finished runs' rows are kept: rerun the command to continue"
+        if args.command == "sweep"
         else "outputs are complete or untouched; no partial output was kept"
     )
 
