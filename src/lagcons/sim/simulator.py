@@ -700,6 +700,9 @@ def rk4_step(
     views = dynamics._rk4_views
     if k1 is None:
         k1 = dynamics.derivative(t, x, graph_index, out=buffers[0])
+    compiled = getattr(dynamics, "compiled_rk4", None)
+    if compiled is not None:  # the C++ kernel (sim/compiled.py): the same step
+        return compiled(x, h, graph_index, k1, np.empty_like(x) if out is None else out)
     _, k2, k3, k4 = buffers
     evaluate = dynamics._evaluate  # the stage state is written straight into its buffer
     stage = dynamics._x
@@ -914,6 +917,7 @@ def simulate(
     initial_history: Callable[[float], np.ndarray] | None = None,
     step_check: Literal["error", "warn", "off"] = "error",
     batched: bool = True,
+    backend: Literal["auto", "compiled", "numpy"] = "auto",
 ) -> Trajectory:
     """Simulate the fleet under a consensus controller on a switching, delayed network.
 
@@ -960,12 +964,21 @@ def simulate(
         Use the controller's batched fleet implementation when it has one (the
         paper's controller does); ``False`` runs the per-robot protocol methods
         (the definition; slower), which the tests hold equal.
+    backend:
+        Which implementation runs the paper's batched kernel: ``"compiled"`` (the
+        C++ kernel, ``lagcons.sim.compiled``; an error when it is not built or the
+        run needs what it lacks: delays, an external torque, another controller),
+        ``"numpy"`` (the reference), or ``"auto"`` (compiled when it is built and
+        the run is the paper's controller without delays or external torque, else
+        numpy; a missing build is said once, as a ``CompiledKernelUnavailable``
+        warning).
 
     Returns
     -------
     Trajectory
         With ``settings["controller"]`` (its kind and gains) and
-        ``settings["path"]`` (``"batched"`` or ``"per_robot"``).
+        ``settings["path"]`` (``"batched"`` or ``"per_robot"``) and
+        ``settings["backend"]`` (``"compiled"`` or ``"numpy"``: which ran).
 
     Raises
     ------
@@ -984,6 +997,7 @@ def simulate(
     v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m, "rad/s or m/s")
     controller.bind(robots)
     delay_matrix = _delay_matrix(delays, topology, dt)
+    backend_used = _choose_backend(backend, controller, batched, delay_matrix, external_torque)
 
     # sizes first: refuse (with the numbers) what would take days or all the memory
     n_steps = _check_step_count(t_final, dt, n)
@@ -992,7 +1006,14 @@ def simulate(
     limits = _check_step_size(robots, controller, dt, step_check)
 
     dyn = _closed_loop(
-        robots, controller, topology, delay_matrix, external_torque, initial_history, batched
+        robots,
+        controller,
+        topology,
+        delay_matrix,
+        external_torque,
+        initial_history,
+        batched,
+        backend_used,
     )
     x = _initial_state(dyn, controller, robots, q0a, v0a, z0, theta_hat0)
     if dyn.history is not None:
@@ -1021,6 +1042,7 @@ def simulate(
     settings = {
         "controller": controller.to_dict(),
         "path": "batched" if isinstance(dyn, NetworkDynamics) else "per_robot",
+        "backend": backend_used,
         "dt": dt,
         "t_final": t_final,
         "n_steps": n_steps,
@@ -1040,6 +1062,57 @@ def simulate(
 
 #: What simulate integrates: the paper's batched kernel or the per-robot loop.
 ClosedLoop = NetworkDynamics | PerRobotDynamics
+
+
+def _choose_backend(
+    backend: Any,
+    controller: Controller,
+    batched: bool,
+    delay_matrix: np.ndarray | None,
+    external_torque: ExternalTorque | None,
+) -> str:
+    """What runs ("compiled" or "numpy"), from the ``backend`` asked for and the run."""
+    if backend not in ("auto", "compiled", "numpy"):
+        raise InvalidArgumentError(
+            f"backend={backend!r} is not one of 'auto', 'compiled', 'numpy'",
+            value=backend,
+            valid="'auto', 'compiled' or 'numpy'",
+        )
+    if backend == "numpy":
+        return "numpy"
+    lacks = []
+    if not isinstance(controller, DynamicFeedbackConsensus):
+        lacks.append(f"it runs only the paper's DynamicFeedbackConsensus, not "
+                     f"{type(controller).__name__}")  # fmt: skip
+    elif not batched:
+        lacks.append("batched=False asks for the per-robot protocol loop")
+    if delay_matrix is not None and np.any(delay_matrix > 0):
+        lacks.append("it has no delays yet (delays > 0 given)")
+    if external_torque is not None:
+        lacks.append("it has no external torque yet (external_torque given)")
+    from .compiled import compiled_available, compiled_missing, warn_numpy_fallback
+
+    if backend == "compiled":
+        if not compiled_available():
+            raise InvalidArgumentError(
+                f"backend='compiled': {compiled_missing()}",
+                value=backend,
+                valid="backend='numpy' or 'auto'",
+            )
+        if lacks:
+            raise InvalidArgumentError(
+                "backend='compiled' cannot run this simulation: the compiled kernel "
+                + "; ".join(lacks),
+                value=backend,
+                valid="backend='numpy' or 'auto' (which then runs numpy)",
+            )
+        return "compiled"
+    if lacks:
+        return "numpy"
+    if not compiled_available():
+        warn_numpy_fallback()
+        return "numpy"
+    return "compiled"
 
 
 def _check_controller(controller: Any) -> None:
@@ -1129,9 +1202,16 @@ def _closed_loop(
     external_torque: ExternalTorque | None,
     initial_history: Callable[[float], np.ndarray] | None,
     batched: bool,
+    backend: str = "numpy",
 ) -> ClosedLoop:
     """The paper's batched kernel when the controller is the paper's (and ``batched``),
-    else the per-robot loop of the protocol."""
+    compiled or numpy as ``backend`` says (:func:`_choose_backend`), else the per-robot
+    loop of the protocol."""
+    if backend == "compiled":
+        from .compiled import CompiledNetworkDynamics
+
+        assert isinstance(controller, DynamicFeedbackConsensus)
+        return CompiledNetworkDynamics(robots, controller.bind(robots), topology.graphs)
     if batched and isinstance(controller, DynamicFeedbackConsensus):
         return NetworkDynamics(
             robots,
@@ -1202,7 +1282,10 @@ def _integrate(
     k1 = np.zeros(dyn.size)
     left = np.zeros(dyn.size)
     x_next = np.zeros(dyn.size)
-    for step in range(n_steps):
+    # the compiled kernel runs the steps between recording and switch instants in one call
+    run = getattr(dyn, "compiled_run", None) if hist is None else None
+    step = 0
+    while step < n_steps:
         t = step * dt
         t_end = min((step + 1) * dt, t_final)
         # sub-steps split at the switch instants strictly inside (t, t_end)
@@ -1250,11 +1333,51 @@ def _integrate(
             _raise_diverged(dyn, x, t_end)
         if callback is not None:
             callback(t_end, t_final)
+        step += 1
+        if run is not None and step < n_steps:
+            stop = _free_steps(step, n_steps, record_every, dt, t_final, tol, switch_list, sw)
+            if stop > step:
+                assert g_prev is not None
+                done = run(x, step, stop, dt, t_final, g)
+                step += done
+                t_end = min(step * dt, t_final)
+                if not (-1e10 < x.min() and x.max() < 1e10) and not (np.abs(x).max() < 1e10):
+                    _raise_diverged(dyn, x, t_end)
+                if callback is not None:
+                    callback(t_end, t_final)
     # the final state
     g = int(topology.index_at(t_final))
     dyn.derivative(t_final, x, g)
     rec.record(t_final, x, dyn, g)
     return x
+
+
+def _free_steps(
+    step: int,
+    n_steps: int,
+    record_every: int,
+    dt: float,
+    t_final: float,
+    tol: float,
+    switch_list: list[float],
+    sw: int,
+) -> int:
+    """The end of the run of steps from ``step`` that neither record a sample (at the
+    start) nor meet a switch instant (one not yet consumed, the ``sw``-th, at most
+    ``tol`` before their end): those the compiled kernel runs in one call."""
+    stop = min(n_steps, -(-step // record_every) * record_every)
+    if sw < len(switch_list) and stop > step:
+        s_next = switch_list[sw]
+        # steps k with min((k + 1) dt, t_final) < s_next - tol + tol: the Python loop's test
+        k = step
+        while k < stop and not (s_next < min((k + 1) * dt, t_final) - tol):
+            k += 1
+            if k - step > 64:  # far from the switch: jump close to it, then walk
+                guess = int((s_next + tol) / dt) - 2
+                if guess > k:
+                    k = min(guess, stop)
+        stop = k
+    return stop
 
 
 def _record_count(n_steps: int, record_every: int) -> int:
