@@ -100,7 +100,9 @@ def run_case(spec: dict) -> dict:
             delays=spec.get("delays"),
             record_every=spec.get("record_every", 1),
             progress=False,
+            backend=spec.get("backend", "numpy"),
         )
+        assert traj.settings["backend"] == spec.get("backend", "numpy")
         cpus.append(time.process_time() - c0)
         walls.append(traj.settings["wall_time"])
     steps = int(traj.settings["n_steps"])
@@ -118,6 +120,16 @@ def run_case(spec: dict) -> dict:
     }
     if spec.get("floor"):
         out["floor"] = floor_per_step(robots)
+    if spec.get("cpp_floor"):
+        from lagcons.sim.compiled import CompiledNetworkDynamics
+
+        dyn = CompiledNetworkDynamics(robots, ctrl.bind(robots), topo.graphs)
+        x = np.asarray(traj.x[-1])  # a state of the run: z and theta_hat
+        nm = n * robots[0].dof
+        state = np.concatenate([traj.q[-1].ravel(), traj.v[-1].ravel(), x])
+        assert state.size == dyn.size and nm > 0
+        dyn.derivative(0.0, state, 0)
+        out["cpp_floor"] = dyn.pinocchio_floor(loops=max(3, 2000 // n))
     return out
 
 
@@ -167,21 +179,33 @@ def main() -> None:
     quick = args.quick
     print(machine())
     print("times are the best of the repeats; wall = simulate's loop, cpu = process CPU time")
+    from lagcons.sim.compiled import compiled_available, compiled_missing
+
+    backends = ["numpy", "compiled"] if compiled_available() else ["numpy"]
+    if not compiled_available():
+        print(f"compiled column left out: {compiled_missing()}")
     if "paper" in only:
-        print("\n1. paper Simulation 1 (6 two-link arms, 20 s, switching every 50 ms)")
-        print(f"{'dt [ms]':>8} {'wall [s]':>9} {'cpu [s]':>8} {'us/step':>8} {'real-time x':>12}")
+        print("\n1. paper Simulation 1 (6 two-link arms, 20 s, switching every 50 ms, every")
+        print("   step recorded); whole simulate loop")
+        print(
+            f"{'dt [ms]':>8} {'backend':>9} {'wall [s]':>9} {'cpu [s]':>8} {'us/step':>8} "
+            f"{'real-time x':>12}"
+        )
         for dt in (0.005, 0.001):
-            r = in_subprocess({"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0, "repeats": 2})
-            print(
-                f"{dt * 1e3:8.0f} {r['wall']:9.3f} {r['cpu']:8.3f} "
-                f"{r['wall'] / r['steps'] * 1e6:8.1f} {20.0 / r['wall']:12.2f}"
-            )
+            for backend in backends:
+                spec = {"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0, "repeats": 2}
+                r = in_subprocess({**spec, "backend": backend})
+                print(
+                    f"{dt * 1e3:8.0f} {backend:>9} {r['wall']:9.3f} {r['cpu']:8.3f} "
+                    f"{r['wall'] / r['steps'] * 1e6:8.1f} {20.0 / r['wall']:12.2f}"
+                )
     if "scaling" in only:
         print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = Pinocchio")
-        print("     calls alone (4 stages x n x [2 regressor + aba]), same run")
+        print("     calls alone (4 stages x n x [2 regressor + aba]), from Python (py) and timed")
+        print("     in C++ inside the kernel (C++); ratio = step / that floor")
         print(
-            f"{'robots':>12} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
-            f"{'floor us':>9} {'ratio':>6}"
+            f"{'robots':>12} {'backend':>9} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
+            f"{'floor us':>11} {'ratio':>6}"
         )
         cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100)]
         cases.append(("2link", 1000))
@@ -190,21 +214,27 @@ def main() -> None:
                 (0.1 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
             )
             t_final = max(round(t_final, 3), 0.02)
-            r = in_subprocess(
-                {
-                    "kind": kind,
-                    "n": n,
-                    "dt": 0.001,
-                    "t_final": t_final,
-                    "floor": True,
-                    "record_every": 10,
-                }
-            )
-            per = r["wall"] / r["steps"]
-            print(
-                f"{f'{n} {kind}':>12} {per * 1e6:9.0f} {per / n * 1e6:9.2f} {1e-3 / per:12.3f} "
-                f"{r['floor'] * 1e6:9.0f} {per / r['floor']:6.2f}"
-            )
+            for backend in backends:
+                compiled = backend == "compiled"
+                r = in_subprocess(
+                    {
+                        "kind": kind,
+                        "n": n,
+                        "dt": 0.001,
+                        "t_final": t_final,
+                        "floor": not compiled,
+                        "cpp_floor": compiled,
+                        "record_every": 10,
+                        "backend": backend,
+                    }
+                )
+                per = r["wall"] / r["steps"]
+                floor = r["cpp_floor"] if compiled else r["floor"]
+                print(
+                    f"{f'{n} {kind}':>12} {backend:>9} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
+                    f"{1e-3 / per:12.3f} {floor * 1e6:7.0f} {'C++' if compiled else 'py ':>3} "
+                    f"{per / floor:6.2f}"
+                )
     if "memory" in only:
         print("\n4. peak RSS, 100 UR5 at dt = 1 ms (fresh process per run)")
         if quick:
@@ -221,7 +251,8 @@ def main() -> None:
                 f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
             )
     if "delay" in only:
-        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge")
+        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge (numpy: the")
+        print("   compiled kernel has no delays yet)")
         t_final = 5.0 if quick else 20.0
         spec = {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "repeats": 3}
         base = in_subprocess(spec)

@@ -6,10 +6,28 @@ import numpy as np
 import pytest
 
 import lagcons
+from lagcons.sim import compiled
 from lagcons.sim.reference import simulate_reference
 
 PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
+#: the comparisons with the reference run on both kernels of the paper's controller
+BACKENDS = [
+    "numpy",
+    pytest.param(
+        "compiled",
+        marks=pytest.mark.skipif(
+            not compiled.compiled_available(), reason=compiled.compiled_missing() or "built"
+        ),
+    ),
+]
+
+
+def _backend_for(backend, delays):
+    """The backend of a comparison; the compiled kernel has no delays yet (skipped)."""
+    if backend == "compiled" and delays is not None:
+        pytest.skip("the compiled kernel has no delays yet")
+    return backend
 
 
 def reference(robots, ctrl, topology, q0, theta_hat0=None, **kw):
@@ -150,9 +168,11 @@ def test_fourth_order(fleet, delays):
     assert np.all(ratios > 12) and np.all(ratios < 21), (errs, ratios)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("delays", [None, 0.1, "matrix"], ids=["none", "uniform", "matrix"])
-def test_batched_agrees_with_reference(fleet, delays):
+def test_batched_agrees_with_reference(fleet, delays, backend):
     """The batched simulator agrees with the per-robot reference to 1e-9."""
+    backend = _backend_for(backend, delays)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=4)
     if delays == "matrix":
         delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
@@ -160,7 +180,8 @@ def test_batched_agrees_with_reference(fleet, delays):
         alpha=3.0, K=[30.0, 25.0, np.diag([30.0, 20.0]), 30.0, 30.0, 28.0], Gamma=6.0
     )
     kw = dict(t_final=0.4, dt=0.007, delays=delays)
-    fast = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, **kw)
+    fast = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, backend=backend, **kw)
+    assert fast.settings["backend"] == backend
     ref = reference(fleet, ctrl, topo, PAPER_Q0, **kw)
     np.testing.assert_allclose(fast.t, ref["t"], atol=1e-12)
     for name in ("q", "v", "z", "tau"):
@@ -197,12 +218,13 @@ def test_graph_index_follows_topology(fleet, paper_topology):
     np.testing.assert_array_equal(traj.graph_index, expected)
 
 
-def test_step_split_at_switch_inside_a_step(fleet):
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_step_split_at_switch_inside_a_step(fleet, backend):
     """A switch instant inside a step is honoured: same result as a grid aligned on it."""
     g = lagcons.paper_graphs()
     topo = lagcons.SwitchingTopology(list(g), [0.0123], [0, 1])
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
-    traj = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005)
+    traj = lagcons.simulate(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005, backend=backend)
     ref = reference(fleet, ctrl, topo, PAPER_Q0, t_final=0.05, dt=0.005)
     np.testing.assert_allclose(traj.q, ref["q"], atol=1e-12)
 
@@ -346,9 +368,11 @@ def test_mixed_fleet_is_heterogeneous(mixed_fleet):
     assert np.any(mixed_fleet[4].armature > 0)
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("delays", [None, "matrix", "per-edge"])
-def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, monkeypatch):
+def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, backend, monkeypatch):
     """Different URDFs, parameter counts, matrix gains and delays: fast path = reference."""
+    backend = _backend_for(backend, delays)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=2)
     if delays == "per-edge":
         # every edge its own delay, interpolated edge by edge
@@ -360,7 +384,7 @@ def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, monkeypa
     theta0 = [np.array(r.nominal_parameters) * 0.5 for r in mixed_fleet]
     v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (6, 2))
     kw = dict(t_final=0.25, dt=0.004, delays=delays, theta_hat0=theta0, v0=v0)
-    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
+    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, backend=backend, **kw)
     ref = reference(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
@@ -446,9 +470,11 @@ def test_history_memory_is_bounded_by_the_delay(fleet):
     assert sizes[1] == sizes[0]
 
 
+@pytest.mark.parametrize("backend", BACKENDS)
 @pytest.mark.parametrize("delays", [None, 0.01])
-def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays):
+def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays, backend):
     """Above 48 robots the coupling is a sparse product; it agrees with the reference too."""
+    backend = _backend_for(backend, delays)
     n = 50
     robots = [fleet[i % 6] for i in range(n)]
     rng = np.random.default_rng(4)
@@ -460,7 +486,7 @@ def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays):
     q0 = rng.uniform(-1, 1, (n, 2))
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     kw = dict(t_final=0.04, dt=0.005, delays=delays)
-    fast = lagcons.simulate(robots, ctrl, topo, q0, **kw)
+    fast = lagcons.simulate(robots, ctrl, topo, q0, backend=backend, **kw)
     assert not lagcons.NetworkDynamics(
         robots, ctrl.bind([2] * n, [r.n_parameters for r in robots]), graphs
     )._coupling[0]["dense"]
