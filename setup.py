@@ -51,7 +51,9 @@ def _extensions() -> list:
                 ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
             ],
             # no -ffast-math, no FMA contraction: the arithmetic must match numpy's
-            extra_compile_args=["-O2", "-ffp-contract=off", "-w"],
+            # -fopenmp: robots split across threads inside a stage (Kernel.threads)
+            extra_compile_args=["-O2", "-ffp-contract=off", "-w", "-fopenmp"],
+            extra_link_args=["-fopenmp"],
             cxx_std=17,
             optional=True,
         )

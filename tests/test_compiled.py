@@ -227,3 +227,32 @@ def test_compiled_divergence_names_time_and_robot(fleet, paper_topology):
             lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, backend=backend, **kw)
         errors.append((info.value.time, info.value.robot))
     assert errors[0] == errors[1] and errors[0][0] < 2.0
+
+
+@needs_kernel
+def test_threads_give_bit_identical_runs(fleet):
+    """Robots split across 2 threads record exactly the run of 1 thread."""
+    robots, ctrl, topo, q0, kw = _scenario("sparse-50", fleet)
+    runs = [
+        lagcons.simulate(robots, ctrl, topo, q0, threads=k, progress=False, **kw) for k in (1, 2)
+    ]
+    assert [r.settings["threads"] for r in runs] == [1, 2]
+    for name in RECORDED:
+        np.testing.assert_array_equal(getattr(runs[0], name), getattr(runs[1], name), name)
+
+
+def test_bad_thread_count_is_named(fleet, paper_topology):
+    """threads must be a positive integer or None; 0 is refused naming the value."""
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    with pytest.raises(lagcons.InvalidArgumentError, match="threads must be a positive"):
+        lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.02, dt=0.005, threads=0)
+
+
+@needs_kernel
+def test_small_fleets_stay_on_one_thread(fleet, paper_topology):
+    """Six arms are too few to split: the run records one thread whatever was asked."""
+    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+    traj = lagcons.simulate(
+        fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.02, dt=0.005, threads=2, progress=False
+    )
+    assert traj.settings["threads"] == 1

@@ -85,6 +85,8 @@ class Kernel {
   // stage buffers
   std::vector<double> X, s, nav_xi, zd, tau, eff, tmp, energy;
   std::vector<double> k1, k2, k3, k4;
+  std::vector<long> gamma_block;  // offset of robot i's (p_i, p_i) Gamma block
+  int threads = 1;  // robots split across threads (OpenMP), each robot its own Data
 
   Kernel(long n_, long m_, double alpha_, int k_mode_, double k_scalar_, const Arr& neg_k_,
          int g_mode_, double g_scalar_, const Arr& neg_g_, bool friction_)
@@ -148,6 +150,9 @@ class Kernel {
 
   void finish(long size_) {
     size = size_;
+    gamma_block.assign(static_cast<size_t>(n), 0);
+    for (long i = 1; i < n; ++i)
+      gamma_block[i] = gamma_block[i - 1] + robots[i - 1].p * robots[i - 1].p;
     for (auto* b : {&X, &k1, &k2, &k3, &k4}) b->assign(static_cast<size_t>(size), 0.0);
     for (auto* b : {&s, &zd, &tau, &eff, &tmp}) b->assign(static_cast<size_t>(nm), 0.0);
     nav_xi.assign(static_cast<size_t>(2 * nm), 0.0);
@@ -204,6 +209,9 @@ class Kernel {
       }
     }
     double* dtheta = dx + 3 * nm;
+    // robots are independent here (each its own Data, its own rows of tau, dv, dtheta):
+    // any split across threads computes the same numbers
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (long i = 0; i < n; ++i) {
       Robot& r = robots[static_cast<size_t>(i)];
       const double* qi = q + i * m;
@@ -260,9 +268,7 @@ class Kernel {
           dth[k] = r.ys[r.columns[k]] * neg_g[r.theta_offset + k];
       } else {
         // the robot's (p, p) block, stored after those of the robots before it
-        long block = 0;
-        for (long j = 0; j < i; ++j) block += robots[j].p * robots[j].p;
-        const double* G = neg_g.data() + block;
+        const double* G = neg_g.data() + gamma_block[static_cast<size_t>(i)];
         for (long row = 0; row < r.p; ++row) {
           double acc = 0.0;
           for (long c = 0; c < r.p; ++c) acc += G[row * r.p + c] * r.ys[r.columns[c]];
@@ -291,6 +297,7 @@ class Kernel {
   }
 
   void compute_energy() {
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (long i = 0; i < n; ++i) {
       Robot& r = robots[static_cast<size_t>(i)];
       Eigen::Map<const Vec> si(s.data() + i * m, m);
@@ -410,5 +417,6 @@ PYBIND11_MODULE(_kernel, mod) {
       .def("derivative", &Kernel::derivative)
       .def("rk4", &Kernel::rk4)
       .def("run", &Kernel::run)
-      .def("pinocchio_floor", &Kernel::pinocchio_floor);
+      .def("pinocchio_floor", &Kernel::pinocchio_floor)
+      .def_readwrite("threads", &Kernel::threads);
 }

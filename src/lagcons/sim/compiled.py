@@ -72,6 +72,16 @@ def warn_numpy_fallback() -> None:
     )
 
 
+def default_threads() -> int:
+    """The machine's cores available to this process."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not Linux
+        return max(1, os.cpu_count() or 1)
+
+
 def _gain_mode(scalar: float | None, mats: Sequence[np.ndarray]) -> tuple[int, float, np.ndarray]:
     """(mode, scalar, negated values): 0 scalar k I, 1 diagonal, 2 full matrices."""
     if scalar is not None:
@@ -89,7 +99,16 @@ class CompiledNetworkDynamics(NetworkDynamics):
     steps on one graph, in place.
     """
 
-    def __init__(self, robots: Sequence[Any], gains: BoundGains, graphs: Sequence[Any]) -> None:
+    #: A thread takes at least this many robots (fewer: fork/join costs more than it saves).
+    MIN_ROBOTS_PER_THREAD = 12
+
+    def __init__(
+        self,
+        robots: Sequence[Any],
+        gains: BoundGains,
+        graphs: Sequence[Any],
+        threads: int | None = None,
+    ) -> None:
         if _kernel is None:
             raise RuntimeError(compiled_missing())
         super().__init__(robots, gains, graphs)
@@ -125,10 +144,21 @@ class CompiledNetworkDynamics(NetworkDynamics):
             )
         kern.finish(self.size)
         self._kernel = kern
+        self.threads = 1
+        self.set_threads(default_threads() if threads is None else threads)
         self._energy = np.zeros(n)
         self._tau_flat = self.tau.reshape(-1)
         self._s_flat = self._W[0]
         self._xi_flat = self._W[4]
+
+    def set_threads(self, threads: int) -> int:
+        """Split the robots across up to ``threads`` threads inside a stage (at least
+        :attr:`MIN_ROBOTS_PER_THREAD` robots each; results are the same for any count);
+        returns the count used."""
+        used = max(1, min(int(threads), self.n // self.MIN_ROBOTS_PER_THREAD))
+        self._kernel.threads = used
+        self.threads = used
+        return used
 
     def derivative(
         self, t: float, x: np.ndarray, graph_index: int, out: np.ndarray | None = None

@@ -918,6 +918,7 @@ def simulate(
     step_check: Literal["error", "warn", "off"] = "error",
     batched: bool = True,
     backend: Literal["auto", "compiled", "numpy"] = "auto",
+    threads: int | None = None,
 ) -> Trajectory:
     """Simulate the fleet under a consensus controller on a switching, delayed network.
 
@@ -972,6 +973,12 @@ def simulate(
         the run is the paper's controller without delays or external torque, else
         numpy; a missing build is said once, as a ``CompiledKernelUnavailable``
         warning).
+    threads:
+        The compiled kernel only: robots split across up to this many threads
+        inside each stage (``None``: the machine's cores), for fleets large
+        enough (``CompiledNetworkDynamics.MIN_ROBOTS_PER_THREAD`` robots per
+        thread); the results are the same for any count. ``settings["threads"]``
+        records the count used.
 
     Returns
     -------
@@ -998,6 +1005,14 @@ def simulate(
     controller.bind(robots)
     delay_matrix = _delay_matrix(delays, topology, dt)
     backend_used = _choose_backend(backend, controller, batched, delay_matrix, external_torque)
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
+    ):
+        raise InvalidArgumentError(
+            f"threads must be a positive integer or None (the machine's cores), got {threads!r}",
+            value=threads,
+            valid="None, 1, 2, ...",
+        )
 
     # sizes first: refuse (with the numbers) what would take days or all the memory
     n_steps = _check_step_count(t_final, dt, n)
@@ -1014,6 +1029,7 @@ def simulate(
         initial_history,
         batched,
         backend_used,
+        threads,
     )
     x = _initial_state(dyn, controller, robots, q0a, v0a, z0, theta_hat0)
     if dyn.history is not None:
@@ -1043,6 +1059,7 @@ def simulate(
         "controller": controller.to_dict(),
         "path": "batched" if isinstance(dyn, NetworkDynamics) else "per_robot",
         "backend": backend_used,
+        "threads": int(getattr(dyn, "threads", 1)),
         "dt": dt,
         "t_final": t_final,
         "n_steps": n_steps,
@@ -1203,6 +1220,7 @@ def _closed_loop(
     initial_history: Callable[[float], np.ndarray] | None,
     batched: bool,
     backend: str = "numpy",
+    threads: int | None = None,
 ) -> ClosedLoop:
     """The paper's batched kernel when the controller is the paper's (and ``batched``),
     compiled or numpy as ``backend`` says (:func:`_choose_backend`), else the per-robot
@@ -1211,7 +1229,9 @@ def _closed_loop(
         from .compiled import CompiledNetworkDynamics
 
         assert isinstance(controller, DynamicFeedbackConsensus)
-        return CompiledNetworkDynamics(robots, controller.bind(robots), topology.graphs)
+        return CompiledNetworkDynamics(
+            robots, controller.bind(robots), topology.graphs, threads=threads
+        )
     if batched and isinstance(controller, DynamicFeedbackConsensus):
         return NetworkDynamics(
             robots,
