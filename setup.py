@@ -49,6 +49,7 @@ def _extensions() -> list:
                 ("BOOST_MPL_LIMIT_VECTOR_SIZE", "30"),
                 ("BOOST_FUSION_INVOKE_MAX_ARITY", "12"),
                 ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
+                ("NDEBUG", None),  # no Eigen/Pinocchio argument checks in the inner loop
             ],
             # no -ffast-math, no FMA contraction: the arithmetic must match numpy's
             # -fopenmp: robots split across threads inside a stage (Kernel.threads)

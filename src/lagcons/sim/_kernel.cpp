@@ -9,6 +9,10 @@
 #include <pybind11/pybind11.h>
 
 #include <chrono>
+#include <map>
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 #include <cmath>
 #include <stdexcept>
 #include <string>
@@ -22,6 +26,19 @@
 
 namespace py = pybind11;
 using Vec = Eigen::VectorXd;
+// aba and the kinetic energy are instantiated in libpinocchio_default for Ref arguments:
+// calling them with Refs uses the library's code (the one the Python bindings run)
+// instead of a second, slower instantiation here
+using CRef = Eigen::Ref<const Vec>;
+// the regressor is instantiated there for VectorXd arguments; GCC still inlines its own
+// copy of it unless called through a pointer to the library's instantiation
+using RegressorFn = pinocchio::Data::MatrixXs& (*)(const pinocchio::Model&, pinocchio::Data&,
+                                                   const Eigen::MatrixBase<Vec>&,
+                                                   const Eigen::MatrixBase<Vec>&,
+                                                   const Eigen::MatrixBase<Vec>&);
+RegressorFn const volatile regressor =
+    &pinocchio::computeJointTorqueRegressor<double, 0, pinocchio::JointCollectionDefaultTpl, Vec,
+                                            Vec, Vec>;
 using IntVec = std::vector<long>;
 using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IArr = py::array_t<long, py::array::c_style | py::array::forcecast>;
@@ -50,8 +67,7 @@ double* mut_ptr(Arr& a, py::ssize_t size, const char* name) {
 }
 
 struct Robot {
-  pinocchio::Model model, model0;
-  pinocchio::Data data, data0;
+  long mid = 0;  // its model in Kernel::models (robots of one URDF share it)
   long p = 0, p_full = 0, n_body = 0, theta_offset = 0, nq = 0;
   IntVec columns;
   IntVec damping_rows, damping_flat, coulomb_rows, coulomb_flat, armature_rows, armature_flat;
@@ -81,6 +97,11 @@ class Kernel {
   std::vector<double> neg_g;  // (n_theta) or per robot (p_i, p_i) blocks
   bool friction;
   std::vector<Robot> robots;
+  // the distinct models (and gravity-free copies), and their Data: one per model and
+  // thread, so that robots of one model evaluated in turn reuse a Data hot in cache
+  std::map<std::string, long> model_ids;
+  std::vector<pinocchio::Model> models, models0;
+  std::vector<std::vector<pinocchio::Data>> datas, datas0;
   std::vector<Graph> graphs;
   // stage buffers
   std::vector<double> X, s, nav_xi, zd, tau, eff, tmp, energy;
@@ -102,17 +123,29 @@ class Kernel {
                  const IArr& armature_flat, double term_vf, const IArr& plain_q,
                  const IArr& plain_v, const IArr& cos_q, const IArr& sin_q, const IArr& cont_v,
                  const Arr& D, const Arr& Fc, const Arr& inv_vf, const Arr& armature_energy) {
+    auto found = model_ids.find(model_text);
+    long mid;
+    if (found == model_ids.end()) {
+      pinocchio::Model model;
+      model.loadFromString(model_text);
+      if (model.nv != m)
+        throw std::invalid_argument("robot " + std::to_string(robots.size()) + " has nv = " +
+                                    std::to_string(model.nv) + ", the fleet m = " +
+                                    std::to_string(m));
+      pinocchio::Model model0 = model;
+      model0.gravity.linear().setZero();
+      mid = static_cast<long>(models.size());
+      model_ids[model_text] = mid;
+      models.push_back(model);
+      models0.push_back(model0);
+      datas.emplace_back(1, pinocchio::Data(model));
+      datas0.emplace_back(1, pinocchio::Data(model0));
+    } else {
+      mid = found->second;
+    }
     robots.emplace_back();
     Robot& r = robots.back();
-    r.model.loadFromString(model_text);
-    if (r.model.nv != m)
-      throw std::invalid_argument("robot " + std::to_string(robots.size() - 1) + " has nv = " +
-                                  std::to_string(r.model.nv) + ", the fleet m = " +
-                                  std::to_string(m));
-    r.model0 = r.model;
-    r.model0.gravity.linear().setZero();
-    r.data = pinocchio::Data(r.model);
-    r.data0 = pinocchio::Data(r.model0);
+    r.mid = mid;
     r.p = p;
     r.theta_offset = theta_offset;
     r.columns = ints(columns);
@@ -131,7 +164,7 @@ class Kernel {
     r.sin_q = ints(sin_q);
     r.cont_v = ints(cont_v);
     r.continuous = !r.cos_q.empty();
-    r.nq = r.model.nq;
+    r.nq = models[static_cast<size_t>(mid)].nq;
     r.D = doubles(D);
     r.Fc = doubles(Fc);
     r.inv_vf = doubles(inv_vf);
@@ -146,6 +179,24 @@ class Kernel {
     r.vv = Vec::Zero(m);
     r.tau_in = Vec::Zero(m);
     r.zeros = Vec::Zero(m);
+  }
+
+  void set_threads(int k) {
+    if (k < 1) throw std::invalid_argument("threads must be >= 1, got " + std::to_string(k));
+    threads = k;
+    for (size_t j = 0; j < models.size(); ++j) {
+      datas[j].resize(static_cast<size_t>(k), pinocchio::Data(models[j]));
+      datas0[j].resize(static_cast<size_t>(k), pinocchio::Data(models0[j]));
+    }
+  }
+  int get_threads() const { return threads; }
+
+  static int thread_id() {
+#ifdef _OPENMP
+    return omp_get_thread_num();
+#else
+    return 0;
+#endif
   }
 
   void finish(long size_) {
@@ -214,6 +265,11 @@ class Kernel {
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
     for (long i = 0; i < n; ++i) {
       Robot& r = robots[static_cast<size_t>(i)];
+      const int tid = thread_id();
+      const pinocchio::Model& model = models[static_cast<size_t>(r.mid)];
+      const pinocchio::Model& model0 = models0[static_cast<size_t>(r.mid)];
+      pinocchio::Data& data = datas[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
+      pinocchio::Data& data0 = datas0[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
       const double* qi = q + i * m;
       const double* vi = v + i * m;
       const double* zi = z + i * m;
@@ -234,10 +290,10 @@ class Kernel {
         r.zd[c] = zd[i * m + c];
       }
       // Y_body = R(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0); then the joint terms
-      pinocchio::computeJointTorqueRegressor(r.model, r.data, r.q_pin, r.hs, r.zd);
-      pinocchio::computeJointTorqueRegressor(r.model0, r.data0, r.q_pin, r.hd, r.zeros);
-      const auto& Rg = r.data.jointTorqueRegressor;
-      const auto& R0 = r.data0.jointTorqueRegressor;
+      regressor(model, data, r.q_pin, r.hs, r.zd);
+      regressor(model0, data0, r.q_pin, r.hd, r.zeros);
+      const auto& Rg = data.jointTorqueRegressor;
+      const auto& R0 = data0.jointTorqueRegressor;
       const long pf = r.p_full;
       for (long row = 0; row < m; ++row)
         for (long c = 0; c < r.n_body; ++c) r.Y[row * pf + c] = Rg(row, c) - R0(row, c);
@@ -286,9 +342,9 @@ class Kernel {
       } else {
         for (long c = 0; c < m; ++c) r.tau_in[c] = ti[c];
       }
-      pinocchio::aba(r.model, r.data, r.q_pin, r.vv, r.tau_in);
+      pinocchio::aba(model, data, CRef(r.q_pin), CRef(r.vv), CRef(r.tau_in));
       double* dv = dx + nm + i * m;
-      for (long c = 0; c < m; ++c) dv[c] = r.data.ddq[c];
+      for (long c = 0; c < m; ++c) dv[c] = data.ddq[c];
     }
     for (long k = 0; k < nm; ++k) {
       dx[k] = v[k];
@@ -301,7 +357,9 @@ class Kernel {
     for (long i = 0; i < n; ++i) {
       Robot& r = robots[static_cast<size_t>(i)];
       Eigen::Map<const Vec> si(s.data() + i * m, m);
-      double e = pinocchio::computeKineticEnergy(r.model, r.data, r.q_pin, si);
+      const size_t mid = static_cast<size_t>(r.mid);
+      double e = pinocchio::computeKineticEnergy(models[mid], datas[mid][thread_id()],
+                                                 CRef(r.q_pin), CRef(si));
       double arm = 0.0;
       for (long c = 0; c < m; ++c) arm += r.armature_energy[c] * (s[i * m + c] * s[i * m + c]);
       energy[i] = e + 0.5 * arm;
@@ -382,9 +440,11 @@ class Kernel {
       for (long l = 0; l < loops; ++l)
         for (int stage = 0; stage < 4; ++stage)
           for (auto& r : robots) {
-            pinocchio::computeJointTorqueRegressor(r.model, r.data, r.q_pin, r.hs, r.zd);
-            pinocchio::computeJointTorqueRegressor(r.model0, r.data0, r.q_pin, r.hd, r.zeros);
-            pinocchio::aba(r.model, r.data, r.q_pin, r.vv, r.tau_in);
+            const size_t j = static_cast<size_t>(r.mid);
+            regressor(models[j], datas[j][0], r.q_pin, r.hs, r.zd);
+            regressor(models0[j], datas0[j][0], r.q_pin, r.hd,
+                                                   r.zeros);
+            pinocchio::aba(models[j], datas[j][0], CRef(r.q_pin), CRef(r.vv), CRef(r.tau_in));
           }
       std::chrono::duration<double> d = std::chrono::steady_clock::now() - t0;
       best = std::min(best, d.count() / static_cast<double>(loops));
@@ -418,5 +478,5 @@ PYBIND11_MODULE(_kernel, mod) {
       .def("rk4", &Kernel::rk4)
       .def("run", &Kernel::run)
       .def("pinocchio_floor", &Kernel::pinocchio_floor)
-      .def_readwrite("threads", &Kernel::threads);
+      .def_property("threads", &Kernel::get_threads, &Kernel::set_threads);
 }
