@@ -7,6 +7,7 @@
 // on numpy.
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
 
 #include <chrono>
 #include <map>
@@ -16,6 +17,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "pinocchio/algorithm/aba.hpp"
@@ -452,6 +454,56 @@ class Kernel {
     return best;
   }
 
+  // like run, recording the state at the start of every step st with st % every == 0
+  // into sample k, k + 1, ... of the recorder's arrays (t, q, v, tau, y, controller state,
+  // graph, s, s energy); returns (steps done, samples written)
+  std::pair<long, long> run_recording(Arr x, long first, long last, double dt, double t_final,
+                                      int graph, long every, long k, Arr rt, Arr rq, Arr rv,
+                                      Arr rtau, Arr ry, Arr rx, py::array_t<long long> rg,
+                                      Arr rs, Arr re) {
+    check_graph(graph);
+    double* xp = mut_ptr(x, size, "x");
+    auto cap = rt.request(true).size;
+    auto at = [&](Arr& a, long width, const char* name) {
+      return mut_ptr(a, cap * width, name);
+    };
+    double *pt = at(rt, 1, "t"), *pq = at(rq, nm, "q"), *pv = at(rv, nm, "v");
+    double *ptau = at(rtau, nm, "tau"), *py_ = at(ry, nm, "y"), *px = at(rx, size - 2 * nm, "x");
+    double *ps = at(rs, nm, "s"), *pe = at(re, n, "s_energy");
+    auto ginfo = rg.request(true);
+    if (ginfo.size != cap) throw std::invalid_argument("graph record: wrong size");
+    long long* pg = static_cast<long long*>(ginfo.ptr);
+    std::vector<double> next(static_cast<size_t>(size));
+    py::gil_scoped_release release;
+    long written = 0;
+    for (long st = first; st < last; ++st) {
+      const double t = static_cast<double>(st) * dt;
+      const double t_end = std::min(static_cast<double>(st + 1) * dt, t_final);
+      load(xp);
+      evaluate(graph, k1.data());
+      if (st % every == 0) {
+        if (k + written >= cap) throw std::runtime_error("recorder full");
+        const long kk = k + written;
+        compute_energy();
+        pt[kk] = t;
+        std::copy(xp, xp + nm, pq + kk * nm);
+        std::copy(xp + nm, xp + 2 * nm, pv + kk * nm);
+        std::copy(tau.begin(), tau.end(), ptau + kk * nm);
+        std::copy(nav_xi.begin() + nm, nav_xi.end(), py_ + kk * nm);
+        std::copy(xp + 2 * nm, xp + size, px + kk * (size - 2 * nm));
+        pg[kk] = graph;
+        std::copy(s.begin(), s.end(), ps + kk * nm);
+        std::copy(energy.begin(), energy.end(), pe + kk * n);
+        ++written;
+      }
+      step(xp, t_end - t, graph, next.data());
+      std::copy(next.begin(), next.end(), xp);
+      for (long j = 0; j < size; ++j)
+        if (!(xp[j] > -1e10 && xp[j] < 1e10)) return {st - first + 1, written};
+    }
+    return {last - first, written};
+  }
+
  private:
   void gil_free_step(const double* x, double h, int graph, double* out) {
     py::gil_scoped_release release;
@@ -477,6 +529,7 @@ PYBIND11_MODULE(_kernel, mod) {
       .def("derivative", &Kernel::derivative)
       .def("rk4", &Kernel::rk4)
       .def("run", &Kernel::run)
+      .def("run_recording", &Kernel::run_recording)
       .def("pinocchio_floor", &Kernel::pinocchio_floor)
       .def_property("threads", &Kernel::get_threads, &Kernel::set_threads);
 }

@@ -194,6 +194,27 @@ class CompiledNetworkDynamics(NetworkDynamics):
         state leaves (-1e10, 1e10))."""
         return int(self._kernel.run(x, first, last, float(dt), float(t_final), int(graph_index)))
 
+    def compiled_run_recording(
+        self,
+        x: np.ndarray,
+        first: int,
+        last: int,
+        dt: float,
+        t_final: float,
+        graph_index: int,
+        every: int,
+        rec: Any,
+    ) -> int:
+        """:meth:`compiled_run`, recording the steps with ``step % every == 0`` (at their
+        start) into the simulator's recorder ``rec`` (its arrays; ``rec.k`` advances)."""
+        done, written = self._kernel.run_recording(
+            x, first, last, float(dt), float(t_final), int(graph_index), int(every), rec.k,
+            rec.t, rec.q, rec.v, rec.tau, rec.y, rec.x, rec.g, rec.outputs["s"],
+            rec.outputs["s_energy"],
+        )  # fmt: skip
+        rec.k += int(written)
+        return int(done)
+
     def pinocchio_floor(self, loops: int = 200, repeats: int = 5) -> float:
         """The C++-only floor [s per RK4 step]: the Pinocchio calls of one step (4 stages x
         n robots x 2 regressor calls and aba) timed inside the kernel, on the inputs of the

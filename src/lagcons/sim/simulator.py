@@ -1304,6 +1304,8 @@ def _integrate(
     x_next = np.zeros(dyn.size)
     # the compiled kernel runs the steps between recording and switch instants in one call
     run = getattr(dyn, "compiled_run", None) if hist is None else None
+    # ... recording the samples too, into the recorder's arrays
+    run_rec = getattr(dyn, "compiled_run_recording", None) if hist is None else None
     step = 0
     while step < n_steps:
         t = step * dt
@@ -1355,10 +1357,14 @@ def _integrate(
             callback(t_end, t_final)
         step += 1
         if run is not None and step < n_steps:
-            stop = _free_steps(step, n_steps, record_every, dt, t_final, tol, switch_list, sw)
+            every = None if run_rec is not None else record_every
+            stop = _free_steps(step, n_steps, every, dt, t_final, tol, switch_list, sw)
             if stop > step:
                 assert g_prev is not None
-                done = run(x, step, stop, dt, t_final, g)
+                if run_rec is not None:
+                    done = run_rec(x, step, stop, dt, t_final, g, record_every, rec)
+                else:
+                    done = run(x, step, stop, dt, t_final, g)
                 step += done
                 t_end = min(step * dt, t_final)
                 if not (-1e10 < x.min() and x.max() < 1e10) and not (np.abs(x).max() < 1e10):
@@ -1375,7 +1381,7 @@ def _integrate(
 def _free_steps(
     step: int,
     n_steps: int,
-    record_every: int,
+    record_every: int | None,
     dt: float,
     t_final: float,
     tol: float,
@@ -1383,9 +1389,12 @@ def _free_steps(
     sw: int,
 ) -> int:
     """The end of the run of steps from ``step`` that neither record a sample (at the
-    start) nor meet a switch instant (one not yet consumed, the ``sw``-th, at most
-    ``tol`` before their end): those the compiled kernel runs in one call."""
-    stop = min(n_steps, -(-step // record_every) * record_every)
+    start; ``record_every`` None: recording does not cut) nor meet a switch instant (one
+    not yet consumed, the ``sw``-th, at most ``tol`` before their end): those the
+    compiled kernel runs in one call."""
+    stop = n_steps
+    if record_every is not None:
+        stop = min(n_steps, -(-step // record_every) * record_every)
     if sw < len(switch_list) and stop > step:
         s_next = switch_list[sw]
         # steps k with min((k + 1) dt, t_final) < s_next - tol + tol: the Python loop's test
