@@ -101,6 +101,7 @@ def run_case(spec: dict) -> dict:
             record_every=spec.get("record_every", 1),
             progress=False,
             backend=spec.get("backend", "numpy"),
+            threads=spec.get("threads"),
         )
         assert traj.settings["backend"] == spec.get("backend", "numpy")
         cpus.append(time.process_time() - c0)
@@ -202,9 +203,10 @@ def main() -> None:
     if "scaling" in only:
         print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = Pinocchio")
         print("     calls alone (4 stages x n x [2 regressor + aba]), from Python (py) and timed")
-        print("     in C++ inside the kernel (C++); ratio = step / that floor")
+        print("     in C++ inside the kernel (C++, one thread); ratio = step / that floor;")
+        print("     'compiled k' = k threads asked (12 robots per thread at least)")
         print(
-            f"{'robots':>12} {'backend':>9} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
+            f"{'robots':>12} {'backend':>10} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
             f"{'floor us':>11} {'ratio':>6}"
         )
         cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100)]
@@ -214,7 +216,10 @@ def main() -> None:
                 (0.1 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
             )
             t_final = max(round(t_final, 3), 0.02)
-            for backend in backends:
+            for label in [b for b in backends if b != "compiled"] + (
+                ["compiled 1", "compiled 2"] if "compiled" in backends else []
+            ):
+                backend, _, threads = label.partition(" ")
                 compiled = backend == "compiled"
                 r = in_subprocess(
                     {
@@ -226,12 +231,13 @@ def main() -> None:
                         "cpp_floor": compiled,
                         "record_every": 10,
                         "backend": backend,
+                        "threads": int(threads) if threads else None,
                     }
                 )
                 per = r["wall"] / r["steps"]
                 floor = r["cpp_floor"] if compiled else r["floor"]
                 print(
-                    f"{f'{n} {kind}':>12} {backend:>9} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
+                    f"{f'{n} {kind}':>12} {label:>10} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
                     f"{1e-3 / per:12.3f} {floor * 1e6:7.0f} {'C++' if compiled else 'py ':>3} "
                     f"{per / floor:6.2f}"
                 )

@@ -145,7 +145,10 @@ class CompiledNetworkDynamics(NetworkDynamics):
         kern.finish(self.size)
         self._kernel = kern
         self.threads = 1
-        self.set_threads(default_threads() if threads is None else threads)
+        # one thread unless asked: on this shared 2-core machine 2 OpenMP threads ran 5-18x
+        # slower than one (benchmarks/simulator_performance.py) whenever another process
+        # held a core
+        self.set_threads(1 if threads is None else threads)
         self._energy = np.zeros(n)
         self._tau_flat = self.tau.reshape(-1)
         self._s_flat = self._W[0]

@@ -975,9 +975,11 @@ def simulate(
         warning).
     threads:
         The compiled kernel only: robots split across up to this many threads
-        inside each stage (``None``: the machine's cores), for fleets large
-        enough (``CompiledNetworkDynamics.MIN_ROBOTS_PER_THREAD`` robots per
-        thread); the results are the same for any count. ``settings["threads"]``
+        inside each stage (``None``: one; ``lagcons.sim.compiled.default_threads()``
+        is the machine's cores: on a shared machine more threads than free cores
+        run much slower), for fleets large enough
+        (``CompiledNetworkDynamics.MIN_ROBOTS_PER_THREAD`` robots per thread);
+        the results are the same for any count. ``settings["threads"]``
         records the count used.
 
     Returns
