@@ -50,6 +50,8 @@ examples:
   lagcons run my.toml --out runs/my --html   # a scenario, with a 3D playback page
   lagcons check my.toml                      # only the joint-connectivity check
   lagcons play runs/my                       # a finished run in the live MeshCat viewer
+  lagcons sweep study.toml --out runs/study  # a parameter study on Dask (resumable)
+  lagcons plot-study runs/study              # redraw a study's figures
 
 output folders: --out must name a new folder, an empty one, or one lagcons
 wrote (it keeps a manifest, .lagcons-manifest.json, of its files); only the
