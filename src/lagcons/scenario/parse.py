@@ -12,12 +12,17 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, NamedTuple, NoReturn, TypedDict, cast
+from typing import TYPE_CHECKING, Any, Literal, NamedTuple, NoReturn, TypedDict, cast
 
 import numpy as np
 
 from .._validation import plural
 from ..errors import LagconsError, ScenarioError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..control.protocol import Controller
+    from ..models.robot import Robot
+    from ..network.topology import Topology
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -150,9 +155,9 @@ class Push:
 class BuiltScenario(NamedTuple):
     """What :meth:`Scenario.build` returns: ``simulate(robots, controller, topology, **kwargs)``."""
 
-    robots: list[Any]
-    controller: Any
-    topology: Any
+    robots: list[Robot]
+    controller: Controller
+    topology: Topology
     simulate_kwargs: dict[str, Any]
     base_placements: np.ndarray | None
 
@@ -197,7 +202,7 @@ class Scenario:
     def _error(self, message: str, key: str | None, value: Any, valid: Any) -> ScenarioError:
         return ScenarioError(message, file=str(self.path), key=key, value=value, valid=valid)
 
-    def build_topology(self) -> Any:
+    def build_topology(self) -> Topology:
         """The topology (``FixedTopology``, ``SwitchingTopology`` or ``RandomSwitching``)."""
         from ..network.topology import FixedTopology, RandomSwitching, SwitchingTopology
 
@@ -224,7 +229,7 @@ class Scenario:
             return "topology.switch_times"
         return "topology.dwell" if "dwell" in self.topology_options else "topology.period"
 
-    def build_robots(self) -> list[Any]:
+    def build_robots(self) -> list[Robot]:
         """Load the fleet (``lagcons.Robot``), in file order, copies expanded.
 
         An error names the key at fault: ``robots[k].locked_joints``,
@@ -312,7 +317,7 @@ class Scenario:
                 )
         return robots
 
-    def build_controller(self, robots: Sequence[Any]) -> Any:
+    def build_controller(self, robots: Sequence[Robot]) -> Controller:
         """The ``[controller]`` of the file for the plant ``robots``, bound to them.
 
         ``kind = "pd"`` with ``gravity = "nominal"`` compensates with the file's robots

@@ -82,6 +82,13 @@ Progress = bool | None | Callable[[float, float], None]
 class NetworkDynamics:
     """The closed-loop network (equations (3)-(6) of the paper) as x' = f(t, x).
 
+    The batched kernel of :class:`~lagcons.control.dynamic_feedback.DynamicFeedbackConsensus`:
+    it evaluates, for the whole fleet at once, the per-robot law written (and tagged with
+    its equation numbers) in ``DynamicFeedbackConsensus.signal`` / ``control``;
+    ``tests/test_simulator.py`` holds the two equal
+    (``test_per_robot_law_equals_the_batched_stage``,
+    ``test_batched_kernel_equals_the_per_robot_protocol``).
+
     Parameters
     ----------
     robots:

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .trajectory import Trajectory
 
 import numpy as np
 
@@ -12,7 +15,7 @@ CONSENSUS_TOLERANCE = 1e-3
 """The tolerance [rad or m] of "time to consensus" in summaries."""
 
 
-def summarize(trajectory: Any, *, wall_time: float | None = None) -> dict[str, Any]:
+def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict[str, Any]:
     """A JSON-compatible summary of a :class:`~lagcons.Trajectory`.
 
     Keys: ``robots`` (names), ``t_final`` [s], ``dt`` [s], ``steps``,
