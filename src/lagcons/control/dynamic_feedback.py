@@ -28,26 +28,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validation import blame, positive_number
-from ..errors import ControllerError
+from .adaptive import AdaptiveConsensus
 from .estimates import (
-    ThetaHat0,
-    check_theta_hat0,
-    expand_theta_hat0,
     initial_theta_hat,
-    theta_hat0_json,
 )
 from .gains import (
     BoundGains,
     Gain,
-    check_gain_form,
-    common_scalar,
-    expand_gain,
     gain_for,
-    gain_json,
     gain_repr,
 )
-from .protocol import Controller, StatePart
+from .protocol import StatePart
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot
@@ -55,7 +46,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["DynamicFeedbackConsensus", "BoundGains", "Gain"]
 
 
-class DynamicFeedbackConsensus(Controller):
+class DynamicFeedbackConsensus(AdaptiveConsensus):
     """The paper's dynamic-feedback adaptive consensus controller, eqs. (3)-(5), (25).
 
     Signal y_i = xi_i = v_i + alpha q_i (k = m, eq. (14)); state x_i = (z_i,
@@ -90,31 +81,13 @@ class DynamicFeedbackConsensus(Controller):
 
     kind = "dynamic_feedback"
 
-    def __init__(self, alpha: float, K: Gain, Gamma: Gain, theta_hat0: ThetaHat0 = None) -> None:
-        with blame("alpha"):
-            self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
-        with blame("K"):
-            self.K = check_gain_form("K", K)
-        with blame("Gamma"):
-            self.Gamma = check_gain_form("Gamma", Gamma, allow_zero=True)
-        with blame("theta_hat0"):
-            self.theta_hat0 = check_theta_hat0(theta_hat0)
+    allow_zero_gamma = True  # Gamma = 0: the same feedback without adaptation
 
     def __repr__(self) -> str:
         return (
             f"DynamicFeedbackConsensus(alpha={self.alpha}, K={gain_repr(self.K)}, "
             f"Gamma={gain_repr(self.Gamma)})"
         )
-
-    def to_dict(self) -> dict[str, Any]:
-        """The gains as plain JSON-able values (for a trajectory's settings)."""
-        return {
-            "kind": self.kind,
-            "alpha": self.alpha,
-            "K": gain_json(self.K),
-            "Gamma": gain_json(self.Gamma),
-            "theta_hat0": theta_hat0_json(self.theta_hat0),
-        }
 
     # -- the protocol: the law for robot i, as in the paper ------------------------------
     def signal_size(self, robot: Robot) -> int:
@@ -175,10 +148,6 @@ class DynamicFeedbackConsensus(Controller):
         theta_hat_dot = -Gamma @ (Y.T @ s)  # (5), second line
         return tau, np.concatenate([z_dot, theta_hat_dot])
 
-    def stiffness(self, i: int, robot: Robot) -> float:
-        """lambda_max(K_i): the fast mode is s' ~ -M^-1 K s."""
-        return float(np.linalg.eigvalsh(gain_for("K", self.K, i, int(robot.dof)))[-1])
-
     def outputs(
         self,
         i: int,
@@ -192,15 +161,6 @@ class DynamicFeedbackConsensus(Controller):
         """s_i = v_i - z_i (4) and s_i^T M_i(q_i) s_i / 2 [J], the first term of V_i."""
         s = v - x[: int(robot.dof)]
         return {"s": s, "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s)}
-
-    def lyapunov_terms(
-        self, robots: Sequence[Robot]
-    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
-        """(theta_i, Gamma_i^-1) of V_i in the proof of Theorem 1 (None when Gamma = 0)."""
-        gains = self.bind(robots)
-        if not gains.adaptive:
-            return None
-        return [np.array(r.parameters, dtype=float) for r in robots], list(gains.Gamma_inverse())
 
     # -- the fleet -----------------------------------------------------------------------
     def bind(  # type: ignore[override]  # also takes (dofs, n_parameters), the older form
@@ -219,23 +179,7 @@ class DynamicFeedbackConsensus(Controller):
         """
         if n_parameters is None:
             robots: list[Any] = list(robots_or_dofs)
-            dofs = [int(r.dof) for r in robots]
-            n_parameters = [int(r.n_parameters) for r in robots]
-            with blame("theta_hat0"):
-                expand_theta_hat0(self.theta_hat0, robots)
-        else:
-            dofs = [int(d) for d in robots_or_dofs]  # type: ignore[arg-type]
-        n = len(dofs)
-        with blame("K"):
-            K = expand_gain("K", self.K, list(dofs), n, "the robot's dof m")
-        with blame("Gamma"):
-            G = expand_gain(
-                "Gamma", self.Gamma, list(n_parameters), n, "the robot's parameter count p"
+            return self._bind_gains(
+                [int(r.dof) for r in robots], [int(r.n_parameters) for r in robots], robots
             )
-        return BoundGains(
-            alpha=self.alpha,
-            K=K,
-            Gamma=G,
-            K_scalar=common_scalar(self.K, n),
-            Gamma_scalar=common_scalar(self.Gamma, n),
-        )
+        return self._bind_gains([int(d) for d in robots_or_dofs], n_parameters, None)  # type: ignore[arg-type]

@@ -21,6 +21,7 @@ __all__ = [
     "gain_json",
     "gain_repr",
     "gain_for",
+    "not_bound",
 ]
 
 #: A gain: a scalar (times identity), a square matrix, or one of those per robot.
@@ -194,3 +195,13 @@ def gain_for(name: str, gain: Any, i: int, size: int) -> np.ndarray:
             valid=(size, size),
         )
     return np.asarray(g)
+
+
+def not_bound(controller: object) -> ControllerError:
+    """The error of a controller's per-robot method called before ``bind(robots)``."""
+    return ControllerError(
+        f"{type(controller).__name__} is not bound to a fleet: call bind(robots) first "
+        "(simulate does)",
+        value=None,
+        valid="controller.bind(robots) before the per-robot methods",
+    )

@@ -21,9 +21,8 @@ import numpy as np
 
 from .._validation import blame, plural
 from ..errors import ControllerError
-from .gains import Gain, check_gain_form, expand_gain, gain_json, gain_repr
+from .gains import Gain, check_gain_form, expand_gain, gain_json, gain_repr, not_bound
 from .protocol import Controller, StatePart
-from .static_feedback import not_bound
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot

@@ -22,29 +22,14 @@ under switching the reference velocity q_r', hence s_i, jumps at every switch.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .._validation import blame, positive_number
-from ..errors import ControllerError
-from .estimates import (
-    ThetaHat0,
-    check_theta_hat0,
-    expand_theta_hat0,
-    initial_theta_hat,
-    theta_hat0_json,
-)
-from .gains import (
-    BoundGains,
-    Gain,
-    check_gain_form,
-    common_scalar,
-    expand_gain,
-    gain_json,
-    gain_repr,
-)
-from .protocol import Controller, StatePart
+from .adaptive import AdaptiveConsensus
+from .estimates import ThetaHat0, initial_theta_hat, theta_hat0_json
+from .gains import gain_repr
+from .protocol import StatePart
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot
@@ -52,17 +37,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["StaticFeedbackConsensus", "ThetaHat0"]
 
 
-#: Initial parameter estimates: None (zeros), "nominal" or one array (p_i,) per robot.
-def not_bound(controller: Controller) -> ControllerError:
-    return ControllerError(
-        f"{type(controller).__name__} is not bound to a fleet: call bind(robots) first "
-        "(simulate does)",
-        value=None,
-        valid="controller.bind(robots) before the per-robot methods",
-    )
-
-
-class StaticFeedbackConsensus(Controller):
+class StaticFeedbackConsensus(AdaptiveConsensus):
     """Slotine-Li adaptive consensus with reference velocity q_r' = -alpha e_q (module docstring).
 
     Parameters
@@ -85,17 +60,6 @@ class StaticFeedbackConsensus(Controller):
 
     kind = "static_feedback"
 
-    def __init__(self, alpha: float, K: Gain, Gamma: Gain, theta_hat0: ThetaHat0 = None) -> None:
-        with blame("alpha"):
-            self.alpha = positive_number(alpha, "alpha", unit="1/s", error=ControllerError)
-        with blame("K"):
-            self.K = check_gain_form("K", K)
-        with blame("Gamma"):
-            self.Gamma = check_gain_form("Gamma", Gamma)
-        with blame("theta_hat0"):
-            self.theta_hat0 = check_theta_hat0(theta_hat0)
-        self._bound: BoundGains | None = None
-
     def __repr__(self) -> str:
         th = self.theta_hat0
         theta = f"[{len(th)} arrays]" if isinstance(th, tuple) else repr(theta_hat0_json(th))
@@ -104,45 +68,11 @@ class StaticFeedbackConsensus(Controller):
             f"Gamma={gain_repr(self.Gamma)}, theta_hat0={theta})"
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        """Kind, gains and theta_hat0 as plain JSON-able values."""
-        return {
-            "kind": self.kind,
-            "alpha": self.alpha,
-            "K": gain_json(self.K),
-            "Gamma": gain_json(self.Gamma),
-            "theta_hat0": theta_hat0_json(self.theta_hat0),
-        }
-
     def bind(self, robots: Sequence[Robot]) -> None:
         """Expand the gains for this fleet; ControllerError on a size that does not fit."""
-        n = len(robots)
-        with blame("K"):
-            K = expand_gain("K", self.K, [r.dof for r in robots], n, "the robot's dof m")
-        with blame("Gamma"):
-            G = expand_gain(
-                "Gamma",
-                self.Gamma,
-                [r.n_parameters for r in robots],
-                n,
-                "the robot's parameter count p",
-            )
-        with blame("theta_hat0"):
-            expand_theta_hat0(self.theta_hat0, robots)
-        self._bound = BoundGains(
-            alpha=self.alpha,
-            K=K,
-            Gamma=G,
-            K_scalar=common_scalar(self.K, n),
-            Gamma_scalar=common_scalar(self.Gamma, n),
+        self._bind_gains(
+            [int(r.dof) for r in robots], [int(r.n_parameters) for r in robots], robots
         )
-
-    @property
-    def gains(self) -> BoundGains:
-        """The gains expanded by :meth:`bind` (ControllerError before it)."""
-        if self._bound is None:
-            raise not_bound(self)
-        return self._bound
 
     # -- sizes -------------------------------------------------------------------------
     def signal_size(self, robot: Robot) -> int:
@@ -212,7 +142,7 @@ class StaticFeedbackConsensus(Controller):
         at dt = 5 ms and 2.5 ms on a fixed graph although this bound allows 10.6 ms;
         1 ms and 0.5 ms agree to ~1 % (``examples/controller_comparison.py``).
         """
-        return float(np.linalg.eigvalsh(self.gains.K[i])[-1])
+        return super().stiffness(i, robot)
 
     # -- what is recorded --------------------------------------------------------------
     def outputs(
@@ -228,16 +158,3 @@ class StaticFeedbackConsensus(Controller):
         """s_i = v_i - q_r' (m,) and s_i^T M_i(q_i) s_i / 2 [J] (for the Lyapunov function)."""
         s = v + self.alpha * e[: robot.dof]
         return {"s": s, "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s)}
-
-    def lyapunov_terms(
-        self, robots: Sequence[Robot]
-    ) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
-        """(theta_i, Gamma_i^-1): V_i = s^T M s / 2 + dtheta^T Gamma^-1 dtheta / 2.
-
-        Under switching V_i jumps at every switch (s does); between switches
-        dV_i/dt = -s^T K s exactly as for the paper's law, up to the dropped term.
-        """
-        return (
-            [np.array(r.parameters, dtype=float) for r in robots],
-            list(self.gains.Gamma_inverse()),
-        )
