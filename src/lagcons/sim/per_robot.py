@@ -31,7 +31,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .._validation import plural
 from ..control.protocol import Controller
 from ..errors import ControllerError, InvalidArgumentError
 from .history import XiHistory
@@ -300,7 +299,7 @@ class PerRobotDynamics:
             dv2[i] = r._forward_dynamics_unchecked(
                 np.ascontiguousarray(q_i), np.ascontiguousarray(v_i), tau
             )
-        np.copyto(dq, self._x[nm_slice(n, m)])
+        np.copyto(dq, self._x[n * m : 2 * n * m])  # q' = v
 
     # -- what the simulator records and keeps --------------------------------------------
     def signal_rate_into(self, x: np.ndarray, dx: np.ndarray, out: np.ndarray) -> None:
@@ -333,12 +332,3 @@ class PerRobotDynamics:
                     valid=names,
                 )
         return {name: np.stack([row[name] for row in rows]) for name in names}
-
-    def describe_size(self) -> str:
-        """For messages: the fleet and its state."""
-        return f"{plural(self.n, 'robot')}, {self.size} state entries"
-
-
-def nm_slice(n: int, m: int) -> slice:
-    """The velocity block of the flat state."""
-    return slice(n * m, 2 * n * m)
