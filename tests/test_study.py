@@ -485,3 +485,46 @@ def test_scenario_by_path_and_nested_tables(tmp_path, scenario_file):
         {"controller.K": 20.0, "controller.alpha": 2.0},
     ]
     assert study.scenario_of(study.runs[1]).controller["K"] == 20.0
+
+
+def test_kept_trajectories_are_the_runs_decimated(tmp_path):
+    """trajectories = N keeps each run's trajectory, one sample in N (and the last), as
+    runs/<id>.npz; load_run_trajectory and the table's trajectory column find them; it is
+    what simulate gives, decimated."""
+    text = SMALL.replace('"delays" = [0.0, 0.5]', '"delays" = [0.5]').replace(
+        '"controller.alpha" = [1.0, 3.0]', '"controller.alpha" = [3.0]'
+    )
+    study = read_study(write(tmp_path, "trajectories = 7\n" + text))
+    assert study.trajectories == 7 and len(study.runs) == 2
+    run_study(study, tmp_path / "out", workers=1, progress=False, figures=False)
+    df = load_study(tmp_path / "out")
+    for run, path in zip(study.runs, df["trajectory"]):
+        kept = lagcons.load_run_trajectory(tmp_path / "out", run.run_id)
+        assert path is not None and Path(path).name == f"{run.run_id}.npz"
+        built = study.scenario_of(run).build()
+        full = lagcons.simulate(
+            built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
+        )
+        expected = full.decimate(7)
+        assert kept.t.size == len(range(0, full.t.size, 7)) + (1 if (full.t.size - 1) % 7 else 0)
+        assert kept.t[-1] == full.t[-1] and kept.settings["decimated_every"] == 7
+        for name in ("t", "q", "v", "tau", "y", "x", "graph_index", "s"):
+            np.testing.assert_array_equal(getattr(kept, name), getattr(expected, name))
+    with pytest.raises(lagcons.TrajectoryFileError, match="no trajectory file"):
+        lagcons.load_run_trajectory(tmp_path / "out", "nope")
+    with pytest.raises(ScenarioError, match="trajectories"):
+        read_study(write(tmp_path, "trajectories = -1\n" + SMALL, "bad.toml"))
+
+
+def test_decimate_keeps_the_record_consistent():
+    """Trajectory.decimate keeps one sample in N plus the last, every array alike."""
+    fleet = lagcons.load_paper_fleet()[:2]
+    topo = lagcons.FixedTopology(lagcons.Digraph.from_edges(2, [(1, 0)]))
+    ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
+    traj = lagcons.simulate(fleet, ctrl, topo, np.zeros((2, 2)), t_final=0.1, dt=0.005)
+    thin = traj.decimate(4)
+    np.testing.assert_array_equal(thin.t, traj.t[[0, 4, 8, 12, 16, 20]])
+    np.testing.assert_array_equal(thin.lyapunov(), traj.lyapunov()[[0, 4, 8, 12, 16, 20]])
+    assert traj.decimate(1) is traj
+    with pytest.raises(lagcons.InvalidArgumentError, match="every"):
+        traj.decimate(0)

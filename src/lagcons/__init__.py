@@ -125,6 +125,6 @@ __all__ += [
 ]
 # --- studies and the paper's analysis quantities (issue 12) ---
 # dask, pandas and matplotlib are imported only when a study runs or is loaded.
-from .study import load_study, read_study, run_study  # noqa: E402
+from .study import load_run_trajectory, load_study, read_study, run_study  # noqa: E402
 
-__all__ += ["load_study", "read_study", "run_study"]
+__all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]

@@ -242,6 +242,33 @@ class Trajectory:
         """(N, n) s_i^T M_i(q_i) s_i / 2 at each recorded time."""
         return self.output("s_energy")
 
+    def decimate(self, every: int) -> Trajectory:
+        """The same record with one sample in ``every`` (and always the last), e.g. to keep
+        many runs of a study on disk. ``every = 1`` returns ``self``."""
+        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+            raise InvalidArgumentError(
+                f"every must be an integer >= 1, got {every!r}", value=every, valid=">= 1"
+            )
+        if every == 1:
+            return self
+        keep = np.unique(np.append(np.arange(0, self.t.shape[0], int(every)), self.t.shape[0] - 1))
+        return Trajectory(
+            t=self.t[keep],
+            q=self.q[keep],
+            v=self.v[keep],
+            tau=self.tau[keep],
+            y=self.y[keep],
+            x=self.x[keep],
+            state_layout=self.state_layout,
+            graph_index=self.graph_index[keep],
+            graph_adjacency=self.graph_adjacency,
+            robot_names=list(self.robot_names),
+            outputs={name: a[keep] for name, a in self.outputs.items()},
+            theta_true=self.theta_true,
+            gamma_inverse=self.gamma_inverse,
+            settings={**self.settings, "decimated_every": int(every)},
+        )
+
     # -- metrics -------------------------------------------------------------
     def consensus_error(self) -> np.ndarray:
         """max over i, j and joints of |q_i - q_j|, shape (N,) [rad or m]."""
@@ -313,6 +340,11 @@ class Trajectory:
             raise InvalidArgumentError(
                 f"trajectory files end in .npz, got {path.name!r}", value=str(path), valid="*.npz"
             )
+        data = self.to_npz_bytes()
+        return atomic_write(path, lambda f: f.write(data))
+
+    def to_npz_bytes(self) -> bytes:
+        """The bytes of the .npz file :meth:`save` writes (format version 2)."""
         arrays: dict[str, np.ndarray] = {name: np.asarray(getattr(self, name)) for name in _ARRAYS}
         for name, a in self.outputs.items():
             arrays[f"output_{name}"] = a
@@ -331,12 +363,10 @@ class Trajectory:
             "adaptive": adaptive,
         }
         arrays["meta_json"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-
-        def write(f: Any) -> None:
-            # numpy's stub types **kwds with its allow_pickle: bool keyword too
-            np.savez_compressed(f, **arrays)  # type: ignore[arg-type]
-
-        return atomic_write(path, write)
+        buffer = io.BytesIO()
+        # numpy's stub types **kwds with its allow_pickle: bool keyword too
+        np.savez_compressed(buffer, **arrays)  # type: ignore[arg-type]
+        return buffer.getvalue()
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Trajectory:

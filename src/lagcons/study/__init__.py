@@ -15,6 +15,14 @@ from __future__ import annotations
 
 from .run import StudyResult, run_study
 from .spec import Run, Study, read_study
-from .table import load_study
+from .table import load_run_trajectory, load_study
 
-__all__ = ["Run", "Study", "StudyResult", "load_study", "read_study", "run_study"]
+__all__ = [
+    "Run",
+    "Study",
+    "StudyResult",
+    "load_run_trajectory",
+    "load_study",
+    "read_study",
+    "run_study",
+]

@@ -10,6 +10,7 @@ in flight.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -98,9 +99,17 @@ _METRIC_KEYS = (
 
 
 def execute_run(
-    document: dict[str, Any], scenario_path: str, run_id: str, predict_decay: bool
+    document: dict[str, Any],
+    scenario_path: str,
+    run_id: str,
+    predict_decay: bool,
+    trajectories: int = 0,
 ) -> dict[str, Any]:
     """Run one study run (on a Dask worker) and return its row; never raises for the run.
+
+    With ``trajectories = N >= 1`` the row also carries, under ``"_trajectory"``, the
+    .npz bytes of the run's trajectory with one sample in N (the client writes them
+    to ``runs/<run id>.npz``: the workers need not see the study folder).
 
     A run that raises (bad combination, step above the limit, divergence) gives
     a row with ``status = "failed"``, the error's type and one-line message, and
@@ -130,6 +139,8 @@ def execute_run(
             built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
         )
         row.update(run_metrics(traj, predict_decay=predict_decay, topology=built.topology))
+        if trajectories:
+            row["_trajectory"] = traj.decimate(trajectories).to_npz_bytes()
         row["versions"] = json.dumps(traj.settings.get("versions", {}), sort_keys=True, default=str)
     except Exception as exc:  # recorded in the row: a failing run does not stop the study
         row["status"] = "failed"
@@ -143,6 +154,10 @@ def execute_run(
         row.setdefault("converged", False)
     row["wall_time"] = time.perf_counter() - wall0
     return row
+
+
+def _write_bytes(data: bytes, f: Any) -> None:
+    f.write(data)
 
 
 def _row_path(folder: Path, run_id: str) -> Path:
@@ -322,7 +337,7 @@ def run_study(
     for an unreachable scheduler or runs lost with their workers (rows of the
     others are kept; rerun to compute the lost ones).
     """
-    from .._io import atomic_write_text
+    from .._io import atomic_write, atomic_write_text
     from .table import write_outputs
 
     if workers is not None and (
@@ -356,6 +371,7 @@ def run_study(
                     str(study.scenario_path),
                     run.run_id,
                     study.predict_decay,
+                    study.trajectories,
                     key=f"lagcons-run-{run.run_id}",
                     pure=False,
                 )
@@ -366,6 +382,10 @@ def run_study(
                     lost.append(run.run_id)
                     continue
                 row = {**fut.result(), "index": run.index, **_varied_columns(run)}
+                data = row.pop("_trajectory", None)
+                if data is not None:  # before the row: a row on disk means the run is complete
+                    path = _row_path(folder, run.run_id).with_suffix(".npz")
+                    atomic_write(path, functools.partial(_write_bytes, bytes(data)))
                 atomic_write_text(
                     _row_path(folder, run.run_id), json.dumps(row, default=str) + "\n"
                 )

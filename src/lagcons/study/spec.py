@@ -5,6 +5,8 @@ The format (TOML; see :mod:`lagcons.study`)::
     scenario = "paper_switching_delays"   # a shipped scenario name, or a path (from this file)
     name = "delay_alpha"                  # default: the file's stem
     predict_decay = false                 # also record the predicted l2 of eq. (9) per run
+    trajectories = 0                      # N > 0: keep each run's trajectory, one sample in N,
+                                          #   as runs/<run id>.npz (off by default)
     t_final = 40.0                        # any scenario key may be overridden, top level ...
     "controller.K" = 20.0                 # ... or dotted ("robots[0].perturb.spread" too)
 
@@ -56,7 +58,7 @@ else:  # pragma: no cover - exercised on 3.10 only
 __all__ = ["Run", "Study", "read_study", "apply_overrides"]
 
 #: the keys of a study file that are not scenario overrides
-STUDY_KEYS = ("scenario", "name", "predict_decay", "grid", "repeat", "sample")
+STUDY_KEYS = ("scenario", "name", "predict_decay", "trajectories", "grid", "repeat", "sample")
 _SAMPLE_KEYS = ("count", "seed")
 _DISTRIBUTIONS = ("uniform", "log_uniform")
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
@@ -95,6 +97,8 @@ class Study:
     sample_count: int
     sample_seed: int
     predict_decay: bool
+    #: 0: no trajectories kept; N >= 1: each run's trajectory, one sample in N, in runs/.
+    trajectories: int
     runs: tuple[Run, ...]
     digest: str
     text: str
@@ -311,6 +315,14 @@ def read_study(path: str | os.PathLike[str]) -> Study:
     name = doc.get("name", p.stem)
     if not isinstance(name, str):
         r.error(f"{name!r} is not a string", "name", name, "a string")
+    keep_every = doc.get("trajectories", 0)
+    if isinstance(keep_every, bool) or not isinstance(keep_every, int) or keep_every < 0:
+        r.error(
+            f"{keep_every!r} is not an integer >= 0",
+            "trajectories",
+            keep_every,
+            "0 (off) or N >= 1: keep one sample in N of each run",
+        )
     predict = doc.get("predict_decay", False)
     if not isinstance(predict, bool):
         r.error(f"{predict!r} is not true or false", "predict_decay", predict, "true or false")
@@ -462,6 +474,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         "repeat": repeat,
         "sample": {"count": count, "seed": seed, "keys": sample},
         "predict_decay": predict,
+        "trajectories": keep_every,
     }
     digest = hashlib.sha256(_canonical(digest_doc).encode()).hexdigest()
     return Study(
@@ -475,6 +488,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         sample_count=count,
         sample_seed=seed,
         predict_decay=predict,
+        trajectories=keep_every,
         runs=tuple(runs),
         digest=digest,
         text=text,

@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..sim.trajectory import Trajectory
 
 from ..errors import InvalidArgumentError
 
@@ -62,11 +65,28 @@ def load_study(folder: str | os.PathLike[str]) -> Any:
     rows = [read_row(Path(folder), r["run_id"]) for r in info["runs"]]
     df = pd.DataFrame([r for r in rows if r is not None])
     if len(df):
+        # the run's decimated trajectory file (a study with trajectories = N), or None
+        df["trajectory"] = [
+            str(p) if (p := Path(folder) / "runs" / f"{run_id}.npz").is_file() else None
+            for run_id in df["run_id"]
+        ]
         df = df.sort_values("index", kind="stable").reset_index(drop=True)
     df.attrs["name"] = info.get("name")
     df.attrs["axes"] = info["axes"]
     df.attrs["total"] = len(info["runs"])
     return df
+
+
+def load_run_trajectory(folder: str | os.PathLike[str], run_id: str) -> Trajectory:
+    """The decimated trajectory a study with ``trajectories = N`` kept for run ``run_id``.
+
+    Raises :class:`~lagcons.errors.TrajectoryFileError` naming the file when the
+    study kept none for that run (``trajectories`` off, the run failed, or an
+    unknown id).
+    """
+    from ..sim.trajectory import Trajectory
+
+    return Trajectory.load(Path(folder) / "runs" / f"{run_id}.npz")
 
 
 def write_outputs(folder: str | os.PathLike[str], *, figures: bool = True) -> tuple[str, ...]:
