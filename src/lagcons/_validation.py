@@ -38,6 +38,15 @@ _KIND_NAMES = {
 _SHOWN = 12
 
 
+def is_integer(value: object, minimum: int) -> bool:
+    """Whether ``value`` is an integer (Python or numpy, not a bool) >= ``minimum``."""
+    return (
+        not isinstance(value, bool)
+        and isinstance(value, (int, np.integer))
+        and int(value) >= minimum
+    )
+
+
 def plural(count: int, noun: str, many: str | None = None) -> str:
     """``"1 robot"``, ``"2 robots"``; ``many`` for irregular plurals (``"switches"``)."""
     return f"{count:,} {noun if count == 1 else (many or noun + 's')}"

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validation import positive_number
+from ._validation import is_integer, positive_number
 from .errors import InvalidArgumentError
 
 __all__ = [
@@ -44,7 +44,7 @@ __all__ = [
 
 def difference_matrix(n: int) -> np.ndarray:
     """E, shape (n-1, n): (E x)_i = x_i - x_{i+1} (the proof's xi_E = E xi, per joint)."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+    if not is_integer(n, 2):
         raise InvalidArgumentError(
             f"n = {n!r}: the disagreement needs at least 2 robots", value=n, valid="an int >= 2"
         )

@@ -42,7 +42,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .._validation import blame, plural, positive_number, real_array
+from .._validation import blame, is_integer, plural, positive_number, real_array
 from ..errors import (
     InertiaError,
     InvalidArgumentError,
@@ -799,9 +799,7 @@ class Robot:
                 raise InvalidArgumentError(
                     f"spread={spread!r} must be in [0, 1)", value=spread, valid="[0, 1)"
                 )
-            if seed is not None and (
-                isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
-            ):
+            if seed is not None and (not is_integer(seed, 0)):
                 raise InvalidArgumentError(
                     f"seed={seed!r} is not a non-negative integer (nor None)",
                     value=seed,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import plural, real_array
+from .._validation import is_integer, plural, real_array
 from ..errors import DelayError
 from .graph import Digraph, first_index
 from .topology import Topology
@@ -25,7 +25,7 @@ def _edge_pattern(topology_or_n: Topology | Digraph | int) -> tuple[int, np.ndar
     if isinstance(topology_or_n, Digraph):
         return topology_or_n.n, topology_or_n.adjacency > 0
     n = topology_or_n
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+    if not is_integer(n, 1):
         raise DelayError(
             f"topology_or_n = {n!r} is neither a Topology, a Digraph nor a positive integer",
             value=n,

@@ -26,7 +26,7 @@ from numpy.typing import ArrayLike
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
-from .._validation import plural, real_array
+from .._validation import is_integer, plural, real_array
 from ..errors import ConnectivityError, GraphError, LagconsError
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -134,7 +134,7 @@ class Digraph:
         weights:
             One weight ``> 0`` for every edge, or one per edge (same order).
         """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        if not is_integer(n, 1):
             raise GraphError(f"n = {n!r} is not a positive integer", value=n, valid="int >= 1")
         n = int(n)
         try:

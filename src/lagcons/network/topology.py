@@ -33,7 +33,7 @@ from typing import Any, NoReturn
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._validation import blame, plural, positive_number, real_array
+from .._validation import blame, is_integer, plural, positive_number, real_array
 from ..errors import TopologyError
 from .graph import Digraph, same_size_graphs, union
 
@@ -374,7 +374,7 @@ class RandomSwitching(Topology):
     ) -> None:
         with blame("graphs"):
             super().__init__(graphs)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        if not is_integer(seed, 0):
             with blame("seed"):
                 raise TopologyError(
                     f"seed = {seed!r} is not a non-negative integer", value=seed, valid="int >= 0"

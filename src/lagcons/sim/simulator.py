@@ -24,7 +24,7 @@ import numpy as np
 import numpy.typing as npt
 import pinocchio as pin
 
-from .._validation import plural, positive_number, real_array
+from .._validation import is_integer, plural, positive_number, real_array
 from ..control.dynamic_feedback import BoundGains, DynamicFeedbackConsensus
 from ..control.protocol import Controller
 from ..errors import (
@@ -1016,9 +1016,7 @@ def simulate(
     controller.bind(robots)
     delay_matrix = _delay_matrix(delays, topology, dt)
     backend_used = _choose_backend(backend, controller, batched, delay_matrix, external_torque)
-    if threads is not None and (
-        isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1
-    ):
+    if threads is not None and (not is_integer(threads, 1)):
         raise InvalidArgumentError(
             f"threads must be a positive integer or None (the machine's cores), got {threads!r}",
             value=threads,
@@ -1157,11 +1155,7 @@ def _check_controller(controller: Any) -> None:
 def _check_options(
     record_every: Any, step_check: Any, controller: Controller, z0: Any, theta_hat0: Any
 ) -> None:
-    if (
-        isinstance(record_every, bool)
-        or not isinstance(record_every, (int, np.integer))
-        or record_every < 1
-    ):
+    if not is_integer(record_every, 1):
         raise InvalidArgumentError(
             f"record_every must be a positive integer, got {record_every!r}",
             value=record_every,

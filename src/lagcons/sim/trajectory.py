@@ -24,6 +24,7 @@ from typing import Any, NoReturn
 import numpy as np
 
 from .._io import atomic_write
+from .._validation import is_integer
 from ..errors import InvalidArgumentError, ShapeError, TrajectoryFileError
 
 __all__ = ["Trajectory"]
@@ -245,7 +246,7 @@ class Trajectory:
     def decimate(self, every: int) -> Trajectory:
         """The same record with one sample in ``every`` (and always the last), e.g. to keep
         many runs of a study on disk. ``every = 1`` returns ``self``."""
-        if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or every < 1:
+        if not is_integer(every, 1):
             raise InvalidArgumentError(
                 f"every must be an integer >= 1, got {every!r}", value=every, valid=">= 1"
             )

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .._validation import is_integer
 from ..errors import ClusterError, OutputError
 from .spec import Run, Study
 
@@ -340,9 +341,7 @@ def run_study(
     from .._io import atomic_write, atomic_write_text
     from .table import write_outputs
 
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
+    if workers is not None and (not is_integer(workers, 1)):
         raise ClusterError(
             f"workers = {workers!r} is not an integer >= 1", value=workers, valid=">= 1"
         )

@@ -48,6 +48,7 @@ from typing import Any, NoReturn
 
 import numpy as np
 
+from .._validation import is_integer
 from ..errors import ScenarioError
 
 if sys.version_info >= (3, 11):
@@ -316,7 +317,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
     if not isinstance(name, str):
         r.error(f"{name!r} is not a string", "name", name, "a string")
     keep_every = doc.get("trajectories", 0)
-    if isinstance(keep_every, bool) or not isinstance(keep_every, int) or keep_every < 0:
+    if not is_integer(keep_every, 0):
         r.error(
             f"{keep_every!r} is not an integer >= 0",
             "trajectories",
@@ -350,13 +351,13 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         if not isinstance(raw, dict):
             r.error(f"{raw!r} is not a table", "sample", raw, "a [sample] table")
         raw_count, raw_seed = raw.get("count"), raw.get("seed", 0)
-        if isinstance(raw_count, bool) or not isinstance(raw_count, int) or raw_count < 1:
+        if not is_integer(raw_count, 1):
             r.error(
                 f"count = {raw_count!r} is not an integer >= 1", "sample.count", raw_count, ">= 1"
             )
-        if isinstance(raw_seed, bool) or not isinstance(raw_seed, int) or raw_seed < 0:
+        if not is_integer(raw_seed, 0):
             r.error(f"seed = {raw_seed!r} is not an integer >= 0", "sample.seed", raw_seed, ">= 0")
-        count, seed = raw_count, raw_seed
+        count, seed = int(raw_count), int(raw_seed)  # type: ignore[arg-type]  # checked above
         for k, spec in raw.items():
             if k in _SAMPLE_KEYS:
                 continue
