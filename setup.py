@@ -52,9 +52,9 @@ def _extensions() -> list:
                 ("NDEBUG", None),  # no Eigen/Pinocchio argument checks in the inner loop
             ],
             # no -ffast-math, no FMA contraction: the arithmetic must match numpy's
-            # -fopenmp: robots split across threads inside a stage (Kernel.threads)
-            extra_compile_args=["-O2", "-ffp-contract=off", "-w", "-fopenmp"],
-            extra_link_args=["-fopenmp"],
+            # -pthread: robots split across the kernel's own thread pool (Kernel.threads)
+            extra_compile_args=["-O2", "-ffp-contract=off", "-w", "-pthread"],
+            extra_link_args=["-pthread"],
             cxx_std=17,
             optional=True,
         )

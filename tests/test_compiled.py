@@ -68,8 +68,8 @@ def _mixed(fleet):
 
 
 def _scenario(name, fleet):
-    """(robots, controller, topology, q0, simulate keywords) of the simulator test scenarios
-    that the compiled kernel covers (no delays, no external torque)."""
+    """(robots, controller, topology, q0, simulate keywords) of the simulator test scenarios,
+    and the delayed and pushed runs."""
     g = lagcons.paper_graphs()
     if name == "paper":
         topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
@@ -111,6 +111,41 @@ def _scenario(name, fleet):
         topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
         ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
         return fleet, ctrl, topo, PAPER_Q0, dict(t_final=0.3, dt=0.005, delays=0.0)
+    if name == "delays-uniform":
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        return fleet, ctrl, topo, PAPER_Q0, dict(t_final=0.6, dt=0.005, delays=0.1)
+    if name == "delays-matrix":
+        # delays of several sizes and zero, a switch inside a step, runs cut by recording
+        topo = lagcons.SwitchingTopology(list(g), [0.0123, 0.2, 0.31], [0, 1, 2, 0])
+        d = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        return fleet, ctrl, topo, PAPER_Q0, dict(t_final=0.4, dt=0.003, delays=d, record_every=7)
+    if name == "delays-mixed-per-edge":
+        # every edge its own delay (the numpy kernel interpolates edge by edge)
+        robots, ctrl, kw = _mixed(fleet)
+        topo = lagcons.RandomSwitching(g, period=0.03, seed=2)
+        d = np.random.default_rng(1).uniform(0.01, 0.06, size=(6, 6))
+        return robots, ctrl, topo, PAPER_Q0, dict(t_final=0.25, dt=0.004, delays=d, **kw)
+    if name == "initial-history":
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=3)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        phase = np.arange(12.0).reshape(6, 2)
+
+        def phi(t):
+            return 0.3 * np.sin(4 * t + phase)
+
+        kw = dict(t_final=0.3, dt=0.005, delays=0.15, initial_history=phi)
+        return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "external-torque":
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+
+        def push(t, i, q, v):
+            return np.array([2.0 * np.sin(9 * t + i), -0.5 * q[1] - 0.2 * v[0]])
+
+        kw = dict(t_final=0.4, dt=0.005, delays=0.05, external_torque=push, record_every=3)
+        return fleet, ctrl, topo, PAPER_Q0, kw
     raise AssertionError(name)
 
 
@@ -123,6 +158,11 @@ SCENARIOS = [
     "sparse-50",
     "gamma-zero",
     "zero-delays",
+    "delays-uniform",
+    "delays-matrix",
+    "delays-mixed-per-edge",
+    "initial-history",
+    "external-torque",
 ]
 
 
@@ -140,7 +180,8 @@ def test_compiled_equals_numpy_on_the_simulator_scenarios(fleet, name):
 
 @needs_kernel
 def test_auto_picks_compiled_for_the_paper_controller_only(fleet, paper_topology):
-    """'auto' records 'compiled' for the paper's law, 'numpy' with delays, a push or PD."""
+    """'auto' records 'compiled' for the paper's law (with delays or a push too), 'numpy'
+    for PD or the per-robot loop."""
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     kw = dict(t_final=0.02, dt=0.005, progress=False)
 
@@ -151,22 +192,19 @@ def test_auto_picks_compiled_for_the_paper_controller_only(fleet, paper_topology
         ]
 
     assert backend() == "compiled"
-    assert backend(delays=0.01) == "numpy"
-    assert backend(external_torque=lambda t, i, q, v: np.zeros(2)) == "numpy"
+    assert backend(delays=0.01) == "compiled"
+    assert backend(external_torque=lambda t, i, q, v: np.zeros(2)) == "compiled"
     assert backend(controller=lagcons.PDConsensus(90.0, 30.0, gravity_model=None)) == "numpy"
     assert backend(batched=False) == "numpy"
 
 
 @needs_kernel
 def test_compiled_refuses_what_it_cannot_run(fleet, paper_topology):
-    """backend='compiled' with delays, a push or another controller is an error naming it."""
+    """backend='compiled' with another controller or the per-robot loop is an error naming it."""
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     kw = dict(t_final=0.02, dt=0.005, backend="compiled")
-    with pytest.raises(lagcons.InvalidArgumentError, match="no delays yet"):
-        lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, delays=0.01, **kw)
-    with pytest.raises(lagcons.InvalidArgumentError, match="external torque"):
-        push = lambda t, i, q, v: np.zeros(2)  # noqa: E731
-        lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, external_torque=push, **kw)
+    with pytest.raises(lagcons.InvalidArgumentError, match="per-robot protocol loop"):
+        lagcons.simulate(fleet, ctrl, paper_topology, PAPER_Q0, batched=False, **kw)
     pd = lagcons.PDConsensus(90.0, 30.0, gravity_model=None)
     with pytest.raises(lagcons.InvalidArgumentError, match="PDConsensus"):
         lagcons.simulate(fleet, pd, paper_topology, PAPER_Q0, **kw)

@@ -23,13 +23,6 @@ BACKENDS = [
 ]
 
 
-def _backend_for(backend, delays):
-    """The backend of a comparison; the compiled kernel has no delays yet (skipped)."""
-    if backend == "compiled" and delays is not None:
-        pytest.skip("the compiled kernel has no delays yet")
-    return backend
-
-
 def reference(robots, ctrl, topology, q0, theta_hat0=None, **kw):
     """The per-robot reference with the paper's law; z (N, n, m) and theta_hat stacked out."""
     per_robot = lagcons.DynamicFeedbackConsensus(ctrl.alpha, ctrl.K, ctrl.Gamma, theta_hat0)
@@ -173,7 +166,6 @@ def test_fourth_order(fleet, delays):
 @pytest.mark.parametrize("delays", [None, 0.1, "matrix"], ids=["none", "uniform", "matrix"])
 def test_batched_agrees_with_reference(fleet, delays, backend):
     """The batched simulator agrees with the per-robot reference to 1e-9."""
-    backend = _backend_for(backend, delays)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=4)
     if delays == "matrix":
         delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
@@ -373,7 +365,6 @@ def test_mixed_fleet_is_heterogeneous(mixed_fleet):
 @pytest.mark.parametrize("delays", [None, "matrix", "per-edge"])
 def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, backend, monkeypatch):
     """Different URDFs, parameter counts, matrix gains and delays: fast path = reference."""
-    backend = _backend_for(backend, delays)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=2)
     if delays == "per-edge":
         # every edge its own delay, interpolated edge by edge
@@ -475,7 +466,6 @@ def test_history_memory_is_bounded_by_the_delay(fleet):
 @pytest.mark.parametrize("delays", [None, 0.01])
 def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays, backend):
     """Above 48 robots the coupling is a sparse product; it agrees with the reference too."""
-    backend = _backend_for(backend, delays)
     n = 50
     robots = [fleet[i % 6] for i in range(n)]
     rng = np.random.default_rng(4)

@@ -3,22 +3,35 @@
 // One translation unit on purpose: Pinocchio's headers cost most of the compile time.
 // The arithmetic follows the numpy kernel operation by operation (same products, same
 // order where numpy's is known), so the two agree to rounding; the tests hold them equal
-// to 1e-12 relative. Delays and external torques are not here yet: simulate runs those
-// on numpy.
+// to 1e-12 relative. Delays: the kernel keeps the Hermite history of xi (as
+// lagcons.sim.history.XiHistory does) and serves xi_j(t - T_ij) from it. External torques
+// and a user's initial history are Python callables, called (with the GIL) once per stage.
+// Threads: a pool whose workers claim robots one at a time (Pool below).
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
+#include <atomic>
 #include <chrono>
-#include <map>
-#ifdef _OPENMP
-#include <omp.h>
-#endif
 #include <cmath>
+#include <condition_variable>
+#include <cstdint>
+#include <exception>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <thread>
 #include <stdexcept>
 #include <string>
 #include <utility>
 #include <vector>
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define LAGCONS_PAUSE() _mm_pause()
+#else
+#define LAGCONS_PAUSE() ((void)0)
+#endif
 
 #include "pinocchio/algorithm/aba.hpp"
 #include "pinocchio/algorithm/energy.hpp"
@@ -46,6 +59,121 @@ using Arr = py::array_t<double, py::array::c_style | py::array::forcecast>;
 using IArr = py::array_t<long, py::array::c_style | py::array::forcecast>;
 
 namespace {
+
+// Worker threads that claim work items (robots) one at a time from an atomic ticket
+// (epoch << 32 | next item). The calling thread claims items too and then waits only for
+// the items already claimed: a worker the OS has not scheduled (another process holds the
+// core) costs nothing, the caller does the stage alone. Which thread runs an item never
+// changes what it computes (each item writes only its own outputs, each thread has its
+// own Pinocchio Data), so any thread count gives bit-identical results.
+class Pool {
+ public:
+  using Fn = void (*)(void* ctx, long item, int tid);
+
+  explicit Pool(int workers) {
+    for (int k = 0; k < workers; ++k) threads_.emplace_back([this, k] { work(k + 1); });
+  }
+  Pool(const Pool&) = delete;
+  Pool& operator=(const Pool&) = delete;
+  ~Pool() {
+    stop_.store(true);
+    {
+      std::lock_guard<std::mutex> lock(mu_);
+      cv_.notify_all();
+    }
+    for (auto& t : threads_) t.join();
+  }
+
+  // fn(ctx, item, tid) for item in [0, items), tid in [0, workers]; returns when all ran;
+  // rethrows the first exception an item raised
+  void run(long items, Fn fn, void* ctx) {
+    const uint32_t e = epoch_.load(std::memory_order_relaxed) + 1;
+    fn_.store(fn, std::memory_order_relaxed);
+    ctx_.store(ctx, std::memory_order_relaxed);
+    items_.store(items, std::memory_order_relaxed);
+    done_.store(0, std::memory_order_relaxed);
+    ticket_.store(static_cast<uint64_t>(e) << 32, std::memory_order_release);
+    epoch_.store(e);  // seq_cst, paired with the sleepers' count (no lost wake-up)
+    if (sleepers_.load() > 0) {
+      std::lock_guard<std::mutex> lock(mu_);
+      cv_.notify_all();
+    }
+    claim(e, 0);
+    for (long spins = 0; done_.load(std::memory_order_acquire) < items; ++spins) {
+      if (spins < 4096)
+        LAGCONS_PAUSE();
+      else
+        std::this_thread::yield();  // a worker holding an item is not running
+    }
+    if (error_) {
+      std::exception_ptr err = error_;
+      error_ = nullptr;
+      std::rethrow_exception(err);
+    }
+  }
+
+ private:
+  void claim(uint32_t e, int tid) {
+    uint64_t t = ticket_.load(std::memory_order_acquire);
+    for (;;) {
+      if (static_cast<uint32_t>(t >> 32) != e) return;
+      const long item = static_cast<long>(t & 0xffffffffu);
+      if (item >= items_.load(std::memory_order_relaxed)) return;
+      if (!ticket_.compare_exchange_weak(t, t + 1, std::memory_order_acq_rel,
+                                         std::memory_order_acquire))
+        continue;
+      // epoch e cannot finish before this item is done: fn and ctx are still e's
+      try {
+        fn_.load(std::memory_order_relaxed)(ctx_.load(std::memory_order_relaxed), item, tid);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(mu_);
+        if (!error_) error_ = std::current_exception();
+      }
+      done_.fetch_add(1, std::memory_order_release);
+      t = ticket_.load(std::memory_order_acquire);
+    }
+  }
+
+  void work(int tid) {
+    uint32_t seen = 0;
+    while (!stop_.load()) {
+      uint32_t e = epoch_.load();
+      if (e != seen) {
+        seen = e;
+        claim(e, tid);
+        continue;
+      }
+      // spin a little (stages follow each other within microseconds), then sleep
+      auto t0 = std::chrono::steady_clock::now();
+      bool changed = false;
+      for (long spins = 0; !changed; ++spins) {
+        LAGCONS_PAUSE();
+        changed = epoch_.load(std::memory_order_relaxed) != seen || stop_.load();
+        if ((spins & 63) == 63 &&
+            std::chrono::steady_clock::now() - t0 > std::chrono::microseconds(200))
+          break;
+      }
+      if (changed) continue;
+      std::unique_lock<std::mutex> lock(mu_);
+      sleepers_.fetch_add(1);
+      cv_.wait(lock, [&] { return stop_.load() || epoch_.load() != seen; });
+      sleepers_.fetch_sub(1);
+    }
+  }
+
+  std::vector<std::thread> threads_;
+  std::atomic<uint64_t> ticket_{0};
+  std::atomic<long> done_{0};
+  std::atomic<long> items_{0};
+  std::atomic<Fn> fn_{nullptr};
+  std::atomic<void*> ctx_{nullptr};
+  std::atomic<uint32_t> epoch_{0};
+  std::atomic<bool> stop_{false};
+  std::atomic<int> sleepers_{0};
+  std::mutex mu_;
+  std::condition_variable cv_;
+  std::exception_ptr error_;
+};
 
 IntVec ints(const IArr& a) {
   auto r = a.unchecked<1>();
@@ -84,9 +212,38 @@ struct Robot {
 };
 
 struct Graph {
-  // z' rows = CSR over the stacked [-alpha v; xi] (2n rows of m)
+  // z' rows = CSR over the source rows (m each): [-alpha v (n); xi (n); delayed sources]
   IntVec indptr, indices;
   std::vector<double> values;
+  IntVec delayed;  // the delayed sources (0-based among them) this graph reads
+};
+
+// The Hermite history of xi, as lagcons.sim.history.XiHistory keeps it: at every step
+// boundary t_k the rows [xi'(t_k-), xi(t_k), xi'(t_k+)]; older samples than the largest
+// delay (plus one interval) are dropped.
+struct History {
+  long nm = 0;
+  double max_delay = 0.0;
+  std::vector<double> times;  // sample k is times[k - base] ... kept from index base
+  std::vector<double> rows;   // 3 nm per sample
+  size_t base = 0;            // first live sample
+  std::vector<double> xi0;    // xi(0): the history before t = 0 without a callable
+
+  size_t count() const { return times.size() - base; }
+  // append the sample at t; returns its rows (d_left, xi, d_right)
+  double* push(double t) {
+    // drop what no query can reach: keep the last sample at or before t - max_delay
+    const double horizon = t - max_delay;
+    while (count() >= 2 && times[base + 1] <= horizon) ++base;
+    if (base > 64 && base * 2 > times.size()) {
+      times.erase(times.begin(), times.begin() + static_cast<long>(base));
+      rows.erase(rows.begin(), rows.begin() + static_cast<long>(base * 3 * nm));
+      base = 0;
+    }
+    times.push_back(t);
+    rows.resize(rows.size() + static_cast<size_t>(3 * nm));
+    return rows.data() + (times.size() - 1) * 3 * nm;
+  }
 };
 
 class Kernel {
@@ -105,11 +262,26 @@ class Kernel {
   std::vector<pinocchio::Model> models, models0;
   std::vector<std::vector<pinocchio::Data>> datas, datas0;
   std::vector<Graph> graphs;
-  // stage buffers
+  // stage buffers; nav_xi holds the source rows [-alpha v; xi; delayed sources]
   std::vector<double> X, s, nav_xi, zd, tau, eff, tmp, energy;
   std::vector<double> k1, k2, k3, k4;
   std::vector<long> gamma_block;  // offset of robot i's (p_i, p_i) Gamma block
-  int threads = 1;  // robots split across threads (OpenMP), each robot its own Data
+  int threads = 1;                // robots split across threads (Pool), each its own Data
+  std::unique_ptr<Pool> pool;
+  double* stage_dx = nullptr;  // where the robots' stage writes (robot_stage)
+  // delays: source p reads xi_{delay_source[p]}(t - delay_value[p])
+  std::vector<double> delay_value;
+  IntVec delay_source;
+  bool delayed = false;
+  History history;
+  py::object initial_history = py::none();  // or phi(t) -> (n m,) for t < 0
+  double initial_at = 0.0;     // the time of the cached phi row
+  std::vector<double> initial_row;
+  bool initial_cached = false;
+  // external torque: None, or f(t, q (n, m), v (n, m), out (n, m)) filling out
+  py::object external = py::none();
+  bool external_on = false;
+  std::vector<double> external_tau;
 
   Kernel(long n_, long m_, double alpha_, int k_mode_, double k_scalar_, const Arr& neg_k_,
          int g_mode_, double g_scalar_, const Arr& neg_g_, bool friction_)
@@ -183,22 +355,88 @@ class Kernel {
     r.zeros = Vec::Zero(m);
   }
 
+  ~Kernel() {
+    py::gil_scoped_release release;  // the workers never take the GIL; joining is quick
+    pool.reset();
+  }
+
   void set_threads(int k) {
     if (k < 1) throw std::invalid_argument("threads must be >= 1, got " + std::to_string(k));
+    {
+      py::gil_scoped_release release;
+      pool.reset();
+    }
     threads = k;
     for (size_t j = 0; j < models.size(); ++j) {
       datas[j].resize(static_cast<size_t>(k), pinocchio::Data(models[j]));
       datas0[j].resize(static_cast<size_t>(k), pinocchio::Data(models0[j]));
     }
+    if (k > 1) pool = std::make_unique<Pool>(k - 1);
   }
   int get_threads() const { return threads; }
 
-  static int thread_id() {
-#ifdef _OPENMP
-    return omp_get_thread_num();
-#else
-    return 0;
-#endif
+  // fn(this, i, tid) for every robot i, across the pool's threads when there is one
+  void for_robots(Pool::Fn fn) {
+    if (pool) {
+      pool->run(n, fn, this);
+    } else {
+      for (long i = 0; i < n; ++i) fn(this, i, 0);
+    }
+  }
+
+  // delays: P delayed sources (value [s], robot), the largest delay
+  void set_delays(const Arr& values, const IArr& sources, double max_delay) {
+    delay_value = doubles(values);
+    delay_source = ints(sources);
+    if (delay_value.size() != delay_source.size())
+      throw std::invalid_argument("set_delays: values and sources differ in length");
+    for (long j : delay_source)
+      if (j < 0 || j >= n) throw std::invalid_argument("set_delays: source robot out of range");
+    delayed = !delay_value.empty();
+    history.nm = nm;
+    history.max_delay = max_delay;
+  }
+
+  void set_initial_history(py::object phi) {
+    initial_history = std::move(phi);
+    initial_cached = false;
+  }
+
+  void set_external(py::object f) {
+    external = std::move(f);
+    external_on = !external.is_none();
+    external_tau.assign(static_cast<size_t>(nm), 0.0);
+  }
+
+  // the history restarts from xi(0) = xi0 (also its value before t = 0 without phi)
+  void history_start(const Arr& xi0) {
+    history.xi0 = doubles(xi0);
+    if (static_cast<long>(history.xi0.size()) != nm)
+      throw std::invalid_argument("history_start: xi0 must have n m entries");
+    history.times.clear();
+    history.rows.clear();
+    history.base = 0;
+    initial_cached = false;
+  }
+
+  // the sample at step boundary t from the stage just evaluated there (xi in the source
+  // rows, v in X, v' in dx); d_left from dx_left (the old graph's stage) or = d_right
+  void push_sample(double t, const double* dx, const double* dx_left) {
+    double* rows = history.push(t);
+    const double* v = X.data() + nm;
+    std::copy(nav_xi.begin() + nm, nav_xi.begin() + 2 * nm, rows + nm);
+    for (long k = 0; k < nm; ++k) {
+      double d = v[k] * alpha;
+      rows[2 * nm + k] = d + dx[nm + k];
+    }
+    if (dx_left == nullptr) {
+      std::copy(rows + 2 * nm, rows + 3 * nm, rows);
+    } else {
+      for (long k = 0; k < nm; ++k) {
+        double d = v[k] * alpha;
+        rows[k] = d + dx_left[nm + k];
+      }
+    }
   }
 
   void finish(long size_) {
@@ -208,23 +446,85 @@ class Kernel {
       gamma_block[i] = gamma_block[i - 1] + robots[i - 1].p * robots[i - 1].p;
     for (auto* b : {&X, &k1, &k2, &k3, &k4}) b->assign(static_cast<size_t>(size), 0.0);
     for (auto* b : {&s, &zd, &tau, &eff, &tmp}) b->assign(static_cast<size_t>(nm), 0.0);
-    nav_xi.assign(static_cast<size_t>(2 * nm), 0.0);
+    nav_xi.assign(static_cast<size_t>(2 * nm) + delay_value.size() * static_cast<size_t>(m), 0.0);
     energy.assign(static_cast<size_t>(n), 0.0);
   }
 
+  // z' of a graph: CSR rows over the sources (columns 0..n-1: -alpha v, n..2n-1: xi,
+  // 2n + p: delayed source p, see set_delays)
   void add_graph(const IArr& indptr, const IArr& indices, const Arr& values) {
-    Graph g{ints(indptr), ints(indices), doubles(values)};
+    Graph g{ints(indptr), ints(indices), doubles(values), {}};
     if (static_cast<long>(g.indptr.size()) != n + 1)
       throw std::invalid_argument("graph: indptr must have n + 1 entries");
+    const long sources = 2 * n + static_cast<long>(delay_value.size());
+    std::vector<bool> used(delay_value.size(), false);
+    for (long c : g.indices) {
+      if (c < 0 || c >= sources) throw std::invalid_argument("graph: column out of range");
+      if (c >= 2 * n) used[static_cast<size_t>(c - 2 * n)] = true;
+    }
+    for (size_t p = 0; p < used.size(); ++p)
+      if (used[p]) g.delayed.push_back(static_cast<long>(p));
     graphs.push_back(std::move(g));
   }
 
-  // x' at the state held in X; writes dx (size entries)
-  void evaluate(int graph, double* dx) {
+  // xi_j(when) of robot j into out (m), from the history (Hermite on the interval that
+  // holds `when`), or before its first sample from phi or xi(0)
+  void history_at(double when, long j, double* out) {
+    const History& h = history;
+    const size_t count = h.count();
+    if (count == 0 || when < h.times[h.base]) {
+      const double* row = h.xi0.data();
+      if (!initial_history.is_none()) {
+        if (!initial_cached || initial_at != when) {
+          py::gil_scoped_acquire acquire;
+          Arr got = initial_history(when).cast<Arr>();
+          if (got.size() != nm)
+            throw std::runtime_error("initial_history: expected n m entries");
+          initial_row.assign(got.data(), got.data() + nm);
+          initial_at = when;
+          initial_cached = true;
+        }
+        row = initial_row.data();
+      }
+      std::copy(row + j * m, row + (j + 1) * m, out);
+      return;
+    }
+    const double* rows = h.rows.data();
+    if (count == 1) {
+      const double* xi = rows + h.base * 3 * nm + nm + j * m;
+      std::copy(xi, xi + m, out);
+      return;
+    }
+    // k: the last sample at or before `when`, at most count - 2 (as bisect_right - 1)
+    auto first = h.times.begin() + static_cast<long>(h.base);
+    size_t k = static_cast<size_t>(std::upper_bound(first, h.times.end(), when) - first);
+    k = k == 0 ? 0 : k - 1;
+    if (k > count - 2) k = count - 2;
+    const double t0 = *(first + static_cast<long>(k));
+    const double hh = *(first + static_cast<long>(k) + 1) - t0;
+    const double sx = (when - t0) / hh;
+    const double s2 = sx * sx;
+    const double s3 = s2 * sx;
+    const double w0 = 2 * s3 - 3 * s2 + 1;
+    const double w1 = (s3 - 2 * s2 + sx) * hh;
+    const double w2 = (s3 - s2) * hh;
+    const double w3 = -2 * s3 + 3 * s2;
+    // rows xi_k, d_right_k, d_left_{k+1}, xi_{k+1}: contiguous from sample k's xi
+    const double* r0 = rows + (h.base + k) * 3 * nm + nm + j * m;
+    for (long c = 0; c < m; ++c) {
+      double acc = w0 * r0[c];
+      acc = acc + w1 * r0[nm + c];
+      acc = acc + w2 * r0[2 * nm + c];
+      acc = acc + w3 * r0[3 * nm + c];
+      out[c] = acc;
+    }
+  }
+
+  // x' at time t of the state held in X; writes dx (size entries)
+  void evaluate(double t, int graph, double* dx) {
     const double* q = X.data();
     const double* v = X.data() + nm;
     const double* z = X.data() + 2 * nm;
-    const double* theta = X.data() + 3 * nm;
     double* nav = nav_xi.data();
     double* xi = nav_xi.data() + nm;
     const double a = alpha;
@@ -233,8 +533,12 @@ class Kernel {
       nav[k] = -a * v[k];
       xi[k] = a * q[k] + v[k];
     }
-    // z' = [I, -L] [-alpha v; xi]
     const Graph& g = graphs[static_cast<size_t>(graph)];
+    // the delayed sources this graph reads: xi_j(t - T)
+    for (long p : g.delayed)
+      history_at(t - delay_value[static_cast<size_t>(p)], delay_source[static_cast<size_t>(p)],
+                 nav + (2 * n + p) * m);
+    // z' = [I, -L] [-alpha v; xi; delayed xi]
     for (long i = 0; i < n; ++i) {
       double* out = zd.data() + i * m;
       for (long c = 0; c < m; ++c) out[c] = 0.0;
@@ -261,124 +565,144 @@ class Kernel {
         }
       }
     }
-    double* dtheta = dx + 3 * nm;
+    if (external_on) {
+      py::gil_scoped_acquire acquire;
+      // views of the kernel's buffers: the callable reads q, v and fills out
+      py::array_t<double> qa({n, m}, const_cast<double*>(q), py::none());
+      py::array_t<double> va({n, m}, const_cast<double*>(v), py::none());
+      py::array_t<double> oa({n, m}, external_tau.data(), py::none());
+      external(t, qa, va, oa);
+    }
     // robots are independent here (each its own Data, its own rows of tau, dv, dtheta):
     // any split across threads computes the same numbers
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
-    for (long i = 0; i < n; ++i) {
-      Robot& r = robots[static_cast<size_t>(i)];
-      const int tid = thread_id();
-      const pinocchio::Model& model = models[static_cast<size_t>(r.mid)];
-      const pinocchio::Model& model0 = models0[static_cast<size_t>(r.mid)];
-      pinocchio::Data& data = datas[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
-      pinocchio::Data& data0 = datas0[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
-      const double* qi = q + i * m;
-      const double* vi = v + i * m;
-      const double* zi = z + i * m;
-      const double* si = s.data() + i * m;
-      double* ti = tau.data() + i * m;
-      if (r.continuous) {
-        for (size_t k = 0; k < r.plain_q.size(); ++k) r.q_pin[r.plain_q[k]] = qi[r.plain_v[k]];
-        for (size_t k = 0; k < r.cos_q.size(); ++k) {
-          r.q_pin[r.cos_q[k]] = std::cos(qi[r.cont_v[k]]);
-          r.q_pin[r.sin_q[k]] = std::sin(qi[r.cont_v[k]]);
-        }
-      } else {
-        for (long c = 0; c < m; ++c) r.q_pin[c] = qi[c];
-      }
-      for (long c = 0; c < m; ++c) {
-        r.hs[c] = 0.5 * vi[c] + 0.5 * zi[c];
-        r.hd[c] = 0.5 * vi[c] - 0.5 * zi[c];
-        r.zd[c] = zd[i * m + c];
-      }
-      // Y_body = R(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0); then the joint terms
-      regressor(model, data, r.q_pin, r.hs, r.zd);
-      regressor(model0, data0, r.q_pin, r.hd, r.zeros);
-      const auto& Rg = data.jointTorqueRegressor;
-      const auto& R0 = data0.jointTorqueRegressor;
-      const long pf = r.p_full;
-      for (long row = 0; row < m; ++row)
-        for (long c = 0; c < r.n_body; ++c) r.Y[row * pf + c] = Rg(row, c) - R0(row, c);
-      for (size_t k = 0; k < r.damping_flat.size(); ++k)
-        r.Y[r.damping_flat[k]] = vi[r.damping_rows[k]];
-      for (size_t k = 0; k < r.coulomb_flat.size(); ++k)
-        r.Y[r.coulomb_flat[k]] = std::tanh(vi[r.coulomb_rows[k]] * r.term_inv_vf);
-      for (size_t k = 0; k < r.armature_flat.size(); ++k)
-        r.Y[r.armature_flat[k]] = zd[i * m + r.armature_rows[k]];
-      // tau += Y_full theta_full; Ys = s^T Y_full
-      for (long k = 0; k < r.p; ++k) r.theta_full[r.columns[k]] = theta[r.theta_offset + k];
-      for (long row = 0; row < m; ++row) {
-        double acc = 0.0;
-        const double* Yr = r.Y.data() + row * pf;
-        for (long c = 0; c < pf; ++c) acc += Yr[c] * r.theta_full[c];
-        ti[row] = ti[row] + acc;
-      }
-      for (long c = 0; c < pf; ++c) {
-        double acc = 0.0;
-        for (long row = 0; row < m; ++row) acc += si[row] * r.Y[row * pf + c];
-        r.ys[c] = acc;
-      }
-      double* dth = dtheta + r.theta_offset;
-      if (g_mode == 0) {
-        for (long k = 0; k < r.p; ++k) dth[k] = r.ys[r.columns[k]] * (-g_scalar);
-      } else if (g_mode == 1) {
-        for (long k = 0; k < r.p; ++k)
-          dth[k] = r.ys[r.columns[k]] * neg_g[r.theta_offset + k];
-      } else {
-        // the robot's (p, p) block, stored after those of the robots before it
-        const double* G = neg_g.data() + gamma_block[static_cast<size_t>(i)];
-        for (long row = 0; row < r.p; ++row) {
-          double acc = 0.0;
-          for (long c = 0; c < r.p; ++c) acc += G[row * r.p + c] * r.ys[r.columns[c]];
-          dth[row] = acc;
-        }
-      }
-      // the plant: a = aba(q, v, tau - friction)
-      for (long c = 0; c < m; ++c) r.vv[c] = vi[c];
-      if (friction) {
-        for (long c = 0; c < m; ++c) {
-          double e = std::tanh(vi[c] * r.inv_vf[c]) * r.Fc[c];
-          e = e + vi[c] * r.D[c];
-          r.tau_in[c] = ti[c] - e;
-        }
-      } else {
-        for (long c = 0; c < m; ++c) r.tau_in[c] = ti[c];
-      }
-      pinocchio::aba(model, data, CRef(r.q_pin), CRef(r.vv), CRef(r.tau_in));
-      double* dv = dx + nm + i * m;
-      for (long c = 0; c < m; ++c) dv[c] = data.ddq[c];
-    }
+    stage_dx = dx;
+    for_robots([](void* k, long i, int tid) { static_cast<Kernel*>(k)->robot_stage(i, tid); });
     for (long k = 0; k < nm; ++k) {
       dx[k] = v[k];
       dx[2 * nm + k] = zd[k];
     }
   }
 
-  void compute_energy() {
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
-    for (long i = 0; i < n; ++i) {
-      Robot& r = robots[static_cast<size_t>(i)];
-      Eigen::Map<const Vec> si(s.data() + i * m, m);
-      const size_t mid = static_cast<size_t>(r.mid);
-      double e = pinocchio::computeKineticEnergy(models[mid], datas[mid][thread_id()],
-                                                 CRef(r.q_pin), CRef(si));
-      double arm = 0.0;
-      for (long c = 0; c < m; ++c) arm += r.armature_energy[c] * (s[i * m + c] * s[i * m + c]);
-      energy[i] = e + 0.5 * arm;
+  // robot i's part of a stage: regressor, torque, estimate rate, forward dynamics
+  void robot_stage(long i, int tid) {
+    const double* q = X.data();
+    const double* v = X.data() + nm;
+    const double* z = X.data() + 2 * nm;
+    const double* theta = X.data() + 3 * nm;
+    double* dx = stage_dx;
+    double* dtheta = dx + 3 * nm;
+    Robot& r = robots[static_cast<size_t>(i)];
+    const pinocchio::Model& model = models[static_cast<size_t>(r.mid)];
+    const pinocchio::Model& model0 = models0[static_cast<size_t>(r.mid)];
+    pinocchio::Data& data = datas[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
+    pinocchio::Data& data0 = datas0[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
+    const double* qi = q + i * m;
+    const double* vi = v + i * m;
+    const double* zi = z + i * m;
+    const double* si = s.data() + i * m;
+    double* ti = tau.data() + i * m;
+    if (r.continuous) {
+      for (size_t k = 0; k < r.plain_q.size(); ++k) r.q_pin[r.plain_q[k]] = qi[r.plain_v[k]];
+      for (size_t k = 0; k < r.cos_q.size(); ++k) {
+        r.q_pin[r.cos_q[k]] = std::cos(qi[r.cont_v[k]]);
+        r.q_pin[r.sin_q[k]] = std::sin(qi[r.cont_v[k]]);
+      }
+    } else {
+      for (long c = 0; c < m; ++c) r.q_pin[c] = qi[c];
     }
+    for (long c = 0; c < m; ++c) {
+      r.hs[c] = 0.5 * vi[c] + 0.5 * zi[c];
+      r.hd[c] = 0.5 * vi[c] - 0.5 * zi[c];
+      r.zd[c] = zd[i * m + c];
+    }
+    // Y_body = R(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0); then the joint terms
+    regressor(model, data, r.q_pin, r.hs, r.zd);
+    regressor(model0, data0, r.q_pin, r.hd, r.zeros);
+    const auto& Rg = data.jointTorqueRegressor;
+    const auto& R0 = data0.jointTorqueRegressor;
+    const long pf = r.p_full;
+    for (long row = 0; row < m; ++row)
+      for (long c = 0; c < r.n_body; ++c) r.Y[row * pf + c] = Rg(row, c) - R0(row, c);
+    for (size_t k = 0; k < r.damping_flat.size(); ++k)
+      r.Y[r.damping_flat[k]] = vi[r.damping_rows[k]];
+    for (size_t k = 0; k < r.coulomb_flat.size(); ++k)
+      r.Y[r.coulomb_flat[k]] = std::tanh(vi[r.coulomb_rows[k]] * r.term_inv_vf);
+    for (size_t k = 0; k < r.armature_flat.size(); ++k)
+      r.Y[r.armature_flat[k]] = zd[i * m + r.armature_rows[k]];
+    // tau += Y_full theta_full; Ys = s^T Y_full
+    for (long k = 0; k < r.p; ++k) r.theta_full[r.columns[k]] = theta[r.theta_offset + k];
+    for (long row = 0; row < m; ++row) {
+      double acc = 0.0;
+      const double* Yr = r.Y.data() + row * pf;
+      for (long c = 0; c < pf; ++c) acc += Yr[c] * r.theta_full[c];
+      ti[row] = ti[row] + acc;
+    }
+    for (long c = 0; c < pf; ++c) {
+      double acc = 0.0;
+      for (long row = 0; row < m; ++row) acc += si[row] * r.Y[row * pf + c];
+      r.ys[c] = acc;
+    }
+    double* dth = dtheta + r.theta_offset;
+    if (g_mode == 0) {
+      for (long k = 0; k < r.p; ++k) dth[k] = r.ys[r.columns[k]] * (-g_scalar);
+    } else if (g_mode == 1) {
+      for (long k = 0; k < r.p; ++k)
+        dth[k] = r.ys[r.columns[k]] * neg_g[r.theta_offset + k];
+    } else {
+      // the robot's (p, p) block, stored after those of the robots before it
+      const double* G = neg_g.data() + gamma_block[static_cast<size_t>(i)];
+      for (long row = 0; row < r.p; ++row) {
+        double acc = 0.0;
+        for (long c = 0; c < r.p; ++c) acc += G[row * r.p + c] * r.ys[r.columns[c]];
+        dth[row] = acc;
+      }
+    }
+    // the plant: a = aba(q, v, tau - friction + external torque)
+    for (long c = 0; c < m; ++c) r.vv[c] = vi[c];
+    if (friction) {
+      for (long c = 0; c < m; ++c) {
+        double e = std::tanh(vi[c] * r.inv_vf[c]) * r.Fc[c];
+        e = e + vi[c] * r.D[c];
+        r.tau_in[c] = ti[c] - e;
+      }
+    } else {
+      for (long c = 0; c < m; ++c) r.tau_in[c] = ti[c];
+    }
+    if (external_on) {
+      const double* ext = external_tau.data() + i * m;
+      for (long c = 0; c < m; ++c) r.tau_in[c] = r.tau_in[c] + ext[c];
+    }
+    pinocchio::aba(model, data, CRef(r.q_pin), CRef(r.vv), CRef(r.tau_in));
+    double* dv = dx + nm + i * m;
+    for (long c = 0; c < m; ++c) dv[c] = data.ddq[c];
+  }
+
+  void compute_energy() {
+    for_robots([](void* k, long i, int tid) { static_cast<Kernel*>(k)->robot_energy(i, tid); });
+  }
+
+  void robot_energy(long i, int tid) {
+    Robot& r = robots[static_cast<size_t>(i)];
+    Eigen::Map<const Vec> si(s.data() + i * m, m);
+    const size_t mid = static_cast<size_t>(r.mid);
+    double e = pinocchio::computeKineticEnergy(models[mid], datas[mid][static_cast<size_t>(tid)],
+                                               CRef(r.q_pin), CRef(si));
+    double arm = 0.0;
+    for (long c = 0; c < m; ++c) arm += r.armature_energy[c] * (s[i * m + c] * s[i * m + c]);
+    energy[i] = e + 0.5 * arm;
   }
 
   void load(const double* x) { std::copy(x, x + size, X.begin()); }
 
   // one RK4 step from (t, x) of length h; k1 = f(t, x) already in k1
-  void step(const double* x, double h, int graph, double* out) {
+  void step(const double* x, double t, double h, int graph, double* out) {
     const double half = 0.5 * h;
     for (long k = 0; k < size; ++k) X[k] = k1[k] * half + x[k];
-    evaluate(graph, k2.data());
+    evaluate(t + half, graph, k2.data());
     for (long k = 0; k < size; ++k) X[k] = k2[k] * half + x[k];
-    evaluate(graph, k3.data());
+    evaluate(t + half, graph, k3.data());
     for (long k = 0; k < size; ++k) X[k] = k3[k] * h + x[k];
-    evaluate(graph, k4.data());
+    evaluate(t + h, graph, k4.data());
     const double sixth = h / 6.0;
     for (long k = 0; k < size; ++k) {
       double acc = k2[k] + k3[k];
@@ -390,46 +714,120 @@ class Kernel {
   }
 
   // --- Python-facing ------------------------------------------------------------------
-  // x' into dx, with tau, s, xi and the s energy of that stage into the given arrays
-  void derivative(Arr x, int graph, Arr dx, Arr tau_out, Arr s_out, Arr xi_out, Arr e_out) {
+  // x' at time t into dx, with tau, s, xi and the s energy of that stage into the arrays
+  void derivative(Arr x, double t, int graph, Arr dx, Arr tau_out, Arr s_out, Arr xi_out,
+                  Arr e_out) {
     check_graph(graph);
     load(mut_ptr(x, size, "x"));
     double* d = mut_ptr(dx, size, "dx");
-    evaluate(graph, d);
+    evaluate(t, graph, d);
     compute_energy();
     std::copy(tau.begin(), tau.end(), mut_ptr(tau_out, nm, "tau"));
     std::copy(s.begin(), s.end(), mut_ptr(s_out, nm, "s"));
-    std::copy(nav_xi.begin() + nm, nav_xi.end(), mut_ptr(xi_out, nm, "xi"));
+    std::copy(nav_xi.begin() + nm, nav_xi.begin() + 2 * nm, mut_ptr(xi_out, nm, "xi"));
     std::copy(energy.begin(), energy.end(), mut_ptr(e_out, n, "energy"));
   }
 
-  // one RK4 step of length h from x (k1 = f(t, x) given) into out
-  void rk4(Arr x, double h, int graph, Arr k1_in, Arr out) {
+  // the history sample at step boundary t, after derivative(x, t, graph, dx, ...) of the
+  // same x: xi from that stage, xi' = v' + alpha v from dx (right) and dx_left (the old
+  // graph's stage at a switch; None: the same as the right one)
+  void push_history(double t, Arr dx, py::object dx_left) {
+    if (!delayed) throw std::invalid_argument("push_history: the kernel has no delays");
+    const double* d = mut_ptr(dx, size, "dx");
+    if (dx_left.is_none()) {
+      push_sample(t, d, nullptr);
+    } else {
+      Arr left = dx_left.cast<Arr>();
+      push_sample(t, d, mut_ptr(left, size, "dx_left"));
+    }
+  }
+
+  long history_count() const { return static_cast<long>(history.count()); }
+  long history_bytes() const {
+    return static_cast<long>(8 * (history.rows.capacity() + history.times.capacity()));
+  }
+
+  // one RK4 step of length h from (t, x) (k1 = f(t, x) given) into out
+  void rk4(Arr x, double t, double h, int graph, Arr k1_in, Arr out) {
     check_graph(graph);
     const double* xp = mut_ptr(x, size, "x");
     const double* kp = mut_ptr(k1_in, size, "k1");
     std::copy(kp, kp + size, k1.begin());
-    gil_free_step(xp, h, graph, mut_ptr(out, size, "out"));
+    double* op = mut_ptr(out, size, "out");
+    py::gil_scoped_release release;
+    step(xp, t, h, graph, op);
   }
 
-  // steps first..last-1 of length dt (the last cut at t_final), in place on x; returns
-  // the steps done: it stops after the step where the state left (-1e10, 1e10) (or is NaN)
-  long run(Arr x, long first, long last, double dt, double t_final, int graph) {
-    check_graph(graph);
-    double* xp = mut_ptr(x, size, "x");
+  // steps first..last-1 of length dt (the last cut at t_final), in place on x, with the
+  // history sample at each step start when there are delays; returns the steps done: it
+  // stops after the step where the state left (-1e10, 1e10) (or is NaN). With `every` > 0
+  // it records the state at the start of every step st with st % every == 0 into sample
+  // k, k + 1, ... of the recorder's arrays (t, q, v, tau, y, controller state, graph, s,
+  // s energy); returns (steps done, samples written)
+  std::pair<long, long> run_steps(double* xp, long first, long last, double dt, double t_final,
+                                  int graph, long every, long k, long cap, double* pt,
+                                  double* pq, double* pv, double* ptau, double* py_, double* px,
+                                  long long* pg, double* ps, double* pe) {
     std::vector<double> next(static_cast<size_t>(size));
-    py::gil_scoped_release release;
+    long written = 0;
     for (long st = first; st < last; ++st) {
       const double t = static_cast<double>(st) * dt;
       const double t_end = std::min(static_cast<double>(st + 1) * dt, t_final);
       load(xp);
-      evaluate(graph, k1.data());
-      step(xp, t_end - t, graph, next.data());
+      evaluate(t, graph, k1.data());
+      if (every > 0 && st % every == 0) {
+        if (k + written >= cap) throw std::runtime_error("recorder full");
+        const long kk = k + written;
+        compute_energy();
+        pt[kk] = t;
+        std::copy(xp, xp + nm, pq + kk * nm);
+        std::copy(xp + nm, xp + 2 * nm, pv + kk * nm);
+        std::copy(tau.begin(), tau.end(), ptau + kk * nm);
+        std::copy(nav_xi.begin() + nm, nav_xi.begin() + 2 * nm, py_ + kk * nm);
+        std::copy(xp + 2 * nm, xp + size, px + kk * (size - 2 * nm));
+        pg[kk] = graph;
+        std::copy(s.begin(), s.end(), ps + kk * nm);
+        std::copy(energy.begin(), energy.end(), pe + kk * n);
+        ++written;
+      }
+      if (delayed) push_sample(t, k1.data(), nullptr);
+      step(xp, t, t_end - t, graph, next.data());
       std::copy(next.begin(), next.end(), xp);
-      for (long k = 0; k < size; ++k)
-        if (!(xp[k] > -1e10 && xp[k] < 1e10)) return st - first + 1;
+      for (long j = 0; j < size; ++j)
+        if (!(xp[j] > -1e10 && xp[j] < 1e10)) return {st - first + 1, written};
     }
-    return last - first;
+    return {last - first, written};
+  }
+
+  long run(Arr x, long first, long last, double dt, double t_final, int graph) {
+    check_graph(graph);
+    double* xp = mut_ptr(x, size, "x");
+    py::gil_scoped_release release;
+    return run_steps(xp, first, last, dt, t_final, graph, 0, 0, 0, nullptr, nullptr, nullptr,
+                     nullptr, nullptr, nullptr, nullptr, nullptr, nullptr)
+        .first;
+  }
+
+  std::pair<long, long> run_recording(Arr x, long first, long last, double dt, double t_final,
+                                      int graph, long every, long k, Arr rt, Arr rq, Arr rv,
+                                      Arr rtau, Arr ry, Arr rx, py::array_t<long long> rg,
+                                      Arr rs, Arr re) {
+    check_graph(graph);
+    if (every < 1) throw std::invalid_argument("run_recording: every must be >= 1");
+    double* xp = mut_ptr(x, size, "x");
+    auto cap = rt.request(true).size;
+    auto at = [&](Arr& a, long width, const char* name) {
+      return mut_ptr(a, cap * width, name);
+    };
+    double *pt = at(rt, 1, "t"), *pq = at(rq, nm, "q"), *pv = at(rv, nm, "v");
+    double *ptau = at(rtau, nm, "tau"), *py_ = at(ry, nm, "y"), *px = at(rx, size - 2 * nm, "x");
+    double *ps = at(rs, nm, "s"), *pe = at(re, n, "s_energy");
+    auto ginfo = rg.request(true);
+    if (ginfo.size != cap) throw std::invalid_argument("graph record: wrong size");
+    long long* pg = static_cast<long long*>(ginfo.ptr);
+    py::gil_scoped_release release;
+    return run_steps(xp, first, last, dt, t_final, graph, every, k, cap, pt, pq, pv, ptau, py_,
+                     px, pg, ps, pe);
   }
 
   // the C++-only floor [s per RK4 step]: 4 stages x n robots x (2 regressor calls + aba)
@@ -454,61 +852,7 @@ class Kernel {
     return best;
   }
 
-  // like run, recording the state at the start of every step st with st % every == 0
-  // into sample k, k + 1, ... of the recorder's arrays (t, q, v, tau, y, controller state,
-  // graph, s, s energy); returns (steps done, samples written)
-  std::pair<long, long> run_recording(Arr x, long first, long last, double dt, double t_final,
-                                      int graph, long every, long k, Arr rt, Arr rq, Arr rv,
-                                      Arr rtau, Arr ry, Arr rx, py::array_t<long long> rg,
-                                      Arr rs, Arr re) {
-    check_graph(graph);
-    double* xp = mut_ptr(x, size, "x");
-    auto cap = rt.request(true).size;
-    auto at = [&](Arr& a, long width, const char* name) {
-      return mut_ptr(a, cap * width, name);
-    };
-    double *pt = at(rt, 1, "t"), *pq = at(rq, nm, "q"), *pv = at(rv, nm, "v");
-    double *ptau = at(rtau, nm, "tau"), *py_ = at(ry, nm, "y"), *px = at(rx, size - 2 * nm, "x");
-    double *ps = at(rs, nm, "s"), *pe = at(re, n, "s_energy");
-    auto ginfo = rg.request(true);
-    if (ginfo.size != cap) throw std::invalid_argument("graph record: wrong size");
-    long long* pg = static_cast<long long*>(ginfo.ptr);
-    std::vector<double> next(static_cast<size_t>(size));
-    py::gil_scoped_release release;
-    long written = 0;
-    for (long st = first; st < last; ++st) {
-      const double t = static_cast<double>(st) * dt;
-      const double t_end = std::min(static_cast<double>(st + 1) * dt, t_final);
-      load(xp);
-      evaluate(graph, k1.data());
-      if (st % every == 0) {
-        if (k + written >= cap) throw std::runtime_error("recorder full");
-        const long kk = k + written;
-        compute_energy();
-        pt[kk] = t;
-        std::copy(xp, xp + nm, pq + kk * nm);
-        std::copy(xp + nm, xp + 2 * nm, pv + kk * nm);
-        std::copy(tau.begin(), tau.end(), ptau + kk * nm);
-        std::copy(nav_xi.begin() + nm, nav_xi.end(), py_ + kk * nm);
-        std::copy(xp + 2 * nm, xp + size, px + kk * (size - 2 * nm));
-        pg[kk] = graph;
-        std::copy(s.begin(), s.end(), ps + kk * nm);
-        std::copy(energy.begin(), energy.end(), pe + kk * n);
-        ++written;
-      }
-      step(xp, t_end - t, graph, next.data());
-      std::copy(next.begin(), next.end(), xp);
-      for (long j = 0; j < size; ++j)
-        if (!(xp[j] > -1e10 && xp[j] < 1e10)) return {st - first + 1, written};
-    }
-    return {last - first, written};
-  }
-
  private:
-  void gil_free_step(const double* x, double h, int graph, double* out) {
-    py::gil_scoped_release release;
-    step(x, h, graph, out);
-  }
   void check_graph(int graph) const {
     if (graph < 0 || graph >= static_cast<int>(graphs.size()))
       throw std::invalid_argument("graph index " + std::to_string(graph) + " not in [0, " +
@@ -526,6 +870,13 @@ PYBIND11_MODULE(_kernel, mod) {
       .def("add_robot", &Kernel::add_robot)
       .def("add_graph", &Kernel::add_graph)
       .def("finish", &Kernel::finish)
+      .def("set_delays", &Kernel::set_delays)
+      .def("set_initial_history", &Kernel::set_initial_history)
+      .def("set_external", &Kernel::set_external)
+      .def("history_start", &Kernel::history_start)
+      .def("push_history", &Kernel::push_history)
+      .def_property_readonly("history_count", &Kernel::history_count)
+      .def_property_readonly("history_bytes", &Kernel::history_bytes)
       .def("derivative", &Kernel::derivative)
       .def("rk4", &Kernel::rk4)
       .def("run", &Kernel::run)

@@ -3,8 +3,12 @@ loop in whole RK4 steps, with the numpy kernel (:class:`NetworkDynamics`) as its
 
 :class:`CompiledNetworkDynamics` is a :class:`NetworkDynamics` whose stage evaluation and
 RK4 steps run in C++; everything else (the state layout, the recording, the outputs) is the
-numpy kernel's. It covers the paper's controller without delays and without an external
-torque; :func:`compiled_support` says why a run cannot use it.
+numpy kernel's. It covers the paper's controller with everything simulate gives it:
+switching graphs, constant delays (the kernel keeps the Hermite history of xi itself, like
+:class:`~lagcons.sim.history.XiHistory`), an initial history and an external torque (both
+Python callables, called from C++ at every stage, exactly where the numpy kernel calls
+them). Robots are split across a thread pool inside each stage; results are bit-identical
+for any thread count.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from ..control.gains import BoundGains
-from .simulator import NetworkDynamics
+from .simulator import ExternalTorque, NetworkDynamics
 
 __all__ = [
     "CompiledKernelUnavailable",
@@ -91,15 +95,42 @@ def _gain_mode(scalar: float | None, mats: Sequence[np.ndarray]) -> tuple[int, f
     return 2, 0.0, -np.concatenate([np.asarray(G, dtype=float).ravel() for G in mats])
 
 
+class _KernelHistory:
+    """The delay history held by the C++ kernel, as simulate sees it (``start``, ``count``,
+    ``nbytes``); samples are pushed by :meth:`CompiledNetworkDynamics.compiled_push_history`
+    and by the kernel's own runs of steps."""
+
+    def __init__(self, kernel: Any, n: int, m: int) -> None:
+        self._kernel = kernel
+        self.n, self.m = n, m
+
+    def start(self, xi0: np.ndarray) -> None:
+        """Set xi(0), the default history for t < 0, and drop every sample."""
+        self._kernel.history_start(np.ascontiguousarray(xi0, dtype=float).reshape(-1))
+
+    @property
+    def count(self) -> int:
+        """Number of samples held."""
+        return int(self._kernel.history_count)
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the buffers [bytes]."""
+        return int(self._kernel.history_bytes)
+
+
 class CompiledNetworkDynamics(NetworkDynamics):
-    """:class:`NetworkDynamics` (no delays, no external torque) evaluated by the C++ kernel.
+    """:class:`NetworkDynamics` evaluated by the C++ kernel.
 
     :meth:`derivative` fills :attr:`tau`, :attr:`s`, :attr:`y` and the s energy like the
-    numpy kernel; :meth:`compiled_rk4` is one RK4 step and :meth:`compiled_run` whole
-    steps on one graph, in place.
+    numpy kernel; :meth:`compiled_rk4` is one RK4 step, :meth:`compiled_run` whole steps
+    on one graph, in place, and :meth:`compiled_push_history` the delay history's sample
+    at a step boundary. Arguments as for :class:`NetworkDynamics`, plus ``threads`` (None:
+    the machine's cores, :func:`default_threads`).
     """
 
-    #: A thread takes at least this many robots (fewer: fork/join costs more than it saves).
+    #: A thread takes at least this many robots (fewer: handing out the work costs more
+    #: than it saves; benchmarks/simulator_performance.py, section threads).
     MIN_ROBOTS_PER_THREAD = 12
 
     def __init__(
@@ -108,10 +139,20 @@ class CompiledNetworkDynamics(NetworkDynamics):
         gains: BoundGains,
         graphs: Sequence[Any],
         threads: int | None = None,
+        delays: np.ndarray | None = None,
+        external_torque: ExternalTorque | None = None,
+        initial_history: Any = None,
     ) -> None:
         if _kernel is None:
             raise RuntimeError(compiled_missing())
-        super().__init__(robots, gains, graphs)
+        super().__init__(
+            robots,
+            gains,
+            graphs,
+            delays=delays,
+            external_torque=external_torque,
+            initial_history=initial_history,
+        )
         n, m = self.n, self.m
         k_mode, k_scalar, neg_k = _gain_mode(gains.K_scalar, gains.K)
         g_mode, g_scalar, neg_g = _gain_mode(gains.Gamma_scalar, gains.Gamma)
@@ -133,26 +174,80 @@ class CompiledNetworkDynamics(NetworkDynamics):
                 float(lay.friction_velocity), lay.plain_q, lay.plain_v, lay.cos_q, lay.sin_q,
                 lay.cont_v, self._D[i], self._Fc[i], self._inv_vf[i], armature[i],
             )  # fmt: skip
+        delayed = self._add_graphs(kern, graphs, delays)
+        kern.finish(self.size)
+        self._kernel = kern
+        numpy_history = self.history
+        if not delayed:  # no positive delay on any edge (delays=0): no history to keep
+            self.history = None
+        elif numpy_history is not None:
+            # the kernel keeps the samples; phi(t) is validated as the numpy history does
+            self.history = _KernelHistory(kern, n, m)  # type: ignore[assignment]
+            if initial_history is not None:
+                kern.set_initial_history(
+                    lambda t: np.ascontiguousarray(numpy_history._initial(t), float).reshape(-1)
+                )
+        if external_torque is not None:
+            kern.set_external(self._external_into)
+        self.threads = 1
+        self.set_threads(default_threads() if threads is None else threads)
+        self._energy = np.zeros(n)
+        self._tau_flat = self.tau.reshape(-1)
+        self._s_flat = self._W[0]
+        self._xi_flat = self._W[4]
+
+    def _add_graphs(self, kern: Any, graphs: Sequence[Any], delays: np.ndarray | None) -> int:
+        """Each graph's z' rows as CSR over the kernel's sources: -alpha v (columns 0..n-1),
+        xi (n..2n-1), then the delayed sources xi_j(t - T) (2n + p), one per distinct (T, j)
+        on the edges of any graph: z'_i = -alpha v_i - deg_i xi_i + sum_j w_ij xi_j(t - T_ij).
+        Returns the number of delayed sources."""
+        n = self.n
+        edges = [tuple(np.asarray(a) for a in g.edge_arrays()) for g in graphs]
+        pairs: set[tuple[float, int]] = set()
+        for rows, cols, _ in edges:
+            if delays is not None:
+                for d, j in zip(delays[rows, cols].tolist(), cols.tolist()):
+                    if d > 0:
+                        pairs.add((float(d), int(j)))
+        ordered = sorted(pairs)
+        slot = {pair: 2 * n + p for p, pair in enumerate(ordered)}
+        kern.set_delays(
+            np.array([d for d, _ in ordered], dtype=float),
+            np.array([j for _, j in ordered], dtype=np.int64),
+            float(np.max(delays)) if delays is not None else 0.0,
+        )
         from scipy.sparse import csr_matrix
 
-        for prep in self._coupling:
-            lap = csr_matrix(prep["zd_matrix"])
+        for rows, cols, w in edges:
+            w = np.asarray(w, dtype=float)
+            deg = np.zeros(n)
+            np.add.at(deg, rows, w)
+            if delays is not None:
+                d = delays[rows, cols].tolist()
+                src = [slot[(float(a), int(j))] if a > 0 else n + int(j) for a, j in zip(d, cols)]
+            else:
+                src = (n + cols).tolist()
+            lap = csr_matrix(
+                (
+                    np.concatenate([np.ones(n), -deg, w]),
+                    (
+                        np.concatenate([np.arange(n), np.arange(n), rows]),
+                        np.concatenate([np.arange(n), n + np.arange(n), src]).astype(np.int64),
+                    ),
+                ),
+                shape=(n, 2 * n + len(ordered)),
+            )
             lap.sum_duplicates()
             lap.sort_indices()
             kern.add_graph(
                 lap.indptr.astype(np.int64), lap.indices.astype(np.int64), lap.data.astype(float)
             )
-        kern.finish(self.size)
-        self._kernel = kern
-        self.threads = 1
-        # one thread unless asked: on this shared 2-core machine 2 OpenMP threads ran 5-18x
-        # slower than one (benchmarks/simulator_performance.py) whenever another process
-        # held a core
-        self.set_threads(1 if threads is None else threads)
-        self._energy = np.zeros(n)
-        self._tau_flat = self.tau.reshape(-1)
-        self._s_flat = self._W[0]
-        self._xi_flat = self._W[4]
+        return len(ordered)
+
+    def _external_into(self, t: float, q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+        """The kernel's external-torque hook: every robot's torque at time t into out (n, m)."""
+        out[...] = 0.0
+        self._add_external_to(t, q, v, out)
 
     def set_threads(self, threads: int) -> int:
         """Split the robots across up to ``threads`` threads inside a stage (at least
@@ -171,10 +266,15 @@ class CompiledNetworkDynamics(NetworkDynamics):
         if x is not self._x:
             np.copyto(self._x, x)
         self._kernel.derivative(
-            self._x, int(graph_index), dx, self._tau_flat, self._s_flat, self._xi_flat,
-            self._energy,
+            self._x, float(t), int(graph_index), dx, self._tau_flat, self._s_flat,
+            self._xi_flat, self._energy,
         )  # fmt: skip
         return dx
+
+    def compiled_push_history(self, t: float, k1: np.ndarray, left: np.ndarray | None) -> None:
+        """The delay history's sample at step boundary t [s], after :meth:`derivative` there
+        gave ``k1`` (and ``left``, the old graph's derivative at a switch, or None)."""
+        self._kernel.push_history(float(t), k1, left)
 
     def s_energy(self, x: np.ndarray) -> np.ndarray:
         """0.5 s_i^T M_i(q_i) s_i [J], shape (n,) (see :meth:`NetworkDynamics.s_energy`)."""
@@ -183,10 +283,16 @@ class CompiledNetworkDynamics(NetworkDynamics):
         return super().s_energy(x)
 
     def compiled_rk4(
-        self, x: np.ndarray, h: float, graph_index: int, k1: np.ndarray, out: np.ndarray
+        self,
+        t: float,
+        x: np.ndarray,
+        h: float,
+        graph_index: int,
+        k1: np.ndarray,
+        out: np.ndarray,
     ) -> np.ndarray:
-        """One RK4 step of length h [s] from x, k1 = f(t, x) given, into ``out``."""
-        self._kernel.rk4(x, float(h), int(graph_index), k1, out)
+        """One RK4 step of length h [s] from (t, x), k1 = f(t, x) given, into ``out``."""
+        self._kernel.rk4(x, float(t), float(h), int(graph_index), k1, out)
         return out
 
     def compiled_run(

@@ -567,6 +567,10 @@ class NetworkDynamics:
 
     def _add_external(self, t: float, X: np.ndarray) -> None:
         q, v, _, _ = self.split(X)
+        self._add_external_to(t, q, v, self._tau_eff)
+
+    def _add_external_to(self, t: float, q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
+        """out[i] += external_torque(t, i, q_i, v_i) for every robot, each value checked."""
         ext = self.external_torque
         assert ext is not None
         m = self.m
@@ -584,7 +588,7 @@ class NetworkDynamics:
                     shape=(m,),
                     hint=": one torque per joint [N m]",
                 )
-            self._tau_eff[i] += extra
+            out[i] += extra
 
     def s_energy(self, x: np.ndarray) -> np.ndarray:
         """0.5 s_i^T M_i(q_i) s_i for each robot [J], shape (n,), with q from ``x`` and s from
@@ -709,7 +713,7 @@ def rk4_step(
         k1 = dynamics.derivative(t, x, graph_index, out=buffers[0])
     compiled = getattr(dynamics, "compiled_rk4", None)
     if compiled is not None:  # the C++ kernel (sim/compiled.py): the same step
-        return compiled(x, h, graph_index, k1, np.empty_like(x) if out is None else out)
+        return compiled(t, x, h, graph_index, k1, np.empty_like(x) if out is None else out)
     _, k2, k3, k4 = buffers
     evaluate = dynamics._evaluate  # the stage state is written straight into its buffer
     stage = dynamics._x
@@ -976,20 +980,20 @@ def simulate(
         (the definition; slower), which the tests hold equal.
     backend:
         Which implementation runs the paper's batched kernel: ``"compiled"`` (the
-        C++ kernel, ``lagcons.sim.compiled``; an error when it is not built or the
-        run needs what it lacks: delays, an external torque, another controller),
-        ``"numpy"`` (the reference), or ``"auto"`` (compiled when it is built and
-        the run is the paper's controller without delays or external torque, else
-        numpy; a missing build is said once, as a ``CompiledKernelUnavailable``
-        warning).
+        C++ kernel, ``lagcons.sim.compiled``, with delays, initial history and
+        external torque; an error when it is not built, or for another controller
+        or ``batched=False``), ``"numpy"`` (the reference), or ``"auto"`` (compiled
+        when it is built and the controller is the paper's, else numpy; a missing
+        build is said once, as a ``CompiledKernelUnavailable`` warning).
     threads:
         The compiled kernel only: robots split across up to this many threads
-        inside each stage (``None``: one; ``lagcons.sim.compiled.default_threads()``
-        is the machine's cores: on a shared machine more threads than free cores
-        run much slower), for fleets large enough
-        (``CompiledNetworkDynamics.MIN_ROBOTS_PER_THREAD`` robots per thread);
-        the results are the same for any count. ``settings["threads"]``
-        records the count used.
+        inside each stage (``None``: the machine's cores,
+        ``lagcons.sim.compiled.default_threads()``), for fleets large enough
+        (``CompiledNetworkDynamics.MIN_ROBOTS_PER_THREAD`` robots per thread). The
+        threads claim robots one at a time and the caller never waits for a thread
+        that has not started, so a busy core slows a run down little. The results
+        are bit-identical for any count. ``settings["threads"]`` records the count
+        used.
 
     Returns
     -------
@@ -1015,7 +1019,7 @@ def simulate(
     v0a = np.zeros((n, m)) if v0 is None else _as_fleet_array("v0", v0, n, m, "rad/s or m/s")
     controller.bind(robots)
     delay_matrix = _delay_matrix(delays, topology, dt)
-    backend_used = _choose_backend(backend, controller, batched, delay_matrix, external_torque)
+    backend_used = _choose_backend(backend, controller, batched)
     if threads is not None and (not is_integer(threads, 1)):
         raise InvalidArgumentError(
             f"threads must be a positive integer or None (the machine's cores), got {threads!r}",
@@ -1090,13 +1094,7 @@ def simulate(
 ClosedLoop = NetworkDynamics | PerRobotDynamics
 
 
-def _choose_backend(
-    backend: Any,
-    controller: Controller,
-    batched: bool,
-    delay_matrix: np.ndarray | None,
-    external_torque: ExternalTorque | None,
-) -> str:
+def _choose_backend(backend: Any, controller: Controller, batched: bool) -> str:
     """What runs ("compiled" or "numpy"), from the ``backend`` asked for and the run."""
     if backend not in ("auto", "compiled", "numpy"):
         raise InvalidArgumentError(
@@ -1112,10 +1110,6 @@ def _choose_backend(
                      f"{type(controller).__name__}")  # fmt: skip
     elif not batched:
         lacks.append("batched=False asks for the per-robot protocol loop")
-    if delay_matrix is not None and np.any(delay_matrix > 0):
-        lacks.append("it has no delays yet (delays > 0 given)")
-    if external_torque is not None:
-        lacks.append("it has no external torque yet (external_torque given)")
     from .compiled import compiled_available, compiled_missing, warn_numpy_fallback
 
     if backend == "compiled":
@@ -1230,30 +1224,20 @@ def _closed_loop(
     """The paper's batched kernel when the controller is the paper's (and ``batched``),
     compiled or numpy as ``backend`` says (:func:`_choose_backend`), else the per-robot
     loop of the protocol."""
+    network: dict[str, Any] = dict(
+        delays=delays, external_torque=external_torque, initial_history=initial_history
+    )
     if backend == "compiled":
         from .compiled import CompiledNetworkDynamics
 
         assert isinstance(controller, DynamicFeedbackConsensus)
+        gains = controller.bind(robots)
         return CompiledNetworkDynamics(
-            robots, controller.bind(robots), topology.graphs, threads=threads
-        )
+            robots, gains, topology.graphs, threads=threads, **network
+        )  # fmt: skip
     if batched and isinstance(controller, DynamicFeedbackConsensus):
-        return NetworkDynamics(
-            robots,
-            controller.bind(robots),
-            topology.graphs,
-            delays=delays,
-            external_torque=external_torque,
-            initial_history=initial_history,
-        )
-    return PerRobotDynamics(
-        robots,
-        controller,
-        topology.graphs,
-        delays=delays,
-        external_torque=external_torque,
-        initial_history=initial_history,
-    )
+        return NetworkDynamics(robots, controller.bind(robots), topology.graphs, **network)
+    return PerRobotDynamics(robots, controller, topology.graphs, **network)
 
 
 def _initial_state(
@@ -1308,9 +1292,11 @@ def _integrate(
     left = np.zeros(dyn.size)
     x_next = np.zeros(dyn.size)
     # the compiled kernel runs the steps between recording and switch instants in one call
-    run = getattr(dyn, "compiled_run", None) if hist is None else None
+    run = getattr(dyn, "compiled_run", None)
     # ... recording the samples too, into the recorder's arrays
-    run_rec = getattr(dyn, "compiled_run_recording", None) if hist is None else None
+    run_rec = getattr(dyn, "compiled_run_recording", None)
+    # ... and keeps the delay history itself
+    push = getattr(dyn, "compiled_push_history", None)
     step = 0
     while step < n_steps:
         t = step * dt
@@ -1343,7 +1329,9 @@ def _integrate(
             dyn.derivative(a, x, g, out=k1)
             if a == t and step % record_every == 0:
                 rec.record(a, x, dyn, g)
-            if hist is not None:
+            if push is not None and hist is not None:
+                push(a, k1, left if switched else None)
+            elif hist is not None:
                 # y(a) is in the stage buffer; its one-sided rates from k1 (and the left one)
                 y, dl, dr = hist.next_slot(a)
                 np.copyto(y, dyn.y)

@@ -136,9 +136,9 @@ def execute_run(
     try:
         scenario = parse_scenario_document(document, scenario_path)
         built = scenario.build()
-        traj = simulate(
-            built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
-        )
+        # one thread per run: the study already runs one worker process per core
+        kwargs = {"threads": 1, **built.simulate_kwargs}
+        traj = simulate(built.robots, built.controller, built.topology, progress=False, **kwargs)
         row.update(run_metrics(traj, predict_decay=predict_decay, topology=built.topology))
         if trajectories:
             row["_trajectory"] = traj.decimate(trajectories).to_npz_bytes()
