@@ -146,7 +146,56 @@ def _scenario(name, fleet):
 
         kw = dict(t_final=0.4, dt=0.005, delays=0.05, external_torque=push, record_every=3)
         return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "ur5-delays":
+        # spatial arms with gravity off their joint axes (the 2-link arms are planar)
+        ur5 = lagcons.Robot.from_example_robot_data("ur5", load_geometry=False)
+        ring3 = lagcons.Digraph.from_edges(3, [(0, 1), (1, 2), (2, 0)])
+        topo = lagcons.SwitchingTopology([ring3, lagcons.Digraph.from_edges(3, [(1, 0), (2, 1)])],
+                                         [0.05], [0, 1])  # fmt: skip
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=2.0, K=20.0, Gamma=2.0)
+        q0 = np.random.default_rng(0).uniform(-1, 1, (3, 6))
+        return [ur5] * 3, ctrl, topo, q0, dict(t_final=0.12, dt=0.001, delays=0.01)
+    if name == "spatial-joints":
+        # unaligned revolute and prismatic axes, a continuous joint, damping, in 3D
+        robots = [_spatial_arm(k) for k in range(3)]
+        ring3 = lagcons.Digraph.from_edges(3, [(0, 1), (1, 2), (2, 0)])
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=2.0, K=10.0, Gamma=2.0)
+        q0 = np.random.default_rng(1).uniform(-0.5, 0.5, (3, 4))
+        v0 = np.random.default_rng(2).uniform(-0.5, 0.5, (3, 4))
+        kw = dict(t_final=0.2, dt=0.002, v0=v0, theta_hat0="nominal")
+        return robots, ctrl, lagcons.FixedTopology(ring3), q0, kw
     raise AssertionError(name)
+
+
+def _spatial_arm(k):
+    """A 4-joint 3D arm: revolute z, prismatic and revolute on unaligned axes, continuous x."""
+
+    def link(name, mass):
+        return (
+            f'<link name="{name}"><inertial><origin xyz="0.05 0.02 {0.1 + 0.01 * k}"/>'
+            f'<mass value="{mass}"/><inertia ixx="0.02" ixy="0.001" ixz="0" iyy="0.025" '
+            f'iyz="0.002" izz="0.015"/></inertial></link>'
+        )
+
+    def joint(name, kind, parent, child, axis, xyz):
+        limit = '<limit lower="-2" upper="2" effort="100" velocity="5"/>'
+        return (
+            f'<joint name="{name}" type="{kind}"><parent link="{parent}"/>'
+            f'<child link="{child}"/><origin xyz="{xyz}" rpy="0.1 0.2 0.3"/>'
+            f'<axis xyz="{axis}"/>{"" if kind == "continuous" else limit}'
+            '<dynamics damping="0.1"/></joint>'
+        )
+
+    xml = (
+        '<robot name="spatial"><link name="base"/>'
+        + link("l1", 2.0 + k) + link("l2", 1.5) + link("l3", 1.0) + link("l4", 0.5)
+        + joint("j1", "revolute", "base", "l1", "0 0 1", "0 0 0.1")
+        + joint("j2", "prismatic", "l1", "l2", "0.3 0.4 0.866", "0 0.1 0.3")
+        + joint("j3", "revolute", "l2", "l3", "1 1 0", "0.2 0 0.2")
+        + joint("j4", "continuous", "l3", "l4", "1 0 0", "0 0 0.25")
+        + "</robot>"
+    )  # fmt: skip
+    return lagcons.Robot.from_urdf(xml, name=f"spatial{k}", load_geometry=False)
 
 
 SCENARIOS = [
@@ -163,6 +212,8 @@ SCENARIOS = [
     "delays-mixed-per-edge",
     "initial-history",
     "external-torque",
+    "ur5-delays",
+    "spatial-joints",
 ]
 
 

@@ -35,6 +35,7 @@
 
 #include "pinocchio/algorithm/aba.hpp"
 #include "pinocchio/algorithm/energy.hpp"
+#include "pinocchio/algorithm/joint-configuration.hpp"
 #include "pinocchio/algorithm/regressor.hpp"
 #include "pinocchio/multibody.hpp"
 #include "pinocchio/serialization.hpp"
@@ -205,9 +206,9 @@ struct Robot {
   IntVec plain_q, plain_v, cos_q, sin_q, cont_v;
   bool continuous = false;
   std::vector<double> D, Fc, inv_vf, armature_energy;
+  IntVec damping_row, damping_col, coulomb_row, coulomb_col, armature_row, armature_col;
   // work
-  std::vector<double> Y;  // (m, p_full) row-major
-  std::vector<double> theta_full, ys;
+  std::vector<double> theta_full, ys, tau_y;
   Vec q_pin, hs, hd, zd, vv, tau_in, zeros;
 };
 
@@ -246,6 +247,54 @@ struct History {
   }
 };
 
+using Motion = pinocchio::Motion;
+using Force = pinocchio::Force;
+using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+
+// A joint of a model: where its velocities sit, its parent, its motion subspace S in its
+// own frame (constant for every joint a URDF can give: revolute, continuous, prismatic,
+// planar, floating; recomputed per stage for the others)
+struct JointInfo {
+  long idx_v = 0, nv = 0;
+  pinocchio::JointIndex parent = 0;
+  bool constant_s = true;
+  Mat6x S;
+};
+
+std::vector<JointInfo> describe_joints(const pinocchio::Model& model) {
+  std::vector<JointInfo> out(static_cast<size_t>(model.njoints));
+  pinocchio::Data data(model);
+  const Vec q0 = pinocchio::neutral(model);
+  for (pinocchio::JointIndex i = 1; i < static_cast<pinocchio::JointIndex>(model.njoints); ++i) {
+    JointInfo& J = out[i];
+    const auto& jm = model.joints[i];
+    J.idx_v = jm.idx_v();
+    J.nv = jm.nv();
+    J.parent = model.parents[i];
+    const std::string name = jm.shortname();
+    const bool varying = name.find("SphericalZYX") != std::string::npos ||
+                         name.find("Universal") != std::string::npos ||
+                         name.find("Composite") != std::string::npos ||
+                         name.find("Mimic") != std::string::npos;
+    J.constant_s = !varying;
+    jm.calc(data.joints[i], q0);
+    J.S = data.joints[i].S().matrix();
+  }
+  return out;
+}
+
+// Per (model, thread): the motions and body regressors of the Slotine-Li pass
+struct Work {
+  pinocchio::container::aligned_vector<Motion> vd, ad, w;
+  std::vector<Mat6x> S;  // per stage, for joints whose S varies
+  Eigen::Matrix<double, 6, 10> B, B0;
+  explicit Work(const pinocchio::Model& model)
+      : vd(static_cast<size_t>(model.njoints), Motion::Zero()),
+        ad(static_cast<size_t>(model.njoints), Motion::Zero()),
+        w(static_cast<size_t>(model.njoints), Motion::Zero()),
+        S(static_cast<size_t>(model.njoints)) {}
+};
+
 class Kernel {
  public:
   long n, m, nm, size;
@@ -261,6 +310,8 @@ class Kernel {
   std::map<std::string, long> model_ids;
   std::vector<pinocchio::Model> models, models0;
   std::vector<std::vector<pinocchio::Data>> datas, datas0;
+  std::vector<std::vector<JointInfo>> joint_info;  // per model
+  std::vector<std::vector<Work>> works;             // per model and thread
   std::vector<Graph> graphs;
   // stage buffers; nav_xi holds the source rows [-alpha v; xi; delayed sources]
   std::vector<double> X, s, nav_xi, zd, tau, eff, tmp, energy;
@@ -314,6 +365,8 @@ class Kernel {
       models0.push_back(model0);
       datas.emplace_back(1, pinocchio::Data(model));
       datas0.emplace_back(1, pinocchio::Data(model0));
+      joint_info.push_back(describe_joints(model));
+      works.emplace_back(1, Work(model));
     } else {
       mid = found->second;
     }
@@ -343,9 +396,27 @@ class Kernel {
     r.Fc = doubles(Fc);
     r.inv_vf = doubles(inv_vf);
     r.armature_energy = doubles(armature_energy);
-    r.Y.assign(static_cast<size_t>(m * p_full), 0.0);
+    // a joint term's entry (row, column) of the full regressor, from its flat index
+    auto split = [&](const IntVec& flat, IntVec& row, IntVec& col) {
+      for (long f : flat) {
+        row.push_back(f / p_full);
+        col.push_back(f % p_full);
+      }
+    };
+    split(r.damping_flat, r.damping_row, r.damping_col);
+    split(r.coulomb_flat, r.coulomb_row, r.coulomb_col);
+    split(r.armature_flat, r.armature_row, r.armature_col);
+    std::vector<long> term_cols(r.damping_col);
+    term_cols.insert(term_cols.end(), r.coulomb_col.begin(), r.coulomb_col.end());
+    term_cols.insert(term_cols.end(), r.armature_col.begin(), r.armature_col.end());
+    std::sort(term_cols.begin(), term_cols.end());
+    if (std::adjacent_find(term_cols.begin(), term_cols.end()) != term_cols.end() ||
+        (!term_cols.empty() && (term_cols.front() < n_body || term_cols.back() >= p_full)))
+      throw std::invalid_argument("add_robot: joint-term columns must be distinct, after the "
+                                  "body columns");
     r.theta_full.assign(static_cast<size_t>(p_full), 0.0);
     r.ys.assign(static_cast<size_t>(p_full), 0.0);
+    r.tau_y.assign(static_cast<size_t>(m), 0.0);
     r.q_pin = Vec::Zero(r.nq);
     r.hs = Vec::Zero(m);
     r.hd = Vec::Zero(m);
@@ -370,6 +441,7 @@ class Kernel {
     for (size_t j = 0; j < models.size(); ++j) {
       datas[j].resize(static_cast<size_t>(k), pinocchio::Data(models[j]));
       datas0[j].resize(static_cast<size_t>(k), pinocchio::Data(models0[j]));
+      works[j].resize(static_cast<size_t>(k), Work(models[j]));
     }
     if (k > 1) pool = std::make_unique<Pool>(k - 1);
   }
@@ -583,6 +655,78 @@ class Kernel {
     }
   }
 
+  // The body part of Y theta_hat into r.tau_y and of Y^T s into r.ys[0, n_body), with
+  // Y = R(q, hs, z') - R_0(q, hd, 0) (Pinocchio's joint torque regressor with and without
+  // gravity, hs = (v + z)/2, hd = (v - z)/2), in O(n) without forming Y. One forward pass
+  // gives each body j its velocity and gravity-biased acceleration for (hs, z'), those
+  // for (hd, 0), and w_j, its velocity for joint rates s; with B_j = bodyRegressor(hs
+  // motion) - bodyRegressor(hd motion), body j's columns of Y are S_i^T X*_{i<-j} B_j for
+  // its ancestors i, so s^T Y_j = w_j^T B_j and Y theta = the torques of the body forces
+  // f_j = B_j theta_j summed down the tree (one backward pass of 6-vectors).
+  void slotine_li(const pinocchio::Model& model, pinocchio::Data& data, Work& wk,
+                  const std::vector<JointInfo>& info, Robot& r, const double* si) {
+    using JointIndex = pinocchio::JointIndex;
+    const JointIndex nj = static_cast<JointIndex>(model.njoints);
+    const Motion minus_g = -model.gravity;
+    for (JointIndex i = 1; i < nj; ++i) {
+      const JointInfo& J = info[i];
+      const auto& jm = model.joints[i];
+      auto& jd = data.joints[i];
+      const JointIndex p = J.parent;
+      jm.calc(jd, r.q_pin, r.hd);
+      const Motion vJd = jd.v();
+      const Motion cd = jd.c();
+      jm.calc(jd, r.q_pin, r.hs);
+      const pinocchio::SE3& X = data.liMi[i] = model.jointPlacements[i] * jd.M();
+      const Mat6x* S = &J.S;
+      if (!J.constant_s) {
+        wk.S[i] = jd.S().matrix();
+        S = &wk.S[i];
+      }
+      const Motion vJ = jd.v();
+      Motion& v = data.v[i];
+      v = vJ;
+      if (p > 0) v += X.actInv(data.v[p]);
+      Motion& a = data.a_gf[i];
+      a = jd.c() + (v ^ vJ);
+      a += Motion(Eigen::Matrix<double, 6, 1>(*S * r.zd.segment(J.idx_v, J.nv)));
+      a += X.actInv(p > 0 ? data.a_gf[p] : minus_g);
+      Motion& vd = wk.vd[i];
+      vd = vJd;
+      if (p > 0) vd += X.actInv(wk.vd[p]);
+      Motion& ad = wk.ad[i];
+      ad = cd + (vd ^ vJd);
+      if (p > 0) ad += X.actInv(wk.ad[p]);
+      Motion& w = wk.w[i];
+      w = Motion(Eigen::Matrix<double, 6, 1>(*S * Eigen::Map<const Vec>(si + J.idx_v, J.nv)));
+      if (p > 0) w += X.actInv(wk.w[p]);
+      pinocchio::bodyRegressor(v, a, wk.B);
+      pinocchio::bodyRegressor(vd, ad, wk.B0);
+      wk.B -= wk.B0;
+      const long col = 10 * (static_cast<long>(i) - 1);
+      Eigen::Map<Eigen::Matrix<double, 10, 1>>(r.ys.data() + col).noalias() =
+          wk.B.transpose() * w.toVector();
+      data.f[i] = Force(Eigen::Matrix<double, 6, 1>(
+          wk.B * Eigen::Map<const Eigen::Matrix<double, 10, 1>>(r.theta_full.data() + col)));
+    }
+    for (JointIndex i = nj - 1; i > 0; --i) {
+      const JointInfo& J = info[i];
+      const Mat6x& S = J.constant_s ? J.S : wk.S[i];
+      Eigen::Map<Vec>(r.tau_y.data() + J.idx_v, J.nv).noalias() =
+          S.transpose() * data.f[i].toVector();
+      if (J.parent > 0) data.f[J.parent] += data.liMi[i].act(data.f[i]);
+    }
+  }
+
+  // a joint term's column c (one entry, at row `row`, of value `value`): its share of
+  // Y theta_hat and its entry of Y^T s
+  static void add_term(Robot& r, size_t k, const IntVec& rows, const IntVec& cols, double value,
+                       const double* si) {
+    const long row = rows[k], c = cols[k];
+    r.tau_y[row] = r.tau_y[row] + value * r.theta_full[c];
+    r.ys[c] = si[row] * value;
+  }
+
   // robot i's part of a stage: regressor, torque, estimate rate, forward dynamics
   void robot_stage(long i, int tid) {
     const double* q = X.data();
@@ -593,9 +737,7 @@ class Kernel {
     double* dtheta = dx + 3 * nm;
     Robot& r = robots[static_cast<size_t>(i)];
     const pinocchio::Model& model = models[static_cast<size_t>(r.mid)];
-    const pinocchio::Model& model0 = models0[static_cast<size_t>(r.mid)];
     pinocchio::Data& data = datas[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
-    pinocchio::Data& data0 = datas0[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
     const double* qi = q + i * m;
     const double* vi = v + i * m;
     const double* zi = z + i * m;
@@ -615,33 +757,20 @@ class Kernel {
       r.hd[c] = 0.5 * vi[c] - 0.5 * zi[c];
       r.zd[c] = zd[i * m + c];
     }
-    // Y_body = R(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0); then the joint terms
-    regressor(model, data, r.q_pin, r.hs, r.zd);
-    regressor(model0, data0, r.q_pin, r.hd, r.zeros);
-    const auto& Rg = data.jointTorqueRegressor;
-    const auto& R0 = data0.jointTorqueRegressor;
-    const long pf = r.p_full;
-    for (long row = 0; row < m; ++row)
-      for (long c = 0; c < r.n_body; ++c) r.Y[row * pf + c] = Rg(row, c) - R0(row, c);
-    for (size_t k = 0; k < r.damping_flat.size(); ++k)
-      r.Y[r.damping_flat[k]] = vi[r.damping_rows[k]];
-    for (size_t k = 0; k < r.coulomb_flat.size(); ++k)
-      r.Y[r.coulomb_flat[k]] = std::tanh(vi[r.coulomb_rows[k]] * r.term_inv_vf);
-    for (size_t k = 0; k < r.armature_flat.size(); ++k)
-      r.Y[r.armature_flat[k]] = zd[i * m + r.armature_rows[k]];
-    // tau += Y_full theta_full; Ys = s^T Y_full
+    // tau += Y theta_hat and ys = Y^T s, Y = Y(q, v, z, z') (polarized: body part
+    // R(q, (v + z)/2, z') - R_0(q, (v - z)/2, 0)), without forming Y (slotine_li)
     for (long k = 0; k < r.p; ++k) r.theta_full[r.columns[k]] = theta[r.theta_offset + k];
-    for (long row = 0; row < m; ++row) {
-      double acc = 0.0;
-      const double* Yr = r.Y.data() + row * pf;
-      for (long c = 0; c < pf; ++c) acc += Yr[c] * r.theta_full[c];
-      ti[row] = ti[row] + acc;
-    }
-    for (long c = 0; c < pf; ++c) {
-      double acc = 0.0;
-      for (long row = 0; row < m; ++row) acc += si[row] * r.Y[row * pf + c];
-      r.ys[c] = acc;
-    }
+    Work& wk = works[static_cast<size_t>(r.mid)][static_cast<size_t>(tid)];
+    slotine_li(model, data, wk, joint_info[static_cast<size_t>(r.mid)], r, si);
+    // the joint terms' columns (damping v, Coulomb tanh(v / v_f), armature z')
+    for (size_t k = 0; k < r.damping_flat.size(); ++k)
+      add_term(r, k, r.damping_row, r.damping_col, vi[r.damping_rows[k]], si);
+    for (size_t k = 0; k < r.coulomb_flat.size(); ++k)
+      add_term(r, k, r.coulomb_row, r.coulomb_col,
+               std::tanh(vi[r.coulomb_rows[k]] * r.term_inv_vf), si);
+    for (size_t k = 0; k < r.armature_flat.size(); ++k)
+      add_term(r, k, r.armature_row, r.armature_col, zd[i * m + r.armature_rows[k]], si);
+    for (long row = 0; row < m; ++row) ti[row] = ti[row] + r.tau_y[row];
     double* dth = dtheta + r.theta_offset;
     if (g_mode == 0) {
       for (long k = 0; k < r.p; ++k) dth[k] = r.ys[r.columns[k]] * (-g_scalar);
@@ -830,20 +959,26 @@ class Kernel {
                      px, pg, ps, pe);
   }
 
-  // the C++-only floor [s per RK4 step]: 4 stages x n robots x (2 regressor calls + aba)
-  // on the last evaluated stage's inputs, best of `repeats` timings of `loops` steps
-  double pinocchio_floor(long loops, long repeats) {
+  // the C++-only floor [s per RK4 step]: 4 stages x n robots x the Pinocchio work of a
+  // robot on the last evaluated stage's inputs, best of `repeats` timings of `loops`
+  // steps. mode 0: what the kernel runs (the Slotine-Li pass and aba); mode 1: two
+  // computeJointTorqueRegressor calls and aba (forming Y, as the numpy kernel does)
+  double pinocchio_floor(long loops, long repeats, int mode) {
     py::gil_scoped_release release;
     double best = 1e300;
     for (long rep = 0; rep < repeats; ++rep) {
       auto t0 = std::chrono::steady_clock::now();
       for (long l = 0; l < loops; ++l)
         for (int stage = 0; stage < 4; ++stage)
-          for (auto& r : robots) {
+          for (long i = 0; i < n; ++i) {
+            Robot& r = robots[static_cast<size_t>(i)];
             const size_t j = static_cast<size_t>(r.mid);
-            regressor(models[j], datas[j][0], r.q_pin, r.hs, r.zd);
-            regressor(models0[j], datas0[j][0], r.q_pin, r.hd,
-                                                   r.zeros);
+            if (mode == 0) {
+              slotine_li(models[j], datas[j][0], works[j][0], joint_info[j], r, s.data() + i * m);
+            } else {
+              regressor(models[j], datas[j][0], r.q_pin, r.hs, r.zd);
+              regressor(models0[j], datas0[j][0], r.q_pin, r.hd, r.zeros);
+            }
             pinocchio::aba(models[j], datas[j][0], CRef(r.q_pin), CRef(r.vv), CRef(r.tau_in));
           }
       std::chrono::duration<double> d = std::chrono::steady_clock::now() - t0;
@@ -851,6 +986,7 @@ class Kernel {
     }
     return best;
   }
+
 
  private:
   void check_graph(int graph) const {

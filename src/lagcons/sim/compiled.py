@@ -324,8 +324,10 @@ class CompiledNetworkDynamics(NetworkDynamics):
         rec.k += int(written)
         return int(done)
 
-    def pinocchio_floor(self, loops: int = 200, repeats: int = 5) -> float:
-        """The C++-only floor [s per RK4 step]: the Pinocchio calls of one step (4 stages x
-        n robots x 2 regressor calls and aba) timed inside the kernel, on the inputs of the
-        last evaluated stage; the best of ``repeats`` timings of ``loops`` steps."""
-        return float(self._kernel.pinocchio_floor(int(loops), int(repeats)))
+    def pinocchio_floor(self, loops: int = 200, repeats: int = 5, *, form_y: bool = False) -> float:
+        """The C++-only floor [s per RK4 step]: the rigid-body work of one step (4 stages x
+        n robots) timed inside the kernel, on the inputs of the last evaluated stage; the
+        best of ``repeats`` timings of ``loops`` steps. What runs: the O(n) Slotine-Li pass
+        and aba; ``form_y=True``: two computeJointTorqueRegressor calls and aba instead
+        (forming Y, as the numpy kernel and issue 13's C++ prototype do)."""
+        return float(self._kernel.pinocchio_floor(int(loops), int(repeats), int(form_y)))
