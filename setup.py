@@ -51,9 +51,11 @@ def _extensions() -> list:
                 ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION", None),
                 ("NDEBUG", None),  # no Eigen/Pinocchio argument checks in the inner loop
             ],
-            # no -ffast-math, no FMA contraction: the arithmetic must match numpy's
+            # no -ffast-math, no FMA contraction: the arithmetic must match numpy's.
+            # -O3: GCC 12 at -O2 makes Pinocchio code compiled here about half as fast
+            # (measured on the regressor and aba; -O3 changes no arithmetic).
             # -pthread: robots split across the kernel's own thread pool (Kernel.threads)
-            extra_compile_args=["-O2", "-ffp-contract=off", "-w", "-pthread"],
+            extra_compile_args=["-O3", "-ffp-contract=off", "-w", "-pthread"],
             extra_link_args=["-pthread"],
             cxx_std=17,
             optional=True,

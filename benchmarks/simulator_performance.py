@@ -131,6 +131,7 @@ def run_case(spec: dict) -> dict:
         assert state.size == dyn.size and nm > 0
         dyn.derivative(0.0, state, 0)
         out["cpp_floor"] = dyn.pinocchio_floor(loops=max(3, 2000 // n))
+        out["cpp_floor_y"] = dyn.pinocchio_floor(loops=max(3, 2000 // n), form_y=True)
     return out
 
 
@@ -201,13 +202,15 @@ def main() -> None:
                     f"{r['wall'] / r['steps'] * 1e6:8.1f} {20.0 / r['wall']:12.2f}"
                 )
     if "scaling" in only:
-        print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = Pinocchio")
-        print("     calls alone (4 stages x n x [2 regressor + aba]), from Python (py) and timed")
-        print("     in C++ inside the kernel (C++, one thread); ratio = step / that floor;")
-        print("     'compiled k' = k threads asked (12 robots per thread at least)")
+        print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = the")
+        print("     rigid-body work alone, 4 stages x n robots: numpy rows, from Python, 2")
+        print("     regressor calls + aba; compiled rows, timed in C++ inside the kernel (one")
+        print("     thread), 'C++' = what the kernel runs (the O(n) Slotine-Li pass + aba),")
+        print("     'C++ Y' = 2 regressor calls + aba in C++ (forming Y, the issue's prototype);")
+        print("     ratio = step / floor; 'compiled k' = k threads asked (>= 12 robots each)")
         print(
             f"{'robots':>12} {'backend':>10} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
-            f"{'floor us':>11} {'ratio':>6}"
+            f"{'floor us':>11} {'ratio':>6} {'C++ Y us':>9} {'ratio':>6}"
         )
         cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100)]
         cases.append(("2link", 1000))
@@ -236,10 +239,15 @@ def main() -> None:
                 )
                 per = r["wall"] / r["steps"]
                 floor = r["cpp_floor"] if compiled else r["floor"]
+                extra = (
+                    f" {r['cpp_floor_y'] * 1e6:9.0f} {per / r['cpp_floor_y']:6.2f}"
+                    if compiled
+                    else ""
+                )
                 print(
                     f"{f'{n} {kind}':>12} {label:>10} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
                     f"{1e-3 / per:12.3f} {floor * 1e6:7.0f} {'C++' if compiled else 'py ':>3} "
-                    f"{per / floor:6.2f}"
+                    f"{per / floor:6.2f}{extra}"
                 )
     if "memory" in only:
         print("\n4. peak RSS, 100 UR5 at dt = 1 ms (fresh process per run)")
@@ -257,17 +265,26 @@ def main() -> None:
                 f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
             )
     if "delay" in only:
-        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge (numpy: the")
-        print("   compiled kernel has no delays yet)")
+        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge; and 100 UR5")
+        print("   (compiled, one thread), 0.1 s on every edge")
         t_final = 5.0 if quick else 20.0
-        spec = {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "repeats": 3}
-        base = in_subprocess(spec)
-        late = in_subprocess({**spec, "delays": 1.0})
-        for what in ("wall", "cpu"):
-            print(
-                f"  {what}: undelayed {base[what]:.3f} s, delayed {late[what]:.3f} s: overhead "
-                f"{100 * (late[what] / base[what] - 1):.1f} %"
-            )
+        cases = [
+            (backend, {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "repeats": 3}, 1.0)
+            for backend in backends
+        ]
+        if "compiled" in backends:
+            ur5 = {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": 0.3 if quick else 1.0}
+            cases.append(("compiled", {**ur5, "repeats": 2, "threads": 1, "record_every": 10}, 0.1))
+        for backend, spec, delay in cases:
+            spec = {**spec, "backend": backend}
+            base = in_subprocess(spec)
+            late = in_subprocess({**spec, "delays": delay})
+            for what in ("wall", "cpu"):
+                print(
+                    f"  {spec['n']} {spec['kind']} {backend:>8} {what}: undelayed "
+                    f"{base[what]:.3f} s, delayed {late[what]:.3f} s: overhead "
+                    f"{100 * (late[what] / base[what] - 1):.1f} %"
+                )
 
 
 if __name__ == "__main__":

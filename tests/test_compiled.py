@@ -345,3 +345,38 @@ def test_small_fleets_stay_on_one_thread(fleet, paper_topology):
         fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.02, dt=0.005, threads=2, progress=False
     )
     assert traj.settings["threads"] == 1
+
+
+@needs_kernel
+def test_a_long_compiled_run_stops_promptly_on_ctrl_c(tmp_path):
+    """A fixed-graph run is long stretches of compiled steps: Ctrl-C still stops it at once
+    (the kernel checks for signals every 16 steps), with KeyboardInterrupt."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    script = tmp_path / "long.py"
+    script.write_text(
+        "import sys, lagcons\n"
+        "robots = lagcons.load_paper_fleet()\n"
+        "topo = lagcons.FixedTopology(lagcons.paper_graphs()[0])\n"
+        "ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)\n"
+        "print('started', flush=True)\n"
+        "try:\n"
+        "    lagcons.simulate(robots, ctrl, topo, lagcons.paper_initial_positions(),\n"
+        "                     t_final=3000.0, dt=0.001, record_every=100000, progress=False,\n"
+        "                     backend='compiled')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', flush=True)\n"
+        "    sys.exit(3)\n"
+    )
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    assert proc.stdout.readline().strip() == "started"
+    time.sleep(1.0)  # inside the run
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    out, _ = proc.communicate(timeout=30)
+    assert proc.returncode == 3 and "interrupted" in out
+    assert time.monotonic() - sent < 5.0

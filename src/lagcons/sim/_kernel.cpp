@@ -539,13 +539,20 @@ class Kernel {
     graphs.push_back(std::move(g));
   }
 
-  // xi_j(when) of robot j into out (m), from the history (Hermite on the interval that
-  // holds `when`), or before its first sample from phi or xi(0)
-  void history_at(double when, long j, double* out) {
+  // Where xi(when) comes from: a row of n m values (before the first sample: phi's or
+  // xi(0); one sample: its xi), or the Hermite weights on the interval that holds `when`
+  struct Located {
+    const double* row = nullptr;  // xi of every robot, or null: Hermite from r0
+    const double* r0 = nullptr;   // rows xi_k, d_right_k, d_left_{k+1}, xi_{k+1}, nm apart
+    double w0 = 0, w1 = 0, w2 = 0, w3 = 0;
+  };
+
+  Located locate(double when) {
     const History& h = history;
     const size_t count = h.count();
+    Located at;
     if (count == 0 || when < h.times[h.base]) {
-      const double* row = h.xi0.data();
+      at.row = h.xi0.data();
       if (!initial_history.is_none()) {
         if (!initial_cached || initial_at != when) {
           py::gil_scoped_acquire acquire;
@@ -556,16 +563,14 @@ class Kernel {
           initial_at = when;
           initial_cached = true;
         }
-        row = initial_row.data();
+        at.row = initial_row.data();
       }
-      std::copy(row + j * m, row + (j + 1) * m, out);
-      return;
+      return at;
     }
     const double* rows = h.rows.data();
     if (count == 1) {
-      const double* xi = rows + h.base * 3 * nm + nm + j * m;
-      std::copy(xi, xi + m, out);
-      return;
+      at.row = rows + h.base * 3 * nm + nm;
+      return at;
     }
     // k: the last sample at or before `when`, at most count - 2 (as bisect_right - 1)
     auto first = h.times.begin() + static_cast<long>(h.base);
@@ -577,17 +582,26 @@ class Kernel {
     const double sx = (when - t0) / hh;
     const double s2 = sx * sx;
     const double s3 = s2 * sx;
-    const double w0 = 2 * s3 - 3 * s2 + 1;
-    const double w1 = (s3 - 2 * s2 + sx) * hh;
-    const double w2 = (s3 - s2) * hh;
-    const double w3 = -2 * s3 + 3 * s2;
-    // rows xi_k, d_right_k, d_left_{k+1}, xi_{k+1}: contiguous from sample k's xi
-    const double* r0 = rows + (h.base + k) * 3 * nm + nm + j * m;
+    at.w0 = 2 * s3 - 3 * s2 + 1;
+    at.w1 = (s3 - 2 * s2 + sx) * hh;
+    at.w2 = (s3 - s2) * hh;
+    at.w3 = -2 * s3 + 3 * s2;
+    at.r0 = rows + (h.base + k) * 3 * nm + nm;
+    return at;
+  }
+
+  // xi_j at the located time into out (m)
+  void xi_at(const Located& at, long j, double* out) const {
+    if (at.row != nullptr) {
+      std::copy(at.row + j * m, at.row + (j + 1) * m, out);
+      return;
+    }
+    const double* r0 = at.r0 + j * m;
     for (long c = 0; c < m; ++c) {
-      double acc = w0 * r0[c];
-      acc = acc + w1 * r0[nm + c];
-      acc = acc + w2 * r0[2 * nm + c];
-      acc = acc + w3 * r0[3 * nm + c];
+      double acc = at.w0 * r0[c];
+      acc = acc + at.w1 * r0[nm + c];
+      acc = acc + at.w2 * r0[2 * nm + c];
+      acc = acc + at.w3 * r0[3 * nm + c];
       out[c] = acc;
     }
   }
@@ -606,10 +620,20 @@ class Kernel {
       xi[k] = a * q[k] + v[k];
     }
     const Graph& g = graphs[static_cast<size_t>(graph)];
-    // the delayed sources this graph reads: xi_j(t - T)
-    for (long p : g.delayed)
-      history_at(t - delay_value[static_cast<size_t>(p)], delay_source[static_cast<size_t>(p)],
-                 nav + (2 * n + p) * m);
+    // the delayed sources this graph reads: xi_j(t - T), located once per delay value
+    // (the sources are sorted by delay)
+    Located at;
+    double at_when = 0.0;
+    bool located = false;
+    for (long p : g.delayed) {
+      const double when = t - delay_value[static_cast<size_t>(p)];
+      if (!located || when != at_when) {
+        at = locate(when);
+        at_when = when;
+        located = true;
+      }
+      xi_at(at, delay_source[static_cast<size_t>(p)], nav + (2 * n + p) * m);
+    }
     // z' = [I, -L] [-alpha v; xi; delayed xi]
     for (long i = 0; i < n; ++i) {
       double* out = zd.data() + i * m;
@@ -924,6 +948,12 @@ class Kernel {
       std::copy(next.begin(), next.end(), xp);
       for (long j = 0; j < size; ++j)
         if (!(xp[j] > -1e10 && xp[j] < 1e10)) return {st - first + 1, written};
+      if ((st - first) % 16 == 15) {
+        // Ctrl-C, SIGTERM, SIGHUP: their Python handlers run here, and what they raise
+        // ends the run like in the numpy loop (the state is that of a finished step)
+        py::gil_scoped_acquire acquire;
+        if (PyErr_CheckSignals() != 0) throw py::error_already_set();
+      }
     }
     return {last - first, written};
   }

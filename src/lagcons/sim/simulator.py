@@ -1090,6 +1090,10 @@ def simulate(
     return rec.finish(dyn, robots, topology, controller.lyapunov_terms(robots), settings)
 
 
+#: The compiled kernel runs at most this many steps per call (between calls the progress
+#: bar moves; inside one, the kernel checks for signals every 16 steps).
+COMPILED_CHUNK = 256
+
 #: What simulate integrates: the paper's batched kernel or the per-robot loop.
 ClosedLoop = NetworkDynamics | PerRobotDynamics
 
@@ -1352,6 +1356,7 @@ def _integrate(
         if run is not None and step < n_steps:
             every = None if run_rec is not None else record_every
             stop = _free_steps(step, n_steps, every, dt, t_final, tol, switch_list, sw)
+            stop = min(stop, step + COMPILED_CHUNK)  # the progress bar moves
             if stop > step:
                 assert g_prev is not None
                 if run_rec is not None:
