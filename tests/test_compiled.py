@@ -289,11 +289,23 @@ def test_missing_kernel_warns_once_and_runs_numpy(fleet, paper_topology, monkeyp
 
 
 @needs_kernel
-def test_compiled_stage_and_step_equal_numpy(fleet):
-    """One derivative (x', tau, s, xi, s energy) and one public rk4_step equal numpy's."""
-    robots, ctrl, _, _, _ = _scenario("mixed", fleet)
+@pytest.mark.parametrize("fleet_name", ["mixed", "ur5", "panda", "spatial"])
+def test_compiled_stage_and_step_equal_numpy(fleet, fleet_name):
+    """One derivative (x', tau, s, xi, s energy) and one public rk4_step equal numpy's, at
+    random states (z, z' and theta_hat unrelated to q, v: the O(n) pass of the kernel
+    against Y formed by Pinocchio's regressor), on planar and spatial arms."""
+    if fleet_name == "mixed":
+        robots, ctrl, _, _, _ = _scenario("mixed", fleet)
+        graphs = list(lagcons.paper_graphs())
+    else:
+        if fleet_name == "spatial":
+            robots = [_spatial_arm(k) for k in range(3)]
+        else:
+            one = lagcons.Robot.from_example_robot_data(fleet_name, load_geometry=False)
+            robots = [one] * 3
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=2.0, K=20.0, Gamma=2.0)
+        graphs = [lagcons.Digraph.from_edges(3, [(0, 1), (1, 2), (2, 0)])]
     gains = ctrl.bind(robots)
-    graphs = list(lagcons.paper_graphs())
     fast = compiled.CompiledNetworkDynamics(robots, gains, graphs)
     ref = NetworkDynamics(robots, gains, graphs)
     x = np.random.default_rng(7).standard_normal(ref.size) * 0.5
