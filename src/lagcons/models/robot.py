@@ -27,7 +27,7 @@ Parameterisations: ``"full"`` is 10 parameters per body in Pinocchio's order
 (m, m c_x, m c_y, m c_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz; inertia about the
 joint frame's origin, fixed links merged into their parent), followed by the
 joint terms; ``"base"`` keeps the identifiable combinations only (see
-:mod:`lagcons.base_parameters`), with ``theta_base = full_to_base @ theta_full``.
+:mod:`lagcons.models.base_parameters`), with ``theta_base = full_to_base @ theta_full``.
 """
 
 from __future__ import annotations
