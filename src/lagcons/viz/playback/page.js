@@ -113,15 +113,19 @@
                  top: [0.0, -0.02, 1.0]};
   let currentView = manifest.view in VIEWS ? manifest.view : "iso";
   function fleetBox() {
+    // in the scene's own frame (z up, as the camera placement below assumes): MeshCat turns
+    // the scene to y up, and whether that turn is in the world matrices depends on whether
+    // a frame was drawn before this fit (a race, which made the fit differ run to run)
     const box = new THREE.Box3(), saved = now();
     const group = viewer.scene_tree.find(["lagcons", "robots"]).object;
+    viewer.scene.updateMatrixWorld(true);
     for (let k = 0; k <= 12; k++) {
       seek(duration * k / 12);
       group.updateMatrixWorld(true);
       box.union(new THREE.Box3().setFromObject(group));
     }
     seek(saved);
-    return box;
+    return box.applyMatrix4(viewer.scene.matrixWorld.clone().invert());
   }
   let box = null, lastFit = {};
   function reserved() {
