@@ -400,6 +400,7 @@ def test_page_manifest_holds_graphs_colours_and_options(tmp_path, fleet, paper_r
     page = playback.export_html(
         paper_run, fleet, tmp_path / "p.html", loop=True, autoplay=False, view="top"
     )
+    assert '"orthographic": false' in page.read_text()
     text = page.read_text()
     raw = re.search(r'id="lagcons-manifest">(.*?)</script>', text, re.S).group(1)
     manifest = json.loads(raw.replace("<\\/", "</"))
@@ -416,6 +417,7 @@ def test_page_manifest_holds_graphs_colours_and_options(tmp_path, fleet, paper_r
         ({"loop": 1}, "loop = 1 is not a bool"),
         ({"autoplay": "yes"}, "autoplay = 'yes'"),
         ({"view": "below"}, "view = 'below' is not a preset view"),
+        ({"orthographic": 0}, "orthographic = 0 is not a bool"),
     ):
         with pytest.raises(lagcons.InvalidArgumentError, match=error):
             playback.export_html(paper_run, fleet, tmp_path / "bad.html", **bad)
@@ -436,32 +438,30 @@ def delayed_page(tmp_path_factory):
     return path, traj, robots
 
 
+def _check_switches(page, traj, times) -> dict:
+    """At each time the page's graph, overlay and arrows are the topology's; the last state."""
+    for time in times:
+        state = browser.page_state(page, time=time, size=SIZE)
+        k = int(np.searchsorted(traj.t, time + 1e-9, side="right") - 1)
+        g = int(traj.graph_index[k])
+        assert state["graph"] == g and state["graph_name"] == f"G{g + 1}"
+        assert {tuple(e) for e in state["edges"]} == active_edges(traj, time), time
+        assert f"graph G{g + 1}" in state["overlay"]
+        assert f"t = {time:.2f} s" in state["overlay"]
+    return state
+
+
 @pytest.mark.browser
 @pytest.mark.slow
 def test_arrows_follow_the_graph_at_switch_instants(two_link_page, delayed_page):
     """At exact switch times and just after, the arrows in the scene are the new graph's edges."""
-    for page, traj, times in (
-        (two_link_page[0], two_link_page[1], (1.0, 1.02, 2.0)),
-        (delayed_page[0], delayed_page[1], (0.3, 0.6, 0.62)),
-    ):
-        for time in times:
-            state = browser.page_state(page, time=time, size=SIZE)
-            k = int(np.searchsorted(traj.t, time + 1e-9, side="right") - 1)
-            g = int(traj.graph_index[k])
-            assert state["graph"] == g and state["graph_name"] == f"G{g + 1}"
-            assert {tuple(e) for e in state["edges"]} == active_edges(traj, time), time
-            assert f"graph G{g + 1}" in state["overlay"]
-            assert f"t = {time:.2f} s" in state["overlay"]
+    _check_switches(two_link_page[0], two_link_page[1], (1.0, 1.02, 2.0))
+    state = _check_switches(delayed_page[0], delayed_page[1], (0.3, 0.6, 0.62))
     assert "delays Tij = 0.2 s" in state["overlay"]  # the delayed page says so
 
 
-@pytest.mark.browser
-@pytest.mark.slow
-@pytest.mark.parametrize("size", [(800, 500), (1280, 800), (600, 900)])
-def test_every_robot_and_label_on_screen_clear_of_the_panel(two_link_page, size):
+def _check_framing(state, size, robots):
     """Each robot's box lies in the canvas and off the (collapsed) panel; each has its label."""
-    page, traj, robots = two_link_page
-    state = browser.page_state(page, time=0.0, size=size)
     w, h = size
     assert state["size"] == [w, h] and state["panel_open"] is False
 
@@ -478,3 +478,151 @@ def test_every_robot_and_label_on_screen_clear_of_the_panel(two_link_page, size)
         assert label["text"] == f"{i} {robots[i].name}"
         lx0, ly0, lx1, ly1 = label["box"]
         assert 0 <= lx0 < lx1 <= w and 0 <= ly0 < ly1 <= h, (size, label)
+
+
+SIZES = [(800, 500), (1280, 800), (600, 900)]
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("size", SIZES)
+def test_every_robot_and_label_on_screen_clear_of_the_panel(two_link_page, size):
+    """Each robot's box lies in the canvas and off the (collapsed) panel; each has its label."""
+    page, traj, robots = two_link_page
+    state = browser.page_state(page, time=0.0, size=size)
+    assert state["camera"] == "PerspectiveCamera" and state["source"] == "embedded"
+    _check_framing(state, size, robots)
+
+
+# ---------------------------------------------------------------------------- issue 14: live
+
+
+@pytest.fixture(scope="module")
+def live_delayed(delayed_page):
+    """The delayed three-arm run in the live viewer (the page served at web_url)."""
+    _, traj, robots = delayed_page
+    with playback.play(traj, robots, title="live: 3 arms") as live:
+        yield live, traj, robots
+
+
+@pytest.fixture(scope="module")
+def live_two_link(paper_run, fleet):
+    """The paper fleet's run in the live viewer, opening orthographic from the top."""
+    with playback.play(paper_run, fleet, view="top", orthographic=True) as live:
+        yield live, paper_run, fleet
+
+
+def _get(url: str) -> str:
+    with urllib.request.urlopen(url, timeout=10) as resp:
+        return resp.read().decode()
+
+
+def test_live_viewer_serves_the_playback_page(live_delayed):
+    """web_url serves the playback page (websocket mode, bar, legend, the run's manifest)."""
+    import json
+
+    live, traj, robots = live_delayed
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", live.web_url), live.web_url
+    text = _get(live.web_url)
+    assert 'id="lagcons-time"' in text and 'id="lagcons-legend"' in text
+    assert 'src="/static/main.min.js"' in text and "<title>live: 3 arms</title>" in text
+    raw = re.search(r'id="lagcons-manifest">(.*?)</script>', text, re.S).group(1)
+    manifest = json.loads(raw.replace("<\\/", "</"))
+    assert manifest["source"] == "websocket"
+    assert [r["name"] for r in manifest["robots"]] == [r.name for r in robots]
+    assert manifest["frame_graph"] == traj.graph_index[playback.frame_samples(traj.t, 50)].tolist()
+    assert "0.2 s" in manifest["delays"]
+    assert _get(live.web_url + "static/main.min.js") == playback.page._viewer_js()
+
+
+def test_live_viewer_shows_a_placeholder_until_its_page_and_replaces_a_scene(fleet, paper_run):
+    """Before play() sends the page, web_url says it waits; a second play() replaces the scene."""
+    with playback.LiveViewer() as live:
+        assert "the scene is being sent" in _get(live.web_url)
+        playback.play(paper_run, fleet, viewer=live)
+        assert "lagcons-manifest" in _get(live.web_url)
+        robots = fleet[:2]
+        traj = _pair_run(robots, dt=0.005, t_final=0.2)
+        playback.play(traj, robots, viewer=live)
+        held = sorted(c["path"] for c in _server_scene(live) if c["type"] == "set_object")
+        expected = _scene(traj, robots).commands
+        assert held == sorted(c["path"] for c in expected if c["type"] == "set_object")
+        assert '"name": "arm2"' not in _get(live.web_url)  # the page is the new run's
+
+
+def test_live_viewer_refuses_bad_page_options(fleet, paper_run):
+    """play() with a bad view, flag or title raises a LagconsError naming it."""
+    for bad, error in (
+        ({"view": "below"}, "view = 'below' is not a preset view"),
+        ({"orthographic": "yes"}, "orthographic = 'yes' is not a bool"),
+        ({"title": 3}, "title = 3 is not a str"),
+    ):
+        with pytest.raises(lagcons.InvalidArgumentError, match=error) as info:
+            playback.play(paper_run, fleet, **bad)
+        assert info.value.valid is not None
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_live_viewer_arrows_and_overlay_at_switch_instants(live_delayed):
+    """The live page: at switch times and just after, arrows = topology edges; overlay, labels."""
+    live, traj, robots = live_delayed
+    state = _check_switches(live.web_url, traj, (0.3, 0.6, 0.62))
+    assert state["source"] == "websocket"
+    assert "delays Tij = 0.2 s" in state["overlay"] and "live: 3 arms" in state["overlay"]
+    assert [r["label"]["text"] for r in state["robots"]] == [
+        f"{i} {r.name}" for i, r in enumerate(robots)
+    ]
+    for r in state["robots"]:
+        assert r["meshes"] > 0 and r["visible_meshes"] == r["meshes"], r
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("size", SIZES)
+def test_live_viewer_frames_every_robot_and_label(live_delayed, size):
+    """The live page frames its camera as the offline page: robots, labels on screen, off panel."""
+    live, traj, robots = live_delayed
+    state = browser.page_state(live.web_url, time=0.45, size=size, view="iso", orthographic=False)
+    assert state["camera"] == "PerspectiveCamera" and state["view"] == "iso"
+    _check_framing(state, size, robots)
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("size", SIZES)
+def test_orthographic_camera_frames_every_robot(live_two_link, size):
+    """An orthographic camera (the live page opened with one) frames the six arms at each size."""
+    live, traj, robots = live_two_link
+    state = browser.page_state(live.web_url, time=1.0, size=size)
+    assert state["camera"] == "OrthographicCamera" and state["view"] == "top"
+    _check_framing(state, size, robots)
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_offline_page_switches_to_orthographic(two_link_page, tmp_path, fleet, paper_run):
+    """export_html(orthographic=True) opens orthographic; #ortho=0 / 1 switch either page."""
+    page = playback.export_html(paper_run, fleet, tmp_path / "o.html", orthographic=True)
+    state = browser.page_state(page, time=2.0, size=(600, 900), view="front")
+    assert state["camera"] == "OrthographicCamera" and state["view"] == "front"
+    _check_framing(state, (600, 900), fleet)
+    assert browser.page_state(page, time=2.0, size=SIZE, orthographic=False)["camera"] == (
+        "PerspectiveCamera"
+    )
+    state = browser.page_state(two_link_page[0], time=2.0, size=SIZE, orthographic=True)
+    assert state["camera"] == "OrthographicCamera"
+
+
+def test_browser_helpers_name_bad_urls_and_views(tmp_path):
+    """page_state / render_screenshot refuse a missing page, a bad view or ortho flag."""
+    with pytest.raises(lagcons.InvalidArgumentError, match="does not exist"):
+        browser.page_state(tmp_path / "none.html", time=0.0)
+    page = tmp_path / "p.html"
+    page.write_text("<html></html>")
+    with pytest.raises(lagcons.InvalidArgumentError, match="view = 'below'") as info:
+        browser.render_screenshot(page, tmp_path / "x.png", view="below")
+    assert "top" in info.value.valid
+    with pytest.raises(lagcons.InvalidArgumentError, match="orthographic = 1"):
+        browser.page_state("http://127.0.0.1:1/", time=0.0, orthographic=1)
+    assert not (tmp_path / "x.png").exists()

@@ -1,11 +1,13 @@
 """Headless Chromium for playback pages: screenshots and the page state at a fixed time.
 
-Pages written by :func:`lagcons.playback.export_html` honour the URL fragment
-``#t=<seconds>&w=<px>&h=<px>``: they seek to that time, pause, draw at w x h
-pixels and write their state (robots drawn, edges visible, robots' screen
-boxes) as JSON into ``<pre id="lagcons-state">``. :func:`page_state` reads it
-back from Chromium's ``--dump-dom``; :func:`render_screenshot` saves a PNG of
-the same view.
+Pages written by :func:`lagcons.viz.playback.export_html`, and the live
+viewer's page (:func:`lagcons.viz.playback.play`, at its ``web_url``), honour
+the URL fragment ``#t=<seconds>&w=<px>&h=<px>`` (and ``&view=``, ``&ortho=``):
+they seek to that time, pause, draw at w x h pixels and write their state
+(robots drawn, edges visible, robots' screen boxes) as JSON into
+``<pre id="lagcons-state">``. :func:`page_state` reads it back from Chromium's
+``--dump-dom``; :func:`render_screenshot` saves a PNG of the same view. A page
+is a file path or an ``http://`` URL.
 
 The browser is the first of ``$LAGCONS_CHROMIUM``, ``chromium``,
 ``chromium-browser``, ``google-chrome`` found on PATH. WebGL runs on
@@ -25,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InvalidArgumentError, PlaybackError
+from .playback.page import _VIEWS
 
 __all__ = ["find_chromium", "render_screenshot", "page_state"]
 
@@ -58,22 +61,43 @@ def find_chromium() -> str | None:
 
 
 def _url(
-    html_path: str | os.PathLike[str], time: float | None, size: tuple[int, int], hide: str = ""
+    html_path: str | os.PathLike[str],
+    time: float | None,
+    size: tuple[int, int],
+    hide: str = "",
+    view: str | None = None,
+    orthographic: bool | None = None,
 ) -> str:
-    page = Path(html_path).absolute()
-    if not page.is_file():
-        raise InvalidArgumentError(
-            f"page {str(page)!r} does not exist", value=str(page), valid="an existing HTML file"
-        )
+    if isinstance(html_path, str) and re.match(r"https?://", html_path):
+        base = html_path.split("#", 1)[0]
+    else:
+        page = Path(html_path).absolute()
+        if not page.is_file():
+            raise InvalidArgumentError(
+                f"page {str(page)!r} does not exist",
+                value=str(page),
+                valid="an existing HTML file or an http:// URL",
+            )
+        base = page.as_uri()
     w, h = _check_size(size)
     frag = f"w={w}&h={h}" + (f"&hide={hide}" if hide else "")
+    if view is not None:
+        if view not in _VIEWS:
+            raise InvalidArgumentError(f"view = {view!r}", value=view, valid=_VIEWS)
+        frag += f"&view={view}"
+    if orthographic is not None:
+        if not isinstance(orthographic, bool):
+            raise InvalidArgumentError(
+                f"orthographic = {orthographic!r}", value=orthographic, valid="True, False or None"
+            )
+        frag += f"&ortho={int(orthographic)}"
     if time is not None:
         if not (isinstance(time, (int, float)) and time >= 0):
             raise InvalidArgumentError(
                 f"time = {time!r}", value=time, valid="time >= 0 [s] or None"
             )
         frag = f"t={float(time)!r}&" + frag
-    return page.as_uri() + "#" + frag
+    return base + "#" + frag
 
 
 def _check_size(size: tuple[int, int]) -> tuple[int, int]:
@@ -130,19 +154,23 @@ def render_screenshot(
     time: float | None = None,
     size: tuple[int, int] = (1200, 800),
     hide: str = "",
+    view: str | None = None,
+    orthographic: bool | None = None,
     budget_ms: int = 15000,
     timeout: float = 120.0,
 ) -> Path:
     """Save a PNG of a playback page at page time ``time`` [s] (None: wherever playing got).
 
-    ``size`` is (width, height) in pixels; ``hide`` is "", "robots", "edges"
-    or "robots,edges" (groups not drawn). Returns the PNG's absolute path.
+    ``html_path`` is the page's file or URL; ``size`` is (width, height) in
+    pixels; ``hide`` is "", "robots", "edges" or "robots,edges" (groups not
+    drawn); ``view`` and ``orthographic`` (None: the page's own) pick the
+    camera. Returns the PNG's absolute path.
     """
     if hide and not set(hide.split(",")) <= {"robots", "edges"}:
         raise InvalidArgumentError(
             f"hide = {hide!r}", value=hide, valid="'', 'robots', 'edges' or 'robots,edges'"
         )
-    url = _url(html_path, time, size, hide)
+    url = _url(html_path, time, size, hide, view, orthographic)
     png = Path(png_path).absolute()
     _run([f"--screenshot={png}", url], size, budget_ms, timeout)
     if not png.is_file():
@@ -155,17 +183,29 @@ def page_state(
     *,
     time: float,
     size: tuple[int, int] = (1200, 800),
+    view: str | None = None,
+    orthographic: bool | None = None,
     budget_ms: int = 15000,
     timeout: float = 120.0,
 ) -> dict[str, Any]:
-    """The state a playback page reports at page time ``time`` [s] (see module docstring)."""
-    dom = _run(["--dump-dom", _url(html_path, time, size)], size, budget_ms, timeout)
-    match = re.search(r'<pre id="lagcons-state"[^>]*>(.*?)</pre>', dom, re.S)
+    """The state a playback page (file or URL) reports at page time ``time`` [s].
+
+    The state's keys are in :mod:`lagcons.viz.playback.page`; ``view`` and
+    ``orthographic`` as for :func:`render_screenshot`.
+    """
+    url = _url(html_path, time, size, view=view, orthographic=orthographic)
+    # a live page's scene comes over a websocket, which Chromium's virtual time does not
+    # wait for: on a busy machine the budget can run out first; such a page gets two more loads
+    for _ in range(3 if url.startswith("http") else 1):
+        dom = _run(["--dump-dom", url], size, budget_ms, timeout)
+        match = re.search(r'<pre id="lagcons-state"[^>]*>(.*?)</pre>', dom, re.S)
+        if match is not None and match.group(1).strip():
+            break
     if match is None or not match.group(1).strip():
         raise PlaybackError(
             "the page reported no state (not a lagcons page, or it did not finish loading)",
             value=str(html_path),
-            valid="a page written by lagcons.playback.export_html",
+            valid="a page written by lagcons.viz.playback.export_html or served by play()",
         )
     state = json.loads(html.unescape(match.group(1)))
     if "error" in state:

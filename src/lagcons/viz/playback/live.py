@@ -3,6 +3,9 @@
 The server runs the code of :mod:`lagcons.viz.playback._server` in a child
 Python process of its own process group; that code imports only meshcat (not
 lagcons), binds HTTP and ZeroMQ to loopback only, and exits when its parent dies.
+Its ``web_url`` serves the same page as :func:`~lagcons.viz.playback.export_html`
+(labels, legend, overlay, control bar, fitted camera, the ``#t=`` state), with
+the scene sent over MeshCat's websocket instead of embedded.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy.typing as npt
 
 from ...errors import PlaybackError
+from .page import _delays_text, _page, _page_options, _title
 from .scene import Colours, _build_scene
 
 if TYPE_CHECKING:
@@ -84,15 +88,26 @@ class LiveViewer:
         """Send one lowered MeshCat command (a dict with ``type`` and ``path``)."""
         import umsgpack
 
+        self._request([command["type"].encode(), command["path"].encode(), umsgpack.packb(command)])
+
+    def send_page(self, html: str) -> None:
+        """Serve ``html`` at :attr:`web_url` ("": the placeholder); open browsers reload."""
+        self._request([b"lagcons_page", b"", html.encode("utf-8")])
+
+    def _request(self, frames: list[bytes]) -> None:
         sock = self._socket
         if sock is None:
             raise PlaybackError(
                 "the viewer is closed", value="closed", valid="a LiveViewer before close()"
             )
-        sock.send_multipart(
-            [command["type"].encode(), command["path"].encode(), umsgpack.packb(command)]
-        )
-        sock.recv()
+        sock.send_multipart(frames)
+        answer = sock.recv()
+        if answer != b"ok":
+            raise PlaybackError(
+                f"the viewer refused {frames[0].decode()!r}: {answer.decode('utf-8', 'replace')}",
+                value=frames[0].decode(),
+                valid="a MeshCat command",
+            )
 
     def open(self) -> None:
         """Open :attr:`web_url` in the default web browser."""
@@ -144,17 +159,29 @@ def play(
     edge_anchor: str = "base",
     colors: Colours = None,
     edge_height: float | None = None,
+    title: str | None = None,
+    loop: bool = False,
+    autoplay: bool = True,
+    view: str = "iso",
+    orthographic: bool = False,
     open_browser: bool = False,
     viewer: LiveViewer | None = None,
 ) -> LiveViewer:
-    """Show the same scene as :func:`export_html` in a live MeshCat viewer.
+    """Show the same scene and page as :func:`export_html` in a live MeshCat viewer.
 
     Starts a :class:`LiveViewer` listening on 127.0.0.1 only (unless ``viewer``
-    is given, then reuses it) and sends the scene; the animation plays when a
-    browser connects (the server replays the scene to new browsers). Arguments
-    as for :func:`export_html`. Returns the viewer: ``close()`` it (or use it as
-    a context manager) to stop the server.
+    is given, then reuses it: its previous scene is replaced) and sends the
+    scene, then the page, served at the viewer's ``web_url``: the labels,
+    legend, overlay (time, graph G_k, delays), control bar and fitted camera of
+    the offline page, and its ``#t=`` state (:mod:`lagcons.viz.browser` reads
+    it). A browser opened before the page is ready sees a placeholder that
+    reloads itself; open browsers reload when a new scene's page arrives. The
+    animation starts when a browser connects (the server replays the scene to
+    each new browser). Arguments as for :func:`export_html`. Returns the viewer:
+    ``close()`` it (or use it as a context manager) to stop the server.
     """
+    options = _page_options(loop, autoplay, view, orthographic)
+    page_title = _title(title, robots)
     scene = _build_scene(
         trajectory,
         robots,
@@ -164,10 +191,14 @@ def play(
         colors=colors,
         edge_height=edge_height,
     )
+    page = _page(scene, page_title, options=options, delays=_delays_text(trajectory), live=True)
     live = viewer if viewer is not None else LiveViewer()
     try:
+        live.send_page("")  # a reused viewer: its browsers wait for the new scene
+        live.send({"type": "delete", "path": "/lagcons"})
         for cmd in scene.commands:
             live.send(cmd)
+        live.send_page(page)
     except BaseException:
         if viewer is None:
             live.close()

@@ -7,6 +7,7 @@
   const viewer = new MeshCat.Viewer(pane);
   window.viewer = viewer;
   let meshes = {};
+  let deferred = null;  // the live scene's set_animation, applied once the scene is complete
   const handle = viewer.handle_command.bind(viewer);
   viewer.handle_command = function (cmd) {
     if (cmd.type === "lagcons_meshes") { meshes = cmd.meshes; return; }
@@ -20,26 +21,51 @@
     if (cmd.type === "set_animation") {
       // The page sets the arrows' visibility itself, from the same frame as the overlay
       // (the clip's float32 key times land just after an exact switch time: the arrows
-      // lagged one frame behind the graph there). The live viewer keeps the tracks.
+      // lagged one frame behind the graph there).
       cmd.animations = cmd.animations
         .map(a => a.path.indexOf("/lagcons/edges/") < 0 ? a : {...a, clip: {...a.clip,
           tracks: a.clip.tracks.filter(tr => tr.name !== ".visible")}})
         .filter(a => a.clip.tracks.length > 0);
       cmd.options = {...cmd.options, play: true, repetitions: manifest.loop ? Infinity : 1};
+      // MeshCat binds each track to the object at its path when the animation loads; the
+      // server replays its scene tree root first, before the objects the tracks animate
+      if (deferred !== null) { deferred.animation = cmd; return; }
     }
     handle(cmd);
   };
-  const b64 = document.getElementById("lagcons-data").textContent.trim();
-  const bin = Uint8Array.from(atob(b64), c => c.charCodeAt(0));
-  const stream = new Blob([bin]).stream().pipeThrough(new DecompressionStream("gzip"));
-  const raw = new Uint8Array(await new Response(stream).arrayBuffer());
-  const view = new DataView(raw.buffer);
-  for (let at = 0; at < raw.length;) {
-    const len = view.getUint32(at, true);
-    viewer.handle_command_bytearray(raw.subarray(at + 4, at + 4 + len));
-    at += 4 + len;
+  if (manifest.source === "websocket") {
+    // the live viewer: the scene comes over MeshCat's websocket (the server replays it to
+    // each new browser, then sends a text message: the scene is complete)
+    deferred = {animation: null};
+    await new Promise((resolve, reject) => {
+      viewer.connect();
+      const socket = viewer.connection;
+      socket.onmessage = (msg) => {
+        if (typeof msg.data !== "string") { viewer.handle_command_message(msg); return; }
+        const note = JSON.parse(msg.data);
+        if (note.type === "lagcons_reload") location.reload();
+        if (note.type === "lagcons_scene_end" && deferred !== null) {
+          const anim = deferred.animation;
+          deferred = null;
+          if (anim === null) reject(new Error("the server sent no animation"));
+          else { handle(anim); resolve(); }
+        }
+      };
+      socket.onerror = () => reject(new Error("cannot reach the viewer's websocket"));
+    });
+  } else {
+    const b64 = document.getElementById("lagcons-data").textContent.trim();
+    const bin = Uint8Array.from(atob(b64), c => c.charCodeAt(0));
+    const stream = new Blob([bin]).stream().pipeThrough(new DecompressionStream("gzip"));
+    const raw = new Uint8Array(await new Response(stream).arrayBuffer());
+    const view = new DataView(raw.buffer);
+    for (let at = 0; at < raw.length;) {
+      const len = view.getUint32(at, true);
+      viewer.handle_command_bytearray(raw.subarray(at + 4, at + 4 + len));
+      at += 4 + len;
+    }
+    meshes = {};
   }
-  meshes = {};
   const THREE = MeshCat.THREE;
   const animator = viewer.animator;
   const duration = (manifest.frames - 1) / manifest.fps;
@@ -112,6 +138,22 @@
   const VIEWS = {iso: [0.45, -1.0, 0.75], front: [0.0, -1.0, 0.12], side: [1.0, 0.0, 0.12],
                  top: [0.0, -0.02, 1.0]};
   let currentView = manifest.view in VIEWS ? manifest.view : "iso";
+  let ortho = !!manifest.orthographic;
+  // the two cameras, swapped into MeshCat's camera node (/Cameras/default/rotated/<object>)
+  const perspective = viewer.camera;
+  let orthographic = null;
+  function useCamera(wantOrtho) {
+    if (wantOrtho && orthographic === null) {
+      orthographic = new THREE.OrthographicCamera(-1, 1, 1, -1, 0.01, 100);
+    }
+    const cam = wantOrtho ? orthographic : perspective;
+    if (viewer.camera !== cam) {
+      viewer.controls.dispose();  // the old camera's mouse handlers
+      viewer.set_object(["Cameras", "default", "rotated"], cam);
+      viewer.set_camera(cam);
+    }
+    return cam;
+  }
   function fleetBox() {
     // in the scene's own frame (z up, as the camera placement below assumes): MeshCat turns
     // the scene to y up, and whether that turn is in the world matrices depends on whether
@@ -140,7 +182,7 @@
   function fit(name) {
     currentView = name;
     box = box || fleetBox();
-    const cam = viewer.camera;
+    const cam = useCamera(ortho);
     const size = viewer.renderer.getSize(new THREE.Vector2());
     const W = size.x, H = size.y, keep = reserved();
     const d = new THREE.Vector3(...VIEWS[name]).normalize();
@@ -154,18 +196,33 @@
     // shifts the picture down by (top - bottom) / 2), and the box fills the band
     const band = Math.max(0.15, (H - keep.top - keep.bottom) / H);
     cam.setViewOffset(W, H, 0, (keep.bottom - keep.top) / 2, W, H);
-    const half = Math.tan(cam.fov * Math.PI / 360);
-    const ty = half * band * 0.96, tx = half * (W / H) * 0.94;
-    let D = 0;
+    const corners = [];
     for (const x of [box.min.x, box.max.x]) for (const y of [box.min.y, box.max.y])
-      for (const z of [box.min.z, box.max.z]) {
-        const rel = new THREE.Vector3(x, y, z).sub(c);
+      for (const z of [box.min.z, box.max.z]) corners.push(new THREE.Vector3(x, y, z).sub(c));
+    let D = 0;
+    if (cam.isOrthographicCamera) {
+      // half the view's height [m]: the box's extent across the view fills the band
+      let ex = 0, ey = 0, ez = 0;
+      for (const rel of corners) {
+        ex = Math.max(ex, Math.abs(rel.dot(r)));
+        ey = Math.max(ey, Math.abs(rel.dot(u)));
+        ez = Math.max(ez, Math.abs(rel.dot(d)));
+      }
+      const hh = Math.max(ey / (band * 0.96), ex / (0.94 * W / H), 1e-3);
+      Object.assign(cam, {left: -hh * W / H, right: hh * W / H, top: hh, bottom: -hh, zoom: 1});
+      D = ez + box.min.distanceTo(box.max) + 1e-3;  // outside the box: nothing is clipped
+    } else {
+      const half = Math.tan(cam.fov * Math.PI / 360);
+      const ty = half * band * 0.96, tx = half * (W / H) * 0.94;
+      for (const rel of corners) {
         const along = rel.dot(d);
         D = Math.max(D, along + Math.abs(rel.dot(r)) / tx, along + Math.abs(rel.dot(u)) / ty);
       }
+    }
     const pos = c.clone().addScaledVector(d, D);
     // the camera lives in a node rotated to y-up: world (x, y, z) -> local (x, z, -y)
-    lastFit = {view: name, size: [W, H], reserved: keep, distance: D, calls: (lastFit.calls || 0) + 1};
+    lastFit = {view: name, camera: cam.type, size: [W, H], reserved: keep, distance: D,
+               calls: (lastFit.calls || 0) + 1};
     cam.position.set(pos.x, pos.z, -pos.y);
     viewer.controls.target.set(c.x, c.z, -c.y);
     cam.near = Math.max(1e-3, D / 200);
@@ -176,9 +233,21 @@
     document.querySelectorAll("#lagcons-views button").forEach(b => {
       b.classList.toggle("on", b.dataset.view === name);
     });
+    orthoBox.checked = ortho;
   }
   viewer.camera.fov = manifest.fov;
   viewer.camera.updateProjectionMatrix();
+  // MeshCat sizes the canvas on load, at its first frame and on every resize (and changes
+  // only an orthographic camera's right edge): each size change refits the camera
+  let fixedSize = null;  // [w, h] of the URL's w= and h=
+  const setPaneSize = Object.getPrototypeOf(viewer).set_3d_pane_size;
+  viewer.set_3d_pane_size = (w, h) => {
+    setPaneSize.call(viewer, w || (fixedSize && fixedSize[0]) || undefined,
+                     h || (fixedSize && fixedSize[1]) || undefined);
+    if (box !== null) fit(currentView);
+  };
+  const orthoBox = document.getElementById("lagcons-ortho");
+  orthoBox.addEventListener("change", () => { ortho = orthoBox.checked; fit(currentView); });
 
   // ---- the control bar: play/pause, a full-width time slider, speeds, loop, views
   slider.max = String(duration);
@@ -256,6 +325,7 @@
     return {time: t, frame: f, graph: manifest.frame_graph[f],
             graph_name: "G" + (manifest.frame_graph[f] + 1), robots: robots, edges: edges,
             size: [size.x, size.y], overlay: overlay.textContent, view: currentView,
+            camera: viewer.camera.type, source: manifest.source,
             panel: [panel.left - rect.left, panel.top - rect.top, panel.right - rect.left,
                     panel.bottom - rect.top].map(Math.round),
             panel_open: !viewer.gui.closed, fit: lastFit};
@@ -266,8 +336,7 @@
     if (w > 0 && h > 0) {
       stage.style.width = w + "px"; stage.style.height = h + "px";
       // the viewer resizes to the window on load and on resize: keep w x h instead
-      const resize = Object.getPrototypeOf(viewer).set_3d_pane_size;
-      viewer.set_3d_pane_size = (ww, hh) => resize.call(viewer, ww || w, hh || h);
+      fixedSize = [w, h];
       viewer.set_3d_pane_size(w, h);
     }
     for (const part of (args.get("hide") || "").split(",")) {
@@ -275,7 +344,8 @@
         viewer.scene_tree.find(["lagcons", part]).object.visible = false;
       }
     }
-    const wanted = args.get("view");
+    const wanted = args.get("view"), flat = args.get("ortho");
+    if (flat === "1" || flat === "0") ortho = flat === "1";
     fit(wanted in VIEWS ? wanted : currentView);
     const t = parseFloat(args.get("t"));
     if (!isFinite(t)) return false;
@@ -296,7 +366,6 @@
     document.body.dataset.lagconsReady = "1";
   }
   window.addEventListener("hashchange", seekFromHash);
-  window.addEventListener("resize", () => { viewer.set_3d_pane_size(); fit(currentView); });
 })().catch(e => {
   document.getElementById("lagcons-state").textContent = JSON.stringify({error: String(e)});
   document.body.dataset.lagconsReady = "error";

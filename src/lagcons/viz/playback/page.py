@@ -1,16 +1,22 @@
-"""The offline playback page: one self-contained HTML file, no server, no network.
+"""The playback page: the offline file (no server, no network) and the live viewer's page.
 
-The MeshCat viewer's JavaScript is inlined, the scene's commands are embedded
+One page, two sources of the scene. Offline (:func:`export_html`) the MeshCat
+viewer's JavaScript is inlined and the scene's commands are embedded
 (length-prefixed msgpack, meshes deduplicated into a table sent first, gzip,
-base64) and unpacked in the browser by ``page.js`` (a package file next to
-this module).
+base64). Live (:func:`lagcons.viz.playback.play`) the page is served by the
+viewer's server at its ``web_url`` and the scene comes over MeshCat's
+websocket. Either way ``page.js`` (a package file next to this module) draws
+the same labels, legend, overlay, control bar and fitted camera, from the
+page's manifest (robots, colours, each graph's edges, the graph per frame,
+the delays, the options).
 
 The page honours a URL fragment ``#t=<seconds>``: it seeks the animation to that
 time, pauses it, and writes the page state as JSON into the hidden element
 ``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
 Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
 those groups (for comparing a screenshot with an empty scene), ``&view=top``
-picks a preset view. The state::
+picks a preset view, ``&ortho=1`` (``0``) an orthographic (perspective)
+camera. The state::
 
     {"time": 3.2, "frame": 160, "graph": 1, "graph_name": "G2",
      "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
@@ -18,8 +24,11 @@ picks a preset view. The state::
                  "label": {"text": "0 arm", "box": [x0, y0, x1, y1]}}, ...],
      "edges": [[i, j], ...],                               # edges drawn at that time
      "overlay": "... t = 3.20 s graph G2 ...", "view": "iso",
+     "camera": "PerspectiveCamera",                        # or "OrthographicCamera"
+     "source": "embedded",                                 # "websocket": the live page
      "panel": [x0, y0, x1, y1], "panel_open": false,      # MeshCat's control panel
-     "fit": {"view": "iso", "size": [w, h], "reserved": {"top": px, "bottom": px},
+     "fit": {"view": "iso", "camera": "PerspectiveCamera", "size": [w, h],
+             "reserved": {"top": px, "bottom": px},
              "distance": m, "calls": 1}}                 # the last camera fit
 
 The arrows' visibility is set by the page from the frame shown, the same
@@ -29,7 +38,7 @@ float32 key times fall just after an exact switch time).
 ``robots`` and ``edges`` are read back from the three.js scene itself (object
 visibility after the seek), not copied from the trajectory, so a test can
 compare them with the topology. :mod:`lagcons.viz.browser` reads it with headless
-Chromium.
+Chromium (a file or the live viewer's URL).
 """
 
 from __future__ import annotations
@@ -125,6 +134,8 @@ body { margin: 0; overflow: hidden; font: 12px sans-serif; }
   color: #fff; white-space: nowrap; }
 #lagcons-bar button, #lagcons-bar select { font: 12px sans-serif; padding: 1px 4px; }
 #lagcons-bar button.on { font-weight: bold; outline: 2px solid #8cf; }
+#lagcons-bar label { display: inline-flex; align-items: center; }
+#lagcons-bar input[type=checkbox] { margin: 0 2px 0 4px; }
 #lagcons-time { flex: 1 1 auto; min-width: 40px; margin: 0 2px; }
 #lagcons-clock { font-variant-numeric: tabular-nums; }
 .lagcons-label { position: absolute; transform: translate(-50%, -100%); padding: 0 4px;
@@ -147,7 +158,9 @@ in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
 <span id="lagcons-clock"></span>
 <select id="lagcons-speed" title="playback speed">{speeds}</select>
 <label title="replay in a loop"><input id="lagcons-loop" type="checkbox">loop</label>
-<span id="lagcons-views">{views}</span></div>"""
+<span id="lagcons-views">{views}</span>
+<label title="orthographic projection: no perspective, sizes comparable across the fleet">\
+<input id="lagcons-ortho" type="checkbox">ortho</label></div>"""
 
 
 def _delays_text(trajectory: Any) -> str | None:
@@ -167,30 +180,57 @@ def _delays_text(trajectory: Any) -> str | None:
     return f"<i>T<sub>ij</sub></i> from {positive.min():g} to {positive.max():g} s"
 
 
+def _page_options(loop: object, autoplay: object, view: object, orthographic: object) -> dict:
+    """The page's opening options, checked: loop, autoplay, view, orthographic."""
+    if view not in _VIEWS:
+        raise InvalidArgumentError(
+            f"view = {view!r} is not a preset view", value=view, valid=_VIEWS
+        )
+    return {
+        "loop": _flag(loop, "loop"),
+        "autoplay": _flag(autoplay, "autoplay"),
+        "view": view,
+        "orthographic": _flag(orthographic, "orthographic"),
+    }
+
+
 def _page(
     scene: _Scene,
     title: str,
     *,
+    options: dict,
     delays: str | None = None,
-    loop: bool = False,
-    autoplay: bool = True,
-    view: str = "iso",
+    live: bool = False,
     fov: float = 35.0,
-) -> tuple[str, dict[str, Any]]:
-    payload, unique, refs = _encode_payload(scene)
+) -> str:
+    """The page's HTML.
+
+    ``options`` from :func:`_page_options`. ``live=False``: the offline page,
+    self-contained (viewer inlined, the scene embedded); ``live=True``: the live
+    viewer's page (served by its server, see :mod:`._server`): the viewer's
+    script from the server's ``/static/``, the scene from MeshCat's websocket.
+    """
     manifest = {
         **scene.manifest,
         "title": title,
         "delays": delays,
-        "loop": loop,
-        "autoplay": autoplay,
-        "view": view,
+        **options,
         "fov": fov,
+        "source": "websocket" if live else "embedded",
     }
     js = _page_js().replace("__REFLEN__", str(len(_MESH_REF))).replace("__REF__", _MESH_REF)
     esc_title = title.replace("&", "&amp;").replace("<", "&lt;")
-    data = base64.b64encode(payload).decode()
     manifest_json = json.dumps(manifest).replace("</", "<\\/")
+    if live:
+        data = ""
+        viewer = '<script src="/static/main.min.js"></script>'
+    else:
+        payload, _, _ = _encode_payload(scene)
+        data = (
+            '<script type="application/octet-stream" id="lagcons-data">'
+            f"{base64.b64encode(payload).decode()}</script>"
+        )
+        viewer = f"<script>{_viewer_js()}</script>"
     html = f"""<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{esc_title}</title>
@@ -201,15 +241,23 @@ def _page(
 {_controls_html(float(scene.manifest["fps"]))}</div>
 <pre id="lagcons-state" hidden></pre>
 <script type="application/json" id="lagcons-manifest">{manifest_json}</script>
-<script type="application/octet-stream" id="lagcons-data">{data}</script>
-<script>{_viewer_js()}</script>
+{data}
+{viewer}
 <script>
 {js}</script>
 </body>
 </html>
 """
-    stats = {"unique_meshes": unique, "mesh_references": refs, "payload_bytes": len(payload)}
-    return html, stats
+    return html
+
+
+def _title(title: str | None, robots: Sequence[object]) -> str:
+    """The page's title: ``title``, or "lagcons: <n> robots"."""
+    if title is None:
+        return f"lagcons: {_count(len(robots), 'robot')}"
+    if not isinstance(title, str):
+        raise InvalidArgumentError(f"title = {title!r} is not a str", value=title, valid=str)
+    return title
 
 
 def _flag(value: object, name: str) -> bool:
@@ -232,6 +280,7 @@ def export_html(
     loop: bool = False,
     autoplay: bool = True,
     view: str = "iso",
+    orthographic: bool = False,
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
 
@@ -279,6 +328,9 @@ def export_html(
         Start playing when the page opens (else paused at the start).
     view:
         The first camera view: ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
+    orthographic:
+        Open with an orthographic camera (no perspective: equal robots look the
+        same size wherever they stand; a switch on the page too).
 
     Returns
     -------
@@ -287,11 +339,7 @@ def export_html(
     from ..._io import atomic_write_text, check_file_target
 
     check_file_target(path)  # before the scene is built: a bad path fails fast
-    loop, autoplay = _flag(loop, "loop"), _flag(autoplay, "autoplay")
-    if view not in _VIEWS:
-        raise InvalidArgumentError(
-            f"view = {view!r} is not a preset view", value=view, valid=_VIEWS
-        )
+    options = _page_options(loop, autoplay, view, orthographic)
     scene = _build_scene(
         trajectory,
         robots,
@@ -301,8 +349,5 @@ def export_html(
         colors=colors,
         edge_height=edge_height,
     )
-    title = title if title is not None else f"lagcons: {_count(len(robots), 'robot')}"
-    html, _ = _page(
-        scene, title, delays=_delays_text(trajectory), loop=loop, autoplay=autoplay, view=view
-    )
+    html = _page(scene, _title(title, robots), options=options, delays=_delays_text(trajectory))
     return atomic_write_text(path, html)
