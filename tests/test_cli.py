@@ -135,6 +135,20 @@ def test_play_replays_a_finished_run(tmp_path, capsys):
     )
     assert main(["play", str(out), "--no-browser", "--seconds", "0.5"]) == 0
     assert "http://127.0.0.1:" in capsys.readouterr().out
+    page_options = ["--ortho", "--view", "top", "--loop", "--no-autoplay"]
+    assert main(["play", str(out), "--no-browser", "--seconds", "0.2", *page_options]) == 0
+    with pytest.raises(SystemExit) as info:
+        main(["play", str(out), "--view", "below"])
+    assert info.value.code == 2
+    assert "invalid choice: 'below'" in capsys.readouterr().err
+
+
+def test_page_view_choices_are_the_pages_views():
+    """The CLI's --view choices are the playback page's preset views."""
+    from lagcons import cli
+    from lagcons.viz.playback.page import _VIEWS
+
+    assert cli._PAGE_VIEWS == _VIEWS
 
 
 def test_console_entry_point_module():

@@ -170,6 +170,7 @@ def _parser() -> argparse.ArgumentParser:
         default=None,
         help="stop the viewer after this many seconds (default: wait for Ctrl-C)",
     )
+    _page_options(play)
     _debug_option(play)
 
     sweep = sub.add_parser(
@@ -223,6 +224,11 @@ def _force_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+# the page's preset views: lagcons.viz.playback.page._VIEWS (not imported: `lagcons --help`
+# stays light; tests/test_cli.py holds the two equal)
+_PAGE_VIEWS = ("iso", "front", "side", "top")
+
+
 def _page_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loop", action="store_true", help="the playback page replays in a loop")
     p.add_argument(
@@ -230,6 +236,18 @@ def _page_options(p: argparse.ArgumentParser) -> None:
         dest="autoplay",
         action="store_false",
         help="the playback page opens paused at the start",
+    )
+    p.add_argument(
+        "--view",
+        choices=_PAGE_VIEWS,
+        default="iso",
+        help="the playback page's first camera view (default iso)",
+    )
+    p.add_argument(
+        "--ortho",
+        dest="orthographic",
+        action="store_true",
+        help="the playback page opens with an orthographic camera (no perspective)",
     )
 
 
@@ -266,6 +284,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         force=args.force,
         loop=args.loop,
         autoplay=args.autoplay,
+        view=args.view,
+        orthographic=args.orthographic,
     )
     return 0
 
@@ -291,6 +311,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             force=args.force,
             loop=args.loop,
             autoplay=args.autoplay,
+            view=args.view,
+            orthographic=args.orthographic,
         )
     if not args.quiet:
         print(f"demo: both simulations written under {args.out.absolute()}")
@@ -359,6 +381,11 @@ def _cmd_play(args: argparse.Namespace) -> int:
                 built.robots,
                 fps=args.fps,
                 base_placements=built.base_placements,
+                title=f"lagcons: {scenario.name}",
+                loop=args.loop,
+                autoplay=args.autoplay,
+                view=args.view,
+                orthographic=args.orthographic,
                 open_browser=args.browser,
                 viewer=viewer,
             )

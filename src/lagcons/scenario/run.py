@@ -41,6 +41,8 @@ def run_scenario(
     force: bool = False,
     loop: bool = False,
     autoplay: bool = True,
+    view: str = "iso",
+    orthographic: bool = False,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -48,8 +50,9 @@ def run_scenario(
     ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
     ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
     ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
-    manifest (:mod:`lagcons._io`); ``loop`` and ``autoplay`` are the playback
-    page's options (:func:`lagcons.export_html`). When the joint-connectivity condition fails,
+    manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
+    ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
+    checked before the run). When the joint-connectivity condition fails,
     a warning goes to stderr even with ``quiet`` (the run still proceeds: a
     failing network is a legitimate experiment).
 
@@ -68,6 +71,10 @@ def run_scenario(
     from ..sim.simulator import simulate
     from ..sim.summary import format_summary, summarize
 
+    if html:
+        from ..viz.playback.page import _page_options
+
+        _page_options(loop, autoplay, view, orthographic)  # bad options fail before the run
     folder = OutputFolder(
         out_dir, force=force, hint="another folder (--out NEW)", force_hint="--force"
     )
@@ -126,6 +133,8 @@ def run_scenario(
                 title=f"lagcons: {scenario.name}",
                 loop=loop,
                 autoplay=autoplay,
+                view=view,
+                orthographic=orthographic,
             )
         files = folder.commit(staging)
     except OSError as exc:
