@@ -229,7 +229,9 @@ def main() -> None:
                         "kind": kind,
                         "n": n,
                         "dt": 0.001,
-                        "t_final": t_final,
+                        # compiled runs are 3-5x faster: 5x the horizon, so that each
+                        # row times about as long (at least 0.3 s: pool start-up is noise)
+                        "t_final": 5 * t_final if compiled else t_final,
                         "floor": not compiled,
                         "cpp_floor": compiled,
                         "record_every": 10,
