@@ -376,6 +376,16 @@ def test_failures_changed_study_and_redraw(tmp_path, capsys):
     assert (out / "study.parquet").is_file()
     info = json.loads((out / "study.json").read_text())
     assert len(info["runs"]) == 2
+    # a row file cut short: plot-study leaves the run out and says which, on stderr
+    first = info["runs"][0]["run_id"]
+    row_file = out / "runs" / f"{first}.json"
+    row_file.write_text(row_file.read_text()[:40])
+    capsys.readouterr()
+    assert main(["plot-study", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "warning: 1 run row file(s)" in err and first in err and "run the study again" in err
+    with pytest.warns(RuntimeWarning, match=first):
+        assert list(load_study(out).attrs["unreadable"]) == [first]
 
 
 def test_load_study_of_partial_rows(tmp_path):

@@ -421,9 +421,15 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_plot_study(args: argparse.Namespace) -> int:
+    import warnings
+
     from .study.table import write_outputs
 
-    files = write_outputs(args.dir)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", RuntimeWarning)
+        files = write_outputs(args.dir)
+    for w in caught:  # rows left out: said on stderr, one line each
+        print(f"lagcons plot-study: warning: {w.message}", file=sys.stderr, flush=True)
     print(f"wrote {', '.join(files)} in {args.dir}")
     return 0
 

@@ -56,13 +56,32 @@ def load_study(folder: str | os.PathLike[str]) -> Any:
     :func:`lagcons.study.run.run_metrics`, ``wall_time`` [s], ``worker``,
     ``versions`` (JSON). Runs not finished yet have no row; rows are read from
     ``runs/`` (so a study still running, or interrupted, loads too), in study order.
+    A row file that cannot be read (cut short, edited) leaves its run out too; those
+    runs are listed in ``df.attrs["unreadable"]`` and named in a ``RuntimeWarning``
+    (running the study again recomputes them).
     """
     import pandas as pd
 
-    from .run import read_row
+    from .run import _row_path, read_row
 
     info = study_info(folder)
     rows = [read_row(Path(folder), r["run_id"]) for r in info["runs"]]
+    unreadable = [
+        r["run_id"]
+        for r, row in zip(info["runs"], rows)
+        if row is None and _row_path(Path(folder), r["run_id"]).exists()
+    ]
+    if unreadable:
+        import warnings
+
+        shown = ", ".join(unreadable[:5]) + (" ..." if len(unreadable) > 5 else "")
+        warnings.warn(
+            f"{len(unreadable)} run row file(s) of the study in {str(folder)!r} cannot be "
+            f"read and are left out of the table ({shown}); run the study again "
+            "('lagcons sweep' on the same folder) to recompute them",
+            RuntimeWarning,
+            stacklevel=2,
+        )
     df = pd.DataFrame([r for r in rows if r is not None])
     if len(df):
         # the run's decimated trajectory file (a study with trajectories = N), or None
@@ -74,6 +93,7 @@ def load_study(folder: str | os.PathLike[str]) -> Any:
     df.attrs["name"] = info.get("name")
     df.attrs["axes"] = info["axes"]
     df.attrs["total"] = len(info["runs"])
+    df.attrs["unreadable"] = unreadable
     return df
 
 
