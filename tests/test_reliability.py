@@ -224,6 +224,32 @@ def test_sigterm_during_the_simulation(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["my.toml"]
 
 
+def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path):
+    """SIGKILL leaves the staging folder (nothing can clean up); the next run into the same
+    folder removes it, since its owner is gone, and keeps anything not provably stale."""
+    scenario = write_scenario(tmp_path)
+    proc = cli("run", str(scenario), "--out", str(tmp_path / "o"), "--t-final", "600", "--quiet")
+    wait_for(lambda: any(tmp_path.glob(".o.*")), what="the staging folder")
+    proc.kill()
+    proc.wait(timeout=30)
+    (left,) = tmp_path.glob(".o.*.lagcons-tmp")
+    # beside it: a look-alike the user made (no owner record) and a live process's
+    mine = tmp_path / ".o.user.lagcons-tmp"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    live = tmp_path / ".o.live.lagcons-tmp"
+    live.mkdir()
+    owner = json.loads((left / ".lagcons-staging-owner").read_text())
+    (live / ".lagcons-staging-owner").write_text(json.dumps({**owner, "pid": os.getpid()}))
+    assert (
+        main(["run", str(scenario), "--out", str(tmp_path / "o"), "--quiet", "--t-final", "0.1"])
+        == 0
+    )
+    assert not left.exists()
+    assert (mine / "notes.txt").read_text() == "keep" and live.is_dir()
+    assert ".lagcons-staging-owner" not in os.listdir(tmp_path / "o")
+
+
 # -- the live viewer -----------------------------------------------------------------------
 
 

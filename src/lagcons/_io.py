@@ -21,6 +21,14 @@ Two rules, used by every function and command that writes:
 Signals: the few operations that move finished files into place run with
 SIGINT, SIGTERM and SIGHUP blocked (:func:`signals_held`), so an interrupted
 command leaves its output complete or untouched, never half-moved.
+
+A folder's files are written into a staging folder beside it,
+``.NAME.XXXXXXXX.lagcons-tmp``, which records its owner (process, host, boot) in
+``.lagcons-staging-owner``. A process killed outright (SIGKILL, power loss) cannot
+remove its staging folder; the next write to the same folder removes those whose
+owner is provably gone (same host, and a process that no longer exists or a
+machine rebooted since). A staging folder without a readable owner record is left
+alone.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ import stat
 import tempfile
 import time
 from collections.abc import Callable, Iterator
+from glob import escape as glob_escape
 from pathlib import Path
 from typing import IO, Any
 
@@ -50,6 +59,9 @@ __all__ = [
 ]
 
 MANIFEST = ".lagcons-manifest.json"
+#: The owner record of a staging folder (never moved into the output).
+STAGING_OWNER = ".lagcons-staging-owner"
+_STAGING_SUFFIX = ".lagcons-tmp"
 """The file that marks a folder as lagcons output and lists the files lagcons wrote there."""
 
 _MANIFEST_FORMAT = "lagcons-output"
@@ -192,6 +204,42 @@ def _listing(names: list[str], limit: int = 4) -> str:
     return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
 
 
+def _boot_id() -> str:
+    """This boot's id (Linux), or '' where there is none."""
+    try:
+        return Path("/proc/sys/kernel/random/boot_id").read_text(encoding="ascii").strip()
+    except OSError:
+        return ""
+
+
+def _owner() -> dict[str, Any]:
+    """The owner record of a staging folder made by this process."""
+    import socket
+
+    return {"pid": os.getpid(), "host": socket.gethostname(), "boot": _boot_id()}
+
+
+def _owner_gone(owner: dict[str, Any]) -> bool:
+    """Whether the process an owner record names is provably gone (same host only)."""
+    import socket
+
+    pid = owner.get("pid")
+    if owner.get("host") != socket.gethostname() or not isinstance(pid, int) or pid <= 0:
+        return False
+    boot = _boot_id()
+    if boot and owner.get("boot") and owner.get("boot") != boot:
+        return True  # the machine rebooted since
+    if pid == os.getpid():
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except OSError:  # it exists (another user's)
+        return False
+    return False
+
+
 class OutputFolder:
     """A folder lagcons writes its files into, following the folder rule of this module.
 
@@ -309,15 +357,43 @@ class OutputFolder:
 
     # -- writing ---------------------------------------------------------------
     def staging(self) -> Path:
-        """A new empty temporary folder beside :attr:`path` to write the files into."""
+        """A new temporary folder beside :attr:`path` to write the files into (it holds
+        only its owner record); stale staging folders of this folder go first."""
         _make_parents(self.path.parent)
+        self.remove_stale_staging()
         try:
-            tmp = tempfile.mkdtemp(
-                prefix=f".{self.path.name}.", suffix=".lagcons-tmp", dir=self.path.parent
+            tmp = Path(
+                tempfile.mkdtemp(
+                    prefix=f".{self.path.name}.", suffix=_STAGING_SUFFIX, dir=self.path.parent
+                )
             )
+            (tmp / STAGING_OWNER).write_text(json.dumps(_owner()) + "\n", encoding="utf-8")
         except OSError as exc:
             raise _os_error(exc, "create a folder in", self.path.parent) from exc
-        return Path(tmp)
+        return tmp
+
+    def remove_stale_staging(self) -> list[Path]:
+        """Remove the staging folders of this folder left by processes that died without
+        cleaning up (their owner record names this host and a process that no longer
+        runs, or an earlier boot); returns what was removed. Anything else is kept."""
+        removed: list[Path] = []
+        pattern = f".{glob_escape(self.path.name)}.*{_STAGING_SUFFIX}"
+        try:
+            candidates = list(self.path.parent.glob(pattern))
+        except OSError:
+            return removed
+        for q in candidates:
+            if q.is_symlink() or not q.is_dir():
+                continue
+            try:
+                owner = json.loads((q / STAGING_OWNER).read_text(encoding="utf-8"))
+            except (OSError, ValueError):
+                continue  # not provably lagcons's
+            if isinstance(owner, dict) and _owner_gone(owner):
+                with signals_held():
+                    shutil.rmtree(q, ignore_errors=True)
+                removed.append(q)
+        return removed
 
     @staticmethod
     def discard(staging: Path) -> None:
@@ -334,6 +410,7 @@ class OutputFolder:
         (adding files to a folder). ``staging`` is removed.
         """
         mode = 0o666 & ~_umask()
+        (staging / STAGING_OWNER).unlink(missing_ok=True)
         names = sorted(f.name for f in staging.iterdir() if f.name != MANIFEST)
         entries: dict[str, dict[str, Any]] = {}
         for name in names:
