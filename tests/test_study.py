@@ -476,6 +476,12 @@ def test_figures_of_one_and_two_keys(tmp_path):
     two = save_study_figures(_table(rows, ["delays", "controller.alpha"]), tmp_path / "two")
     assert [p.name for p in two] == ["stability_map.png"] and two[0].stat().st_size > 5000
     assert save_study_figures(_table(rows, []), tmp_path / "none") == []
+    from lagcons.study.figures import _axis_label
+
+    assert _axis_label("delays") == "delays [s]"
+    assert _axis_label("controller.alpha") == "controller.alpha [1/s]"
+    assert _axis_label("topology.period") == "topology.period [s]"
+    assert _axis_label("topology.seed") == "topology.seed"  # no unit
 
 
 def test_scenario_by_path_and_nested_tables(tmp_path, scenario_file):

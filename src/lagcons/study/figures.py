@@ -28,6 +28,29 @@ _METRICS_1D = (
 )
 
 
+#: Units of the scenario keys a study varies, by the key's last part.
+_UNITS = {
+    "alpha": "1/s",
+    "K": "N m s/rad",
+    "Kd": "N m s/rad",
+    "Kp": "N m/rad",
+    "delays": "s",
+    "period": "s",
+    "dwell": "s",
+    "min_dwell": "s",
+    "max_dwell": "s",
+    "dt": "s",
+    "t_final": "s",
+    "switch_times": "s",
+}
+
+
+def _axis_label(key: str) -> str:
+    """A grid key as an axis label, with its unit where the key has one: 'delays [s]'."""
+    unit = _UNITS.get(key.rsplit(".", 1)[-1])
+    return f"{key} [{unit}]" if unit else key
+
+
 def _file_key(key: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", key).strip("_")
 
@@ -84,7 +107,7 @@ def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
                 ax.set_xticks(x, [str(v) for v in levels])
             if log:
                 ax.set_yscale("log")
-            ax.set_xlabel(key)
+            ax.set_xlabel(_axis_label(key))
             ax.set_ylabel(label)
             ax.set_title(f"{name}: {metric} vs {key}")
             ax.legend()
@@ -138,8 +161,8 @@ def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
             )
     ax.set_xticks(range(len(xs)), [str(v) for v in xs])
     ax.set_yticks(range(len(ys)), [str(v) for v in ys])
-    ax.set_xlabel(xkey)
-    ax.set_ylabel(ykey)
+    ax.set_xlabel(_axis_label(xkey))
+    ax.set_ylabel(_axis_label(ykey))
     ax.set_title(
         f"{name}: median time to consensus (1e-3 rad)\n"
         "gray n.c.: no repeat converged within t_final; red hatch: a run diverged or failed",
