@@ -535,6 +535,43 @@ def test_live_viewer_serves_the_playback_page(live_delayed):
     assert _get(live.web_url + "static/main.min.js") == playback.page._viewer_js()
 
 
+def _websocket_frames(url: str, seconds: float = 1.5) -> list:
+    """The messages a websocket client at ``url`` receives within ``seconds``."""
+    import asyncio
+
+    from tornado.websocket import websocket_connect
+
+    async def collect() -> list:
+        conn = await websocket_connect(url)
+        frames = []
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + seconds
+        while loop.time() < deadline:
+            try:
+                msg = await asyncio.wait_for(conn.read_message(), deadline - loop.time())
+            except asyncio.TimeoutError:
+                break
+            if msg is None:
+                break
+            frames.append(msg)
+        conn.close()
+        return frames
+
+    return asyncio.run(collect())
+
+
+def test_live_viewer_text_messages_go_to_lagcons_pages_only(live_delayed):
+    """The stock MeshCat viewer (websocket at /) gets binary scene messages only; a lagcons
+    page (/?lagcons=1) gets the same, then the text message that the scene is complete."""
+    live = live_delayed[0]
+    ws = live.web_url.replace("http://", "ws://")
+    stock = _websocket_frames(ws)
+    page = _websocket_frames(ws + "?lagcons=1")
+    assert stock and all(isinstance(f, bytes) for f in stock)
+    assert [f for f in page if isinstance(f, bytes)] == stock
+    assert page[-1] == '{"type": "lagcons_scene_end"}'
+
+
 def test_live_viewer_shows_a_placeholder_until_its_page_and_replaces_a_scene(fleet, paper_run):
     """Before play() sends the page, web_url says it waits; a second play() replaces the scene."""
     with playback.LiveViewer() as live:

@@ -229,7 +229,9 @@ def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path):
     folder removes it, since its owner is gone, and keeps anything not provably stale."""
     scenario = write_scenario(tmp_path)
     proc = cli("run", str(scenario), "--out", str(tmp_path / "o"), "--t-final", "600", "--quiet")
-    wait_for(lambda: any(tmp_path.glob(".o.*")), what="the staging folder")
+    # killed once its owner record is written (a kill between the folder's creation and
+    # that record leaves an unmarked folder, which is then never removed: not provably ours)
+    wait_for(lambda: any(tmp_path.glob(".o.*/.lagcons-staging-owner")), what="the owner record")
     proc.kill()
     proc.wait(timeout=30)
     (left,) = tmp_path.glob(".o.*.lagcons-tmp")

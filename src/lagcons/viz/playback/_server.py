@@ -14,10 +14,12 @@ What it serves, beside MeshCat's own (ZeroMQ commands, the stock viewer under
   the HTML the parent sent with the ZeroMQ command ``lagcons_page`` (frames
   ``[b"lagcons_page", b"", html]``; an empty html clears it). Until a page is
   there, a placeholder that reloads itself every half second.
-* on the websocket, after MeshCat's replay of the scene to a new browser, one
-  text message ``{"type": "lagcons_scene_end"}`` (the page then knows the scene
-  is complete); when a page arrives, ``{"type": "lagcons_reload"}`` to every
-  open browser (the page reloads: the new scene comes with its own page).
+* on the websocket of a lagcons page (it connects to ``/?lagcons=1``), after
+  MeshCat's replay of the scene, one text message ``{"type": "lagcons_scene_end"}``
+  (the page then knows the scene is complete); when a page arrives,
+  ``{"type": "lagcons_reload"}`` to every open lagcons page (it reloads: the new
+  scene comes with its own page). MeshCat's stock viewer (``/static/``, on ``/``
+  without the argument) gets MeshCat's binary messages only.
 """
 
 import json
@@ -42,6 +44,11 @@ def watch_parent(parent: int) -> None:
     while os.getppid() == parent:
         time.sleep(0.25)
     os._exit(0)
+
+
+def is_lagcons_page(websocket: Any) -> bool:
+    """Whether a websocket is that of a lagcons page (``/?lagcons=1``), not the stock viewer."""
+    return "lagcons" in websocket.request.query_arguments
 
 
 class PageOrSocket(z.WebSocketHandler):
@@ -80,14 +87,16 @@ class LoopbackBridge(z.ZMQWebSocketBridge):
         if frames and frames[0] == b"lagcons_page":
             self.page = frames[2] if len(frames) == 3 else b""
             for websocket in self.websocket_pool:
-                websocket.write_message(json.dumps({"type": "lagcons_reload"}))
+                if is_lagcons_page(websocket):
+                    websocket.write_message(json.dumps({"type": "lagcons_reload"}))
             self.zmq_socket.send(b"ok")
             return
         super().handle_zmq(frames)
 
     def send_scene(self, websocket: Any) -> None:
         super().send_scene(websocket)
-        websocket.write_message(json.dumps({"type": "lagcons_scene_end"}))
+        if is_lagcons_page(websocket):
+            websocket.write_message(json.dumps({"type": "lagcons_scene_end"}))
 
 
 def main(argv: list[str]) -> None:

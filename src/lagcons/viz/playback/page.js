@@ -38,7 +38,9 @@
     // each new browser, then sends a text message: the scene is complete)
     deferred = {animation: null};
     await new Promise((resolve, reject) => {
-      viewer.connect();
+      // "?lagcons": the server sends its text messages to lagcons pages only (MeshCat's
+      // stock viewer, also served, expects binary messages)
+      viewer.connect(`ws://${location.host}/?lagcons=1`);
       const socket = viewer.connection;
       socket.onmessage = (msg) => {
         if (typeof msg.data !== "string") { viewer.handle_command_message(msg); return; }
