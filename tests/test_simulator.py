@@ -589,6 +589,14 @@ def test_record_too_big_is_refused_with_a_record_every_that_fits(fleet, monkeypa
         _run(fleet, t_final=20.0, delays=1.0)
 
 
+def test_a_delay_longer_than_the_run_needs_no_history_beyond_the_run(fleet):
+    """T = 1e5 s over a 0.2 s run: every delayed signal is the initial history (xi(0)), the
+    history held is bounded by the run, not the delay (it was refused as 57.6 GB)."""
+    late = _run(fleet, t_final=0.2, delays=1e5)
+    frozen = _run(fleet, t_final=0.2, delays=0.2)  # also reaches only xi(0) before t_final
+    np.testing.assert_allclose(late.q, frozen.q, rtol=0, atol=1e-12)
+
+
 def _record_nbytes(traj):
     """Bytes of a Trajectory's per-sample arrays: t, q, v, tau, y, x, g and the outputs."""
     arrays = [traj.t, traj.q, traj.v, traj.tau, traj.y, traj.x, traj.graph_index]

@@ -1418,12 +1418,17 @@ def _sample_bytes(n: int, m: int, k: int, n_state: int, n_outputs: int) -> int:
     return 8 * (1 + 3 * n * m + n * k + n_state + 1 + n_outputs)
 
 
-def _history_bytes(n: int, m: int, max_delay: float | None, dt: float) -> int:
+def _history_bytes(
+    n: int, m: int, max_delay: float | None, dt: float, t_final: float | None = None
+) -> int:
     """An estimate of the delay history's buffer: 3 rows of n m floats per sample held, for
-    ``max_delay / dt`` samples, up to twice that as the buffer doubles while it fills."""
+    ``max_delay / dt`` samples (no more than the run has: ``t_final / dt``, a delay longer
+    than the run reaches only the initial history), up to twice that as the buffer
+    doubles while it fills."""
     if not max_delay:
         return 0
-    return 2 * 3 * 8 * n * m * (math.ceil(max_delay / dt) + 2)
+    span = max_delay if t_final is None else min(max_delay, t_final)
+    return 2 * 3 * 8 * n * m * (math.ceil(span / dt) + 2)
 
 
 def _format_bytes(count: float) -> str:
@@ -1499,7 +1504,7 @@ def _check_memory(
     n_switches: int,
 ) -> None:
     """Refuse a run whose record would exceed the memory limit, suggesting what would fit."""
-    history = _history_bytes(n, k, max_delay, dt)
+    history = _history_bytes(n, k, max_delay, dt, t_final)
     switch_list = 40 * n_switches  # an array and a list of Python floats
     fixed = history + switch_list
     samples = _record_count(n_steps, record_every)
