@@ -48,6 +48,25 @@ def test_run_writes_outputs_with_sane_summary(tmp_path, capsys):
     assert "peak torque arm2" in (out / "summary.txt").read_text()
 
 
+def test_run_backend_and_threads_options(tmp_path, capsys):
+    """--backend numpy / compiled and --threads reach simulate; the summary says what ran;
+    a bad --threads exits 2 naming the value."""
+    for backend in ("numpy", "compiled"):
+        if backend == "compiled" and not lagcons.sim.compiled.compiled_available():
+            continue
+        out = tmp_path / backend
+        argv = ["run", str(scenario(tmp_path)), "--out", str(out), "--quiet"]
+        assert main([*argv, "--backend", backend, "--threads", "2", "--t-final", "0.1"]) == 0
+        summary = json.loads((out / "summary.json").read_text())
+        assert summary["backend"] == backend and summary["threads"] == 1  # 3 arms: one
+        assert f"({backend}" in (out / "summary.txt").read_text()
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as info:
+        main(["run", str(scenario(tmp_path)), "--threads", "0"])
+    assert info.value.code == 2
+    assert "--threads: 0 is not a positive integer" in capsys.readouterr().err
+
+
 def test_run_quiet_prints_nothing_and_html_writes_page(tmp_path, capsys):
     """--quiet silences the output; --html adds playback.html; --t-final overrides the horizon."""
     out = tmp_path / "q"
@@ -102,6 +121,8 @@ def test_demo_at_reduced_horizon(tmp_path, capsys):
     plain = json.loads((out / "paper_switching" / "summary.json").read_text())
     delayed = json.loads((out / "paper_switching_delays" / "summary.json").read_text())
     assert delayed["final_consensus_error"] > plain["final_consensus_error"]
+    expected = "compiled" if lagcons.sim.compiled.compiled_available() else "numpy"
+    assert plain["backend"] == delayed["backend"] == expected  # auto: delays included
 
 
 def test_help_of_every_command_and_argparse_errors(capsys):

@@ -127,6 +127,7 @@ def _parser() -> argparse.ArgumentParser:
     _force_option(demo)
     _debug_option(demo)
     _page_options(demo)
+    _kernel_options(demo)
     demo.add_argument("--quiet", action="store_true", help="no progress bar, no tables")
     demo.add_argument(
         "--t-final",
@@ -260,8 +261,37 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--t-final", type=float, default=None, metavar="T", help="override the horizon [s]"
     )
+    _kernel_options(p)
     _force_option(p)
     _debug_option(p)
+
+
+def _kernel_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--backend",
+        choices=("auto", "compiled", "numpy"),
+        default="auto",
+        help="the simulator's kernel (default auto: the compiled one when it is built and the "
+        "controller is the paper's)",
+    )
+    p.add_argument(
+        "--threads",
+        type=_positive_int,
+        default=None,
+        metavar="N",
+        help="threads of the compiled kernel (default: the machine's cores)",
+    )
+
+
+def _positive_int(text: str) -> int:
+    """argparse type: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer (1, 2, ...)") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not a positive integer (1, 2, ...)")
+    return value
 
 
 def _load(path: Path, t_final: float | None):  # noqa: ANN202 - returns a Scenario
@@ -286,6 +316,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         autoplay=args.autoplay,
         view=args.view,
         orthographic=args.orthographic,
+        backend=args.backend,
+        threads=args.threads,
     )
     return 0
 
@@ -313,6 +345,8 @@ def _cmd_demo(args: argparse.Namespace) -> int:
             autoplay=args.autoplay,
             view=args.view,
             orthographic=args.orthographic,
+            backend=args.backend,
+            threads=args.threads,
         )
     if not args.quiet:
         print(f"demo: both simulations written under {args.out.absolute()}")

@@ -43,6 +43,8 @@ def run_scenario(
     autoplay: bool = True,
     view: str = "iso",
     orthographic: bool = False,
+    backend: str = "auto",
+    threads: int | None = None,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -52,9 +54,11 @@ def run_scenario(
     ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
     manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
     ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
-    checked before the run). When the joint-connectivity condition fails,
-    a warning goes to stderr even with ``quiet`` (the run still proceeds: a
-    failing network is a legitimate experiment).
+    checked before the run); ``backend`` and ``threads`` go to
+    :func:`lagcons.simulate` (the summary says what ran). When the
+    joint-connectivity condition fails, a warning goes to stderr even with
+    ``quiet`` (the run still proceeds: a failing network is a legitimate
+    experiment).
 
     ``out_dir`` must be new, empty, or an earlier lagcons output (its manifest
     lists what lagcons wrote): then only the files lagcons wrote are replaced,
@@ -101,6 +105,8 @@ def run_scenario(
             built.controller,
             built.topology,
             progress=False if quiet else None,
+            backend=backend,  # type: ignore[arg-type]  # simulate checks it
+            threads=threads,
             **built.simulate_kwargs,
         )
         wall = time.perf_counter() - wall0

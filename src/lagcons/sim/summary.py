@@ -24,7 +24,7 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
     None if never), ``consensus_value`` (mean position at t_final, (m,) [rad]),
     ``peak_torque`` ((n,) max |tau_i| over time and joints [N m]),
     ``final_velocity_norm`` [rad/s], ``wall_time`` [s] (the given one, else
-    the simulator's).
+    the simulator's), ``backend`` ("compiled" or "numpy") and ``threads`` (what ran).
     """
     settings = trajectory.settings
     tau = np.abs(np.asarray(trajectory.tau))
@@ -41,6 +41,8 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
         "peak_torque": [float(x) for x in tau.max(axis=(0, 2))],
         "final_velocity_norm": float(trajectory.velocity_norm()[-1]),
         "wall_time": None if wall is None else float(wall),
+        "backend": settings.get("backend"),
+        "threads": settings.get("threads"),
     }
 
 
@@ -67,7 +69,13 @@ def format_summary(summary: dict[str, Any]) -> str:
     ]
     for name, peak in zip(summary["robots"], summary["peak_torque"]):
         rows.append((f"peak torque {name}", f"{peak:.3g} N m"))
-    rows.append(("wall time", "-" if wall is None else f"{wall:.2f} s"))
+    ran = summary.get("backend")
+    if ran is not None:
+        threads = summary.get("threads") or 1
+        ran += f", {threads} thread{'s' if threads != 1 else ''}" if ran == "compiled" else ""
+    rows.append(
+        ("wall time", ("-" if wall is None else f"{wall:.2f} s") + (f" ({ran})" if ran else ""))
+    )
     width = max(len(k) for k, _ in rows)
     lines = [f"| {'quantity':<{width}} | value |", f"|{'-' * (width + 2)}|-------|"]
     lines += [f"| {k:<{width}} | {v} |" for k, v in rows]
