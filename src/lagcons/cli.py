@@ -306,20 +306,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     scenario = _load(args.scenario, args.t_final)
     out = args.out if args.out is not None else Path("lagcons-runs") / scenario.name
-    run_scenario(
-        scenario,
-        out,
-        html=args.html,
-        quiet=args.quiet,
-        force=args.force,
-        loop=args.loop,
-        autoplay=args.autoplay,
-        view=args.view,
-        orthographic=args.orthographic,
-        backend=args.backend,
-        threads=args.threads,
-    )
+    run_scenario(scenario, out, **_run_options(args))
     return 0
+
+
+def _run_options(args: argparse.Namespace) -> dict:
+    """The options of run and demo that go to run_scenario."""
+    names = ("html", "quiet", "force", "loop", "autoplay", "view", "orthographic", "backend")
+    return {name: getattr(args, name) for name in (*names, "threads")}
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
@@ -335,19 +329,7 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         OutputFolder(args.out / name, force=args.force, hint="another --out", force_hint="--force")
         scenarios.append((name, scenario))
     for name, scenario in scenarios:
-        run_scenario(
-            scenario,
-            args.out / name,
-            html=args.html,
-            quiet=args.quiet,
-            force=args.force,
-            loop=args.loop,
-            autoplay=args.autoplay,
-            view=args.view,
-            orthographic=args.orthographic,
-            backend=args.backend,
-            threads=args.threads,
-        )
+        run_scenario(scenario, args.out / name, **_run_options(args))
     if not args.quiet:
         print(f"demo: both simulations written under {args.out.absolute()}")
     return 0

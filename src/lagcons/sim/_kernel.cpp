@@ -252,8 +252,9 @@ using Force = pinocchio::Force;
 using Mat6x = Eigen::Matrix<double, 6, Eigen::Dynamic>;
 
 // A joint of a model: where its velocities sit, its parent, its motion subspace S in its
-// own frame (constant for every joint a URDF can give: revolute, continuous, prismatic,
-// planar, floating; recomputed per stage for the others)
+// own frame (constant, with a zero bias c, for every joint a URDF can give: revolute,
+// continuous, prismatic, planar, floating; checked at a random state; recomputed per
+// stage for the others)
 struct JointInfo {
   long idx_v = 0, nv = 0;
   pinocchio::JointIndex parent = 0;
@@ -276,9 +277,17 @@ std::vector<JointInfo> describe_joints(const pinocchio::Model& model) {
                          name.find("Universal") != std::string::npos ||
                          name.find("Composite") != std::string::npos ||
                          name.find("Mimic") != std::string::npos;
-    J.constant_s = !varying;
     jm.calc(data.joints[i], q0);
     J.S = data.joints[i].S().matrix();
+    // constant S, checked, and a zero bias c(q, v): then the joint's motion is S v
+    Vec q1 = pinocchio::randomConfiguration(model, -Vec::Ones(model.nq), Vec::Ones(model.nq));
+    Vec v1 = Vec::LinSpaced(model.nv, 0.3, 1.7);
+    jm.calc(data.joints[i], q1, v1);
+    const auto& jd = data.joints[i];
+    const Eigen::Matrix<double, 6, 1> sv = J.S * v1.segment(J.idx_v, J.nv);
+    J.constant_s = !varying && jd.c().toVector().isZero(0.0) &&
+                   (jd.S().matrix() - J.S).isZero(0.0) &&
+                   (jd.v().toVector() - sv).isZero(1e-14);
   }
   return out;
 }
@@ -697,9 +706,17 @@ class Kernel {
       const auto& jm = model.joints[i];
       auto& jd = data.joints[i];
       const JointIndex p = J.parent;
-      jm.calc(jd, r.q_pin, r.hd);
-      const Motion vJd = jd.v();
-      const Motion cd = jd.c();
+      // the joint's motion for hd: S hd where S is constant and the bias zero (every
+      // joint a URDF gives), else from a second evaluation of the joint
+      Motion vJd, cd;
+      if (J.constant_s) {
+        vJd = Motion(Eigen::Matrix<double, 6, 1>(J.S * r.hd.segment(J.idx_v, J.nv)));
+        cd.setZero();
+      } else {
+        jm.calc(jd, r.q_pin, r.hd);
+        vJd = jd.v();
+        cd = jd.c();
+      }
       jm.calc(jd, r.q_pin, r.hs);
       const pinocchio::SE3& X = data.liMi[i] = model.jointPlacements[i] * jd.M();
       const Mat6x* S = &J.S;
