@@ -292,6 +292,12 @@ std::vector<JointInfo> describe_joints(const pinocchio::Model& model) {
   return out;
 }
 
+// S x, the motion of joint rates x (nv of them) through motion subspace S
+inline Motion subspace_times(const Mat6x& S, const double* x, long nv) {
+  if (nv == 1) return Motion(Eigen::Matrix<double, 6, 1>(S.col(0) * x[0]));
+  return Motion(Eigen::Matrix<double, 6, 1>(S * Eigen::Map<const Vec>(x, nv)));
+}
+
 // Per (model, thread): the motions and body regressors of the Slotine-Li pass
 struct Work {
   pinocchio::container::aligned_vector<Motion> vd, ad, w;
@@ -710,7 +716,7 @@ class Kernel {
       // joint a URDF gives), else from a second evaluation of the joint
       Motion vJd, cd;
       if (J.constant_s) {
-        vJd = Motion(Eigen::Matrix<double, 6, 1>(J.S * r.hd.segment(J.idx_v, J.nv)));
+        vJd = subspace_times(J.S, r.hd.data() + J.idx_v, J.nv);
         cd.setZero();
       } else {
         jm.calc(jd, r.q_pin, r.hd);
@@ -730,7 +736,7 @@ class Kernel {
       if (p > 0) v += X.actInv(data.v[p]);
       Motion& a = data.a_gf[i];
       a = jd.c() + (v ^ vJ);
-      a += Motion(Eigen::Matrix<double, 6, 1>(*S * r.zd.segment(J.idx_v, J.nv)));
+      a += subspace_times(*S, r.zd.data() + J.idx_v, J.nv);
       a += X.actInv(p > 0 ? data.a_gf[p] : minus_g);
       Motion& vd = wk.vd[i];
       vd = vJd;
@@ -739,7 +745,7 @@ class Kernel {
       ad = cd + (vd ^ vJd);
       if (p > 0) ad += X.actInv(wk.ad[p]);
       Motion& w = wk.w[i];
-      w = Motion(Eigen::Matrix<double, 6, 1>(*S * Eigen::Map<const Vec>(si + J.idx_v, J.nv)));
+      w = subspace_times(*S, si + J.idx_v, J.nv);
       if (p > 0) w += X.actInv(wk.w[p]);
       pinocchio::bodyRegressor(v, a, wk.B);
       pinocchio::bodyRegressor(vd, ad, wk.B0);
@@ -753,8 +759,11 @@ class Kernel {
     for (JointIndex i = nj - 1; i > 0; --i) {
       const JointInfo& J = info[i];
       const Mat6x& S = J.constant_s ? J.S : wk.S[i];
-      Eigen::Map<Vec>(r.tau_y.data() + J.idx_v, J.nv).noalias() =
-          S.transpose() * data.f[i].toVector();
+      if (J.nv == 1)  // a 1-dof joint: a dot product, not a dynamic-size product
+        r.tau_y[J.idx_v] = S.col(0).dot(data.f[i].toVector());
+      else
+        Eigen::Map<Vec>(r.tau_y.data() + J.idx_v, J.nv).noalias() =
+            S.transpose() * data.f[i].toVector();
       if (J.parent > 0) data.f[J.parent] += data.liMi[i].act(data.f[i]);
     }
   }
