@@ -1110,8 +1110,8 @@ def _choose_backend(backend: Any, controller: Controller, batched: bool) -> str:
         return "numpy"
     lacks = []
     if not isinstance(controller, DynamicFeedbackConsensus):
-        lacks.append(f"it runs only the paper's DynamicFeedbackConsensus, not "
-                     f"{type(controller).__name__}")  # fmt: skip
+        lacks.append(f"the compiled kernel runs only the paper's DynamicFeedbackConsensus, "
+                     f"not {type(controller).__name__}")  # fmt: skip
     elif not batched:
         lacks.append("batched=False asks for the per-robot protocol loop")
     from .compiled import compiled_available, compiled_missing, warn_numpy_fallback
@@ -1125,8 +1125,7 @@ def _choose_backend(backend: Any, controller: Controller, batched: bool) -> str:
             )
         if lacks:
             raise InvalidArgumentError(
-                "backend='compiled' cannot run this simulation: the compiled kernel "
-                + "; ".join(lacks),
+                "backend='compiled' cannot run this simulation: " + "; ".join(lacks),
                 value=backend,
                 valid="backend='numpy' or 'auto' (which then runs numpy)",
             )
