@@ -1,5 +1,6 @@
-"""Builds lagcons's optional compiled kernel (src/lagcons/sim/_kernel.cpp); the rest of the
-package is pure Python (pyproject.toml). A failed build leaves lagcons on its numpy kernel:
+"""Builds lagcons's optional compiled kernel ``lagcons._kernel`` (C++ sources in src/kernel/:
+fleet.cpp, the one translation unit that includes Pinocchio; loop.cpp; bindings.cpp, the
+pybind11 glue); the rest of the package is pure Python (pyproject.toml). A failed build leaves lagcons on its numpy kernel:
 ``Extension(optional=True)`` lets the install succeed, and lagcons warns once at run time.
 ``LAGCONS_BUILD_KERNEL=0`` skips the build."""
 
@@ -32,13 +33,14 @@ def _extensions() -> list:
         print("lagcons: pybind11 is missing, the compiled kernel is not built", file=sys.stderr)
         return []
     prefixes = _cmeel_prefixes()
-    includes = [str(p / "include") for p in prefixes]
+    includes = ["src/kernel"] + [str(p / "include") for p in prefixes]
     includes += [str(p / "include" / "eigen3") for p in prefixes]
     libdirs = [str(p / "lib") for p in prefixes]
     return [
         Pybind11Extension(
-            "lagcons.sim._kernel",
-            ["src/lagcons/sim/_kernel.cpp"],
+            "lagcons._kernel",
+            ["src/kernel/fleet.cpp", "src/kernel/loop.cpp", "src/kernel/bindings.cpp"],
+            depends=[str(p) for p in sorted(Path("src/kernel").glob("*.hpp"))],
             include_dirs=includes,
             library_dirs=libdirs,
             libraries=["pinocchio_default", "boost_serialization"],
@@ -54,7 +56,7 @@ def _extensions() -> list:
             # no -ffast-math, no FMA contraction: the arithmetic must match numpy's.
             # -O3: GCC 12 at -O2 makes Pinocchio code compiled here about half as fast
             # (measured on the regressor and aba; -O3 changes no arithmetic).
-            # -pthread: robots split across the kernel's own thread pool (Kernel.threads)
+            # -pthread: robots split across the kernel's own thread pool (pool.hpp)
             extra_compile_args=["-O3", "-ffp-contract=off", "-w", "-pthread"],
             extra_link_args=["-pthread"],
             cxx_std=17,

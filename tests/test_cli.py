@@ -52,7 +52,7 @@ def test_run_backend_and_threads_options(tmp_path, capsys):
     """--backend numpy / compiled and --threads reach simulate; the summary says what ran;
     a bad --threads exits 2 naming the value."""
     for backend in ("numpy", "compiled"):
-        if backend == "compiled" and not lagcons.sim.compiled.compiled_available():
+        if backend == "compiled" and not lagcons.kernel.available():
             continue
         out = tmp_path / backend
         argv = ["run", str(scenario(tmp_path)), "--out", str(out), "--quiet"]
@@ -121,7 +121,7 @@ def test_demo_at_reduced_horizon(tmp_path, capsys):
     plain = json.loads((out / "paper_switching" / "summary.json").read_text())
     delayed = json.loads((out / "paper_switching_delays" / "summary.json").read_text())
     assert delayed["final_consensus_error"] > plain["final_consensus_error"]
-    expected = "compiled" if lagcons.sim.compiled.compiled_available() else "numpy"
+    expected = "compiled" if lagcons.kernel.available() else "numpy"
     assert plain["backend"] == delayed["backend"] == expected  # auto: delays included
 
 

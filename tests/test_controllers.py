@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import lagcons
-from lagcons.sim.reference import simulate_reference
+from lagcons.testing.reference import simulate_reference
 
 Q0 = lagcons.paper_initial_positions()[:3]
 #: robot 1 receives from 0, robot 2 from 1: a directed spanning tree rooted at robot 0

@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from lagcons.sim.history import XiHistory
+from lagcons.loops.history import SignalHistory
 
 
 def _filled(h, t_end, f, df, n=2, m=3):
-    hist = XiHistory(n, m, max_delay=10.0)
+    hist = SignalHistory(n, m, max_delay=10.0)
     hist.start(f(0.0))
     for t in np.arange(0.0, t_end + h / 2, h):
         hist.push(t, f(t), df(t), df(t))
@@ -40,7 +40,7 @@ def test_before_zero_is_the_initial_value_or_the_given_history():
     """Queries before t = 0 give xi(0) by default, or phi(t) when given."""
     hist = _filled(0.1, 1.0, _signal, _signal_dot)
     np.testing.assert_array_equal(hist.at_edges(np.array([-0.5]), np.array([1])), [_signal(0)[1]])
-    phi = XiHistory(2, 3, 1.0, initial_history=lambda t: np.full((2, 3), t))
+    phi = SignalHistory(2, 3, 1.0, initial_history=lambda t: np.full((2, 3), t))
     phi.start(np.zeros((2, 3)))
     phi.push(0.0, np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)))
     np.testing.assert_allclose(phi.at_edges(np.array([-0.25]), np.array([0])), [[-0.25] * 3])
@@ -48,7 +48,7 @@ def test_before_zero_is_the_initial_value_or_the_given_history():
 
 def test_left_and_right_derivatives_used_on_their_sides():
     """At a kink the interval before uses the left derivative, the interval after the right one."""
-    hist = XiHistory(1, 1, 10.0)
+    hist = SignalHistory(1, 1, 10.0)
     hist.start(np.zeros((1, 1)))
     one = np.ones((1, 1))
     hist.push(0.0, 0 * one, one, one)  # xi = t on [0, 1]
@@ -60,7 +60,7 @@ def test_left_and_right_derivatives_used_on_their_sides():
 
 def test_memory_is_bounded_by_the_largest_delay():
     """Pushing 20,000 samples with a 0.1 s delay at 1 ms spacing holds a few hundred at most."""
-    hist = XiHistory(3, 2, max_delay=0.1)
+    hist = SignalHistory(3, 2, max_delay=0.1)
     x = np.zeros((3, 2))
     hist.start(x)
     for k in range(20000):

@@ -6,8 +6,11 @@ import numpy as np
 import pytest
 
 import lagcons
-from lagcons.sim import compiled
-from lagcons.sim.reference import simulate_reference
+from lagcons import kernel
+from lagcons.loops.coupling import Coupling
+from lagcons.loops.history import SignalHistory
+from lagcons.testing import closed_loop
+from lagcons.testing.reference import simulate_reference
 
 PAPER_Q0 = lagcons.paper_initial_positions()
 PAPER_GAINS = dict(alpha=3.0, K=30.0, Gamma=6.0)
@@ -16,9 +19,7 @@ BACKENDS = [
     "numpy",
     pytest.param(
         "compiled",
-        marks=pytest.mark.skipif(
-            not compiled.compiled_available(), reason=compiled.compiled_missing() or "built"
-        ),
+        marks=pytest.mark.skipif(not kernel.available(), reason=kernel.missing() or "built"),
     ),
 ]
 
@@ -368,7 +369,7 @@ def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, backend,
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=2)
     if delays == "per-edge":
         # every edge its own delay, interpolated edge by edge
-        monkeypatch.setattr(lagcons.NetworkDynamics, "MAX_DELAY_GROUPS", 0)
+        monkeypatch.setattr(Coupling, "MAX_DELAY_GROUPS", 0)
         delays = np.random.default_rng(1).uniform(0.01, 0.06, size=(6, 6))
     elif delays == "matrix":
         delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
@@ -388,32 +389,32 @@ def test_heterogeneous_fleet_agrees_with_reference(mixed_fleet, delays, backend,
 def test_derivative_with_external_torque_matches_per_robot_formula(mixed_fleet):
     """x' of a mixed fleet with an external torque equals the paper's equations robot by robot."""
     ctrl = _mixed_gains(mixed_fleet)
-    gains = ctrl.bind([2] * 6, [r.n_parameters for r in mixed_fleet])
+    gains = ctrl.bind(mixed_fleet)
     graph = lagcons.paper_graphs()[1]
 
     def push(t, i, q, v):
         return np.array([np.sin(t + i), 0.5 * q[1] - v[0]])
 
-    dyn = lagcons.NetworkDynamics(mixed_fleet, gains, [graph], external_torque=push)
+    loop = closed_loop(mixed_fleet, ctrl, [graph], external_torque=push)
+    lay = loop.layout
     rng = np.random.default_rng(8)
-    x = rng.standard_normal(dyn.size)
-    dx = dyn.derivative(0.7, x, 0)
-    q, v, z, theta = dyn.split(x)
-    dq, dv, dz, dtheta = dyn.split(dx)
+    x = rng.standard_normal(lay.size)
+    dx = loop.derivative(0.7, x, 0)
+    q, v, z, theta = lay.q(x), lay.v(x), lay.part(x, "z"), lay.part(x, "theta_hat")
+    dq, dv, dz, dtheta = lay.q(dx), lay.v(dx), lay.part(dx, "z"), lay.part(dx, "theta_hat")
+    off = lay.offsets["theta_hat"]
     W = np.asarray(graph.adjacency)
     xi = v + 3.0 * q
     for i, r in enumerate(mixed_fleet):
-        th = theta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]]
+        th = theta[off[i] : off[i + 1]]
         zdot = -3.0 * v[i] - sum(W[i, j] * (xi[i] - xi[j]) for j in range(6))
         s = v[i] - z[i]
         Y = r.regressor(q[i], v[i], z[i], zdot)
         tau = -gains.K[i] @ s + Y @ th
         np.testing.assert_allclose(dz[i], zdot, atol=1e-12)
-        np.testing.assert_allclose(dyn.tau[i], tau, atol=1e-10)
+        np.testing.assert_allclose(loop.tau[i], tau, atol=1e-10)
         np.testing.assert_allclose(
-            dtheta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]],
-            -gains.Gamma[i] @ (Y.T @ s),
-            atol=1e-10,
+            dtheta[off[i] : off[i + 1]], -gains.Gamma[i] @ (Y.T @ s), atol=1e-10
         )
         expected = r.forward_dynamics(q[i], v[i], tau + push(0.7, i, q[i], v[i]))
         np.testing.assert_allclose(dv[i], expected, rtol=1e-10, atol=1e-10)
@@ -444,14 +445,11 @@ def test_step_limit_includes_damping_and_coulomb_slope(fleet):
     assert damped_limit < 0.75 * plain_limit
 
 
-def test_history_memory_is_bounded_by_the_delay(fleet):
+def test_history_memory_is_bounded_by_the_delay():
     """A 10x longer delayed run holds the same history buffer: memory is bounded by the delay."""
-    ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
-    gains = ctrl.bind([2] * 6, [r.n_parameters for r in fleet])
     sizes = []
     for t_final in (1.0, 10.0):
-        dyn = lagcons.NetworkDynamics(fleet, gains, [ring(6)], delays=0.1 * (1 - np.eye(6)))
-        hist = dyn.history
+        hist = SignalHistory(6, 2, max_delay=0.1)
         hist.start(np.zeros((6, 2)))
         for k in range(int(t_final / 0.005)):
             hist.push(k * 0.005, np.full((6, 2), k), np.zeros((6, 2)), np.zeros((6, 2)))
@@ -478,9 +476,7 @@ def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays, backen
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     kw = dict(t_final=0.04, dt=0.005, delays=delays)
     fast = lagcons.simulate(robots, ctrl, topo, q0, backend=backend, **kw)
-    assert not lagcons.NetworkDynamics(
-        robots, ctrl.bind([2] * n, [r.n_parameters for r in robots]), graphs
-    )._coupling[0]["dense"]
+    assert not Coupling(n, 2, graphs, None)._graphs[0]["dense"]
     ref = reference(robots, ctrl, topo, q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
@@ -488,29 +484,32 @@ def test_large_fleet_sparse_coupling_agrees_with_reference(fleet, delays, backen
 
 @pytest.mark.parametrize("parallel", [True, False], ids=["abaInParallel", "per-robot aba"])
 def test_same_model_fleet_agrees_with_reference(fleet, parallel, monkeypatch):
-    """One model shared by every robot (one abaInParallel call per stage), with friction and
-    an external torque; and the per-robot path: both equal the per-robot formulas."""
-    monkeypatch.setattr(lagcons.NetworkDynamics, "USE_ABA_IN_PARALLEL", parallel)
+    """One model shared by every robot (one abaInParallel call per stage in the numpy
+    physics), with friction and an external torque; and the per-robot aba: both equal the
+    per-robot formulas."""
+    from lagcons.fleet.numpy_physics import NumpyPhysics
+
+    monkeypatch.setattr(NumpyPhysics, "USE_ABA_IN_PARALLEL", parallel)
     arm = _modified_arm(0, "damped", damping=0.3, friction=0.2)
-    robots = [arm] * 6
+    robots = lagcons.Fleet([arm] * 6, physics="numpy")
+    assert (robots._physics.pool is not None) == parallel
     ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=3)
     kw = dict(t_final=0.2, dt=0.004, delays=0.02)
-    fast = lagcons.simulate(robots, ctrl, topo, PAPER_Q0, **kw)
-    ref = reference(robots, ctrl, topo, PAPER_Q0, **kw)
+    fast = lagcons.simulate(robots, ctrl, topo, PAPER_Q0, backend="numpy", **kw)
+    ref = reference([arm] * 6, ctrl, topo, PAPER_Q0, **kw)
     for name in ("q", "v", "z", "tau"):
         np.testing.assert_allclose(getattr(fast, name), ref[name], rtol=0, atol=1e-9)
-    gains = ctrl.bind([2] * 6, [arm.n_parameters] * 6)
 
     def push(t, i, q, v):
         return np.array([0.5 * i, -v[1]])
 
-    dyn = lagcons.NetworkDynamics(robots, gains, [ring(6)], external_torque=push)
-    x = np.random.default_rng(2).standard_normal(dyn.size)
-    _, dv, _, _ = dyn.split(dyn.derivative(0.1, x, 0))
-    q, v, _, _ = dyn.split(x)
+    loop = closed_loop(robots, ctrl, [ring(6)], external_torque=push)
+    x = np.random.default_rng(2).standard_normal(loop.layout.size)
+    dv = loop.layout.v(loop.derivative(0.1, x, 0))
+    q, v = loop.layout.q(x), loop.layout.v(x)
     for i in range(6):
-        expected = arm.forward_dynamics(q[i], v[i], dyn.tau[i] + push(0.1, i, q[i], v[i]))
+        expected = arm.forward_dynamics(q[i], v[i], loop.tau[i] + push(0.1, i, q[i], v[i]))
         np.testing.assert_allclose(dv[i], expected, rtol=1e-10, atol=1e-10)
 
 
@@ -564,7 +563,7 @@ def test_bad_callback_outputs_are_named(fleet):
     """A complex external torque or a mis-shaped initial history names the callback and time."""
     with pytest.raises(lagcons.InvalidArgumentError, match=r"external_torque\(t=0, i=0.*complex"):
         _run(fleet, t_final=0.01, external_torque=lambda t, i, q, v: np.zeros(2, complex))
-    with pytest.raises(lagcons.ShapeError, match=r"initial_history\(t=-1\).*expected \(n, m\)"):
+    with pytest.raises(lagcons.ShapeError, match=r"initial_history\(t=-1\).*expected \(n, k\)"):
         _run(fleet, t_final=0.01, delays=1.0, initial_history=lambda t: np.zeros(2))
 
 
@@ -577,7 +576,7 @@ def test_too_many_steps_refused_before_anything(fleet):
 
 def test_record_too_big_is_refused_with_a_record_every_that_fits(fleet, monkeypatch):
     """Above the memory limit the error gives the estimate and a record_every that fits."""
-    monkeypatch.setattr(lagcons.sim.simulator, "MAX_RECORD_BYTES", 1_000_000)
+    monkeypatch.setattr(lagcons.sim.budget, "MAX_RECORD_BYTES", 1_000_000)
     with pytest.raises(lagcons.InvalidArgumentError, match="would record about 3.7") as info:
         _run(fleet, t_final=20.0)
     message = str(info.value)
@@ -608,16 +607,16 @@ def test_record_estimate_matches_the_trajectory(fleet):
     g, and the outputs s and s_energy)."""
     traj = _run(fleet, t_final=0.1, record_every=3)
     p_total = sum(r.n_parameters for r in fleet)
-    samples = lagcons.sim.simulator._record_count(20, 3)
+    samples = lagcons.sim.budget.record_count(20, 3)
     assert samples == traj.t.size
     n_outputs = 6 * 2 + 6  # s (n, m) and s_energy (n,)
-    per_sample = lagcons.sim.simulator._sample_bytes(6, 2, 2, 6 * 2 + p_total, n_outputs)
+    per_sample = lagcons.sim.budget.sample_bytes(6, 2, 2, 6 * 2 + p_total, n_outputs)
     assert _record_nbytes(traj) == samples * per_sample
 
 
 def test_memory_limit_follows_available_memory(fleet, monkeypatch):
     """With MemAvailable known, the limit is MEMORY_FRACTION of it when that is smaller."""
-    monkeypatch.setattr(lagcons.sim.simulator, "_available_memory", lambda: 2_000_000)
+    monkeypatch.setattr(lagcons.sim.budget, "_available_memory", lambda: 2_000_000)
     with pytest.raises(lagcons.InvalidArgumentError, match=r"50% of the 2 MB of memory available"):
         _run(fleet, t_final=20.0)
 
@@ -638,34 +637,32 @@ def test_switching_faster_than_the_step_is_refused_quickly(fleet):
 
 def test_per_robot_law_equals_the_batched_stage(mixed_fleet):
     """DynamicFeedbackConsensus's per-robot protocol methods (the paper's equations, tagged
-    in control/dynamic_feedback.py) give the batched kernel's torques and rates, robot by
+    in control/dynamic_feedback.py) give its fleet form's torques and rates, robot by
     robot, on a mixed fleet with matrix gains and delayed neighbours."""
     ctrl = _mixed_gains(mixed_fleet)
     assert isinstance(ctrl, lagcons.Controller) and ctrl.kind == "dynamic_feedback"
-    gains = ctrl.bind(mixed_fleet)
     graph = lagcons.paper_graphs()[2]
-    delays = np.full((6, 6), 0.05)
-    dyn = lagcons.NetworkDynamics(mixed_fleet, gains, [graph], delays=delays)
+    loop = closed_loop(mixed_fleet, ctrl, [graph], delays=0.05)
+    lay = loop.layout
     rng = np.random.default_rng(11)
-    x = rng.standard_normal(dyn.size)
-    q, v, z, theta = dyn.split(x)
+    x = rng.standard_normal(lay.size)
+    q, v, z, theta = lay.q(x), lay.v(x), lay.part(x, "z"), lay.part(x, "theta_hat")
+    off = lay.offsets["theta_hat"]
     # a history of xi: constant old values, so xi_j(t - T) is known exactly
     xi_old = rng.standard_normal((6, 2))
-    dyn.history.start(xi_old)
-    dx = dyn.derivative(0.01, x, 0)  # t - T < 0: the delayed xi_j are xi_old
-    _, dv, dz, dtheta = dyn.split(dx)
+    loop.history.start(xi_old)
+    dx = loop.derivative(0.01, x, 0)  # t - T < 0: the delayed xi_j are xi_old
+    dv, dz, dtheta = lay.v(dx), lay.part(dx, "z"), lay.part(dx, "theta_hat")
     W = np.asarray(graph.adjacency)
     for i, r in enumerate(mixed_fleet):
-        th = theta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]]
+        th = theta[off[i] : off[i + 1]]
         x_i = np.concatenate([z[i], th])
         y_i = ctrl.signal(i, r, q[i], v[i], x_i)
         e_i = sum(W[i, j] * (y_i - xi_old[j]) for j in range(6))
         tau, x_dot = ctrl.control(i, r, 0.01, q[i], v[i], x_i, e_i)
-        np.testing.assert_allclose(tau, dyn.tau[i], rtol=1e-12, atol=1e-10)
+        np.testing.assert_allclose(tau, loop.tau[i], rtol=1e-12, atol=1e-10)
         np.testing.assert_allclose(x_dot[:2], dz[i], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(
-            x_dot[2:], dtheta[dyn.theta_offsets[i] : dyn.theta_offsets[i + 1]], atol=1e-10
-        )
+        np.testing.assert_allclose(x_dot[2:], dtheta[off[i] : off[i + 1]], atol=1e-10)
         np.testing.assert_allclose(r.forward_dynamics(q[i], v[i], tau), dv[i], atol=1e-9)
         assert ctrl.state_size(r) == 2 + r.n_parameters
         assert [name for name, _ in ctrl.state_parts(r)] == ["z", "theta_hat"]
@@ -676,12 +673,12 @@ def test_per_robot_law_equals_the_batched_stage(mixed_fleet):
 
 @pytest.mark.parametrize("delays", [None, "matrix", "per-edge"])
 def test_batched_kernel_equals_the_per_robot_protocol(mixed_fleet, delays, monkeypatch):
-    """simulate(batched=True) (the paper's fused kernel) and simulate(batched=False) (the
-    protocol's per-robot methods) agree to 1e-9 on the mixed fleet: matrix gains, friction,
-    armature, a continuous joint, switching, delays and an external torque."""
+    """The law's fleet form (backend 'numpy') and its per-robot methods (backend
+    'per_robot') agree to 1e-9 on the mixed fleet: matrix gains, friction, armature, a
+    continuous joint, switching, delays and an external torque."""
     topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.03, seed=4)
     if delays == "per-edge":
-        monkeypatch.setattr(lagcons.NetworkDynamics, "MAX_DELAY_GROUPS", 0)
+        monkeypatch.setattr(Coupling, "MAX_DELAY_GROUPS", 0)
         delays = np.random.default_rng(1).uniform(0.01, 0.06, size=(6, 6))
     elif delays == "matrix":
         delays = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(6, 6))
@@ -692,8 +689,8 @@ def test_batched_kernel_equals_the_per_robot_protocol(mixed_fleet, delays, monke
     ctrl = _mixed_gains(mixed_fleet)
     v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (6, 2))
     kw = dict(t_final=0.2, dt=0.004, delays=delays, v0=v0, external_torque=push)
-    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, **kw)
-    slow = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, batched=False, **kw)
+    fast = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, backend="numpy", **kw)
+    slow = lagcons.simulate(mixed_fleet, ctrl, topo, PAPER_Q0, backend="per_robot", **kw)
     assert (fast.settings["path"], slow.settings["path"]) == ("batched", "per_robot")
     for name in ("q", "v", "tau", "y", "x", "s", "s_energy"):
         np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-9)
@@ -702,12 +699,12 @@ def test_batched_kernel_equals_the_per_robot_protocol(mixed_fleet, delays, monke
 
 
 def test_gamma_zero_freezes_the_estimates(fleet, paper_topology):
-    """Gamma = 0 (an ablation) keeps theta_hat at theta_hat0 for the whole run, on both
-    paths; such a run has no Lyapunov function and says so."""
+    """Gamma = 0 (an ablation) keeps theta_hat at theta_hat0 for the whole run, on every
+    path; such a run has no Lyapunov function and says so."""
     ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 0.0, theta_hat0="nominal")
-    for batched in (True, False):
+    for backend in ("auto", "numpy", "per_robot"):
         traj = lagcons.simulate(
-            fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.3, dt=0.005, batched=batched
+            fleet, ctrl, paper_topology, PAPER_Q0, t_final=0.3, dt=0.005, backend=backend
         )
         for i, r in enumerate(fleet):
             np.testing.assert_array_equal(

@@ -75,20 +75,23 @@ __all__ += [
     "check_joint_connectivity",
 ]
 # --- controller and simulator (issue 4) ---
+from .control.batched import FleetController  # noqa: E402
 from .control.dynamic_feedback import DynamicFeedbackConsensus  # noqa: E402
 from .control.pd import PDConsensus  # noqa: E402
 from .control.protocol import Controller  # noqa: E402
 from .control.static_feedback import StaticFeedbackConsensus  # noqa: E402
-from .sim.simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
+from .fleet import Fleet  # noqa: E402
+from .sim.simulate import simulate  # noqa: E402
+from .sim.stability import stability_step_limit  # noqa: E402
 from .sim.trajectory import Trajectory  # noqa: E402
 
 __all__ += [
     "Controller",
+    "FleetController",
+    "Fleet",
     "DynamicFeedbackConsensus",
     "StaticFeedbackConsensus",
     "PDConsensus",
-    "NetworkDynamics",
-    "rk4_step",
     "simulate",
     "stability_step_limit",
     "Trajectory",

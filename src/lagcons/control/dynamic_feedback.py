@@ -14,11 +14,10 @@ switching weights w_ij(t) (Remark 1): z_i' is computed, not differentiated.
 
 The per-robot methods of :class:`DynamicFeedbackConsensus` (``signal``,
 ``control``) are the law as written in the paper, one line per equation, each
-tagged with its number; they are the definition. The simulator evaluates the
-same equations for the whole fleet at once in
-:class:`lagcons.sim.simulator.NetworkDynamics` (batched, preallocated), and
-the test suite holds the two equal (``tests/test_controllers.py``,
-``tests/test_simulator.py::test_batched_agrees_with_reference``).
+tagged with its number; they are the definition. The same equations for the whole
+fleet at once are its fleet form (:mod:`lagcons.loops.laws.dynamic_feedback`,
+numpy) and its compiled form (``src/kernel/laws.hpp``); the test suite holds the
+three equal (``tests/test_laws.py``).
 """
 
 from __future__ import annotations
@@ -88,6 +87,13 @@ class DynamicFeedbackConsensus(AdaptiveConsensus):
             f"DynamicFeedbackConsensus(alpha={self.alpha}, K={gain_repr(self.K)}, "
             f"Gamma={gain_repr(self.Gamma)})"
         )
+
+    def backends(self) -> dict[str, Any]:
+        """Compiled (C++), numpy (the fleet form, :mod:`lagcons.loops.laws.dynamic_feedback`) and
+        per-robot (these methods): the three paths the tests hold equal."""
+        from ..loops.laws.dynamic_feedback import backends
+
+        return backends(self)
 
     # -- the protocol: the law for robot i, as in the paper ------------------------------
     def signal_size(self, robot: Robot) -> int:

@@ -22,6 +22,7 @@ __all__ = [
     "gain_repr",
     "gain_for",
     "not_bound",
+    "FleetGain",
 ]
 
 #: A gain: a scalar (times identity), a square matrix, or one of those per robot.
@@ -205,3 +206,77 @@ def not_bound(controller: object) -> ControllerError:
         value=None,
         valid="controller.bind(robots) before the per-robot methods",
     )
+
+
+class FleetGain:
+    """Per-robot gains G_i applied to every robot at once: ``apply(x)`` is G_i x_i for
+    each robot, on (n, d) rows padded to the fleet's width d, or on one flat vector of
+    ragged blocks (sizes d_i, e.g. Gamma_i on the p_i parameters of a flat theta).
+
+    The gain is classified once: ``mode`` 0 = every G_i is g I (``scalar``), 1 = every
+    G_i diagonal (``diagonal``, in the layout of x), 2 = full matrices. The compiled
+    kernel takes the same classification (:meth:`spec`).
+    """
+
+    def __init__(
+        self,
+        mats: Sequence[np.ndarray],
+        scalar: float | None,
+        sizes: Sequence[int] | np.ndarray,
+        width: int | None,
+    ) -> None:
+        self.sizes = [int(d) for d in sizes]
+        self.width = width  # None: flat ragged blocks
+        self.mats = [np.asarray(g, dtype=float) for g in mats]
+        n = len(self.mats)
+        if scalar is not None:
+            self.mode, self.scalar = 0, float(scalar)
+        elif all(np.all(g == np.diag(np.diag(g))) for g in self.mats):
+            self.mode, self.scalar = 1, 0.0
+        else:
+            self.mode, self.scalar = 2, 0.0
+        if width is None:
+            self.offsets = np.concatenate([[0], np.cumsum(self.sizes)]).astype(np.intp)
+            self.diagonal = np.concatenate([np.diag(g) for g in self.mats]) if n else np.zeros(0)
+            if self.mode == 2:
+                from scipy.sparse import block_diag
+
+                self.block = block_diag(self.mats, format="csr")
+        else:
+            self.diagonal = np.zeros((n, width))
+            self.full = np.zeros((n, width, width))
+            for i, (g, d) in enumerate(zip(self.mats, self.sizes)):
+                self.diagonal[i, :d] = np.diag(g)
+                self.full[i, :d, :d] = g
+
+    def apply(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """G_i x_i for every robot (x (n, width) or flat), into ``out`` when given."""
+        if self.mode == 0:
+            return np.multiply(x, self.scalar, out=out)
+        if self.mode == 1:
+            return np.multiply(x, self.diagonal, out=out)
+        if self.width is None:
+            result = self.block @ x
+        else:
+            result = np.matmul(self.full, x[:, :, None])[:, :, 0]
+        if out is None:
+            return result
+        out[...] = result
+        return out
+
+    def max_eigenvalues(self) -> np.ndarray:
+        """lambda_max(G_i) for every robot, (n,)."""
+        return np.array([float(np.linalg.eigvalsh(g)[-1]) if g.size else 0.0 for g in self.mats])
+
+    def spec(self) -> tuple[int, float, np.ndarray]:
+        """(mode, scalar, values) for the compiled kernel: values are the diagonal in x's
+        layout (mode 1) or every robot's matrix row-major, one after the other (mode 2)."""
+        if self.mode == 0:
+            return 0, self.scalar, np.zeros(0)
+        if self.mode == 1:
+            return 1, 0.0, np.ascontiguousarray(self.diagonal, dtype=float).reshape(-1)
+        return (
+            2,
+            0.0,
+            np.concatenate([g.reshape(-1) for g in self.mats]) if self.mats else np.zeros(0),
+        )

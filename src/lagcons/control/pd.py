@@ -131,6 +131,13 @@ class PDConsensus(Controller):
             raise not_bound(self)
         return self._bound
 
+    def backends(self) -> dict[str, Any]:
+        """Compiled (C++), numpy (the fleet form, :mod:`lagcons.loops.laws.pd`) and
+        per-robot (these methods): the three paths the tests hold equal."""
+        from ..loops.laws.pd import backends
+
+        return backends(self)
+
     # -- sizes -------------------------------------------------------------------------
     def signal_size(self, robot: Robot) -> int:
         """k = m: y_i = q_i."""

@@ -17,9 +17,12 @@ torque tau_i and the rate x_i'. The simulator integrates the plant
 together with every x_i by RK4, splits steps at switches and serves delayed
 signals from a Hermite history of y.
 
-The per-robot methods are the definition. A controller may also offer a
-batched fleet-wide implementation (:meth:`Controller.fleet_kernel`); the
-simulator prefers it, and the test suite holds it equal to the per-robot one.
+The per-robot methods are the definition. A controller may also offer faster
+paths (its fleet form in numpy, a compiled form) through its backend table
+(:meth:`Controller.backends`, :mod:`lagcons.loops.backends`); the simulator
+prefers them, and the test suite holds them equal to the per-robot one. A law
+can also be written for the whole fleet at once
+(:class:`~lagcons.control.batched.FleetController`).
 
 Writing one: subclass :class:`Controller` and implement the five abstract
 methods (``signal_size``, ``state_size``, ``initial_state``, ``signal``,
@@ -131,9 +134,13 @@ class Controller(ABC):
         """
         return 0.0
 
-    def fleet_kernel(self, robots: Sequence[Robot]) -> Any | None:
-        """A batched implementation for this fleet, or None (the per-robot path runs)."""
-        return None
+    def backends(self) -> dict[str, Any]:
+        """The closed loops this law offers, by backend (:mod:`lagcons.loops.backends`):
+        ``{"per_robot": ...}`` by default, its per-robot methods in the numpy loop. A law
+        that also has a fleet form or a compiled form lists those first."""
+        from ..loops.per_robot import per_robot_backend
+
+        return {"per_robot": per_robot_backend(self)}
 
     # -- what a Trajectory records beyond q, v, tau, y and x (optional) -------------------
     def outputs(

@@ -22,7 +22,7 @@ under switching the reference velocity q_r', hence s_i, jumps at every switch.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -73,6 +73,13 @@ class StaticFeedbackConsensus(AdaptiveConsensus):
         self._bind_gains(
             [int(r.dof) for r in robots], [int(r.n_parameters) for r in robots], robots
         )
+
+    def backends(self) -> dict[str, Any]:
+        """Compiled (C++), numpy (the fleet form, :mod:`lagcons.loops.laws.static_feedback`) and
+        per-robot (these methods): the three paths the tests hold equal."""
+        from ..loops.laws.static_feedback import backends
+
+        return backends(self)
 
     # -- sizes -------------------------------------------------------------------------
     def signal_size(self, robot: Robot) -> int:

@@ -86,6 +86,23 @@ def _finite_vector(
     ).copy()
 
 
+#: The index arrays of a :class:`RegressorLayout` (what the compiled kernel copies too).
+LAYOUT_INDEX_FIELDS = (
+    "columns",
+    "damping_rows",
+    "damping_flat",
+    "coulomb_rows",
+    "coulomb_flat",
+    "armature_rows",
+    "armature_flat",
+    "plain_q",
+    "plain_v",
+    "cos_q",
+    "sin_q",
+    "cont_v",
+)
+
+
 @dataclasses.dataclass(frozen=True)
 class RegressorLayout:
     """How a robot's regressor is assembled: what a batched simulator needs to build it.
@@ -466,20 +483,7 @@ class Robot:
         """The regressor's assembly (:class:`RegressorLayout`), for batched evaluation."""
         idx = {
             key: _read_only(np.asarray(getattr(self, f"_{key}"), dtype=np.intp))
-            for key in (
-                "columns",
-                "damping_rows",
-                "damping_flat",
-                "coulomb_rows",
-                "coulomb_flat",
-                "armature_rows",
-                "armature_flat",
-                "plain_q",
-                "plain_v",
-                "cos_q",
-                "sin_q",
-                "cont_v",
-            )
+            for key in LAYOUT_INDEX_FIELDS
         }
         #: The regressor's assembly, for batched evaluation (:class:`RegressorLayout`).
         self.layout = RegressorLayout(

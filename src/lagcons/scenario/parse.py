@@ -362,13 +362,13 @@ class Scenario:
         ``base_placements`` is (n, 4, 4) [m], or None when no robot gives ``base``.
         """
         from ..network.delays import validate_delays
-        from ..sim.simulator import _check_switching
+        from ..sim.budget import check_switching
 
         robots = self.build_robots()
         topology = self.build_topology()
         controller = self.build_controller(robots)
         try:
-            _check_switching(topology, self.t_final, self.dt)
+            check_switching(topology, self.t_final, self.dt)
         except LagconsError as exc:
             raise self._error(exc.message, self._switching_key(), exc.value, exc.valid) from exc
         if self.delays is not None:

@@ -72,7 +72,7 @@ def run_scenario(
     """
     from .._io import OutputFolder
     from ..network.connectivity import check_joint_connectivity
-    from ..sim.simulator import simulate
+    from ..sim.simulate import simulate
     from ..sim.summary import format_summary, summarize
 
     if html:

@@ -119,7 +119,7 @@ def execute_run(
     from .. import __version__
     from ..errors import SimulationDiverged
     from ..scenario.parse import parse_scenario_document
-    from ..sim.simulator import simulate
+    from ..sim.simulate import simulate
 
     row: dict[str, Any] = {
         "run_id": run_id,

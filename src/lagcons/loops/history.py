@@ -1,19 +1,18 @@
-"""History of the transmitted signal xi_j = v_j + alpha q_j, for delayed coupling.
+"""History of the transmitted signal y_j (the paper's xi_j = v_j + alpha q_j), for delays.
 
-With constant communication delays T_ij (Theorems 2 and 3 of the paper) robot i
-uses xi_j(t - T_ij). The simulator keeps, at every step boundary t_k, the value
-xi(t_k) and its one-sided time derivatives, and evaluates xi at any past time by
-cubic Hermite interpolation on the interval that contains it. The interpolation
-error is O(h^4) on every interval where xi is C^1, so the RK4 scheme keeps its
-fourth order.
+With communication delays T_ij (Theorems 2 and 3 of the paper) robot i uses
+y_j(t - T_ij). The simulator keeps, at every step boundary t_k, the value y(t_k)
+and its one-sided time derivatives, and evaluates y at any past time by cubic
+Hermite interpolation on the interval that contains it. The interpolation error is
+O(h^4) on every interval where y is C^1, so the RK4 scheme keeps its fourth order.
 
-The derivative of xi jumps when the graph switches (z_i' jumps, and with it the
-torque). A switch always falls on a step boundary, so each interval
+The derivative of y jumps when the graph switches (for the paper's law z_i' jumps,
+and with it the torque). A switch always falls on a step boundary, so each interval
 [t_k, t_{k+1}] carries the right derivative at t_k and the left derivative at
 t_{k+1} (they differ only at switch instants).
 
 Before t = 0 the history is given by ``initial_history(t)`` (default: the
-constant initial value xi(0), as if the robots had rested at q(0) forever).
+constant initial value y(0), as if the robots had rested at q(0) forever).
 
 Memory: entries older than ``t - max_delay`` (plus one interval) are dropped,
 so what is held is bounded by the largest delay, not by the run length.
@@ -28,81 +27,81 @@ import numpy as np
 
 from .._validation import real_array
 
-__all__ = ["XiHistory"]
+__all__ = ["SignalHistory", "initial_value"]
 
 
-class XiHistory:
-    """Ring of (t_k, xi_k, left/right derivative) samples with Hermite evaluation.
+class SignalHistory:
+    """Ring of (t_k, y_k, left/right derivative) samples with Hermite evaluation.
 
     Parameters
     ----------
-    n, m:
-        Number of robots and of joints.
+    n, k:
+        Number of robots and the signal size.
     max_delay:
         Largest delay [s] that will be queried; older samples are discarded.
     initial_history:
-        ``phi(t) -> (n, m)`` for t < 0 (and its values are used only there).
-        ``None`` means constant ``xi(0)``.
+        ``phi(t) -> (n, k)`` for t < 0 (and its values are used only there).
+        ``None`` means constant ``y(0)``.
     capacity:
         Initial number of samples held (grows when needed).
 
-    Sample k is stored as three rows ``[d_left_k, xi_k, d_right_k]`` of one
-    (3 capacity, n m) array, so the four rows an interval [t_k, t_{k+1}] needs
-    (xi_k, d_right_k, d_left_{k+1}, xi_{k+1}) are contiguous and xi of every
-    robot at one time is a single (4,) @ (4, n m) product.
+    Sample k is stored as three rows ``[d_left_k, y_k, d_right_k]`` of one
+    (3 capacity, n k) array, so the four rows an interval [t_k, t_{k+1}] needs
+    (y_k, d_right_k, d_left_{k+1}, y_{k+1}) are contiguous and y of every
+    robot at one time is a single (4,) @ (4, n k) product.
     """
 
     def __init__(
         self,
         n: int,
-        m: int,
+        k: int,
         max_delay: float,
         initial_history: Callable[[float], np.ndarray] | None = None,
         capacity: int = 64,
     ) -> None:
-        self.n, self.m = n, m
-        self.max_delay = float(max_delay)
+        self.n, self.k = n, k
+        self.kax_delay = float(max_delay)
         self.initial_history = initial_history
         cap = max(int(capacity), 4)
-        self._rows = np.zeros((3 * cap, n * m))
+        self._rows = np.zeros((3 * cap, n * k))
         self._times: list[float] = []
-        self._xi0: np.ndarray | None = None
+        self._y0: np.ndarray | None = None
         self._weights = np.zeros(4)
         #: Incremented whenever recorded values may change (start), so
-        #: callers may cache xi(t) between increments: a recorded sample is never rewritten.
+        #: callers may cache y(t) between increments: a recorded sample is never rewritten.
         self.generation = 0
 
     # -- filling -------------------------------------------------------------
-    def start(self, xi0: np.ndarray) -> None:
-        """Set xi(0), the default history for t < 0, before the first stage is evaluated."""
-        self._xi0 = np.array(xi0, dtype=float).reshape(self.n, self.m)
+    def start(self, y0: np.ndarray) -> None:
+        """Set y(0), the default history for t < 0, before the first stage is evaluated."""
+        self._y0 = np.array(y0, dtype=float).reshape(self.n, self.k)
         self._times = []
         self.generation += 1
 
     def next_slot(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Append a sample at step boundary ``t`` (times must increase) and return its
-        views ``(xi, d_left, d_right)``, each shape (n, m), for the caller to fill."""
+        views ``(y, d_left, d_right)``, each shape (n, k), for the caller to fill."""
         if len(self._times) * 3 == self._rows.shape[0]:
             self._make_room(t)
         k = len(self._times)
         self._times.append(float(t))
         rows = self._rows
-        shape = (self.n, self.m)
+        shape = (self.n, self.k)
         return (
             rows[3 * k + 1].reshape(shape),
             rows[3 * k].reshape(shape),
             rows[3 * k + 2].reshape(shape),
         )
 
-    def push(self, t: float, xi: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> None:
+    def push(self, t: float, y_t: np.ndarray, d_left: np.ndarray, d_right: np.ndarray) -> None:
         """Append the sample at step boundary ``t`` (times must increase)."""
         y, left, right = self.next_slot(t)
-        y[...] = xi
+        y[...] = y_t
         left[...] = d_left
         right[...] = d_right
 
     def _make_room(self, t_now: float) -> None:
-        horizon = t_now - self.max_delay
+        horizon = t_now - self.kax_delay
         count = len(self._times)
         # keep the last sample at or before the horizon: it bounds the oldest interval
         keep_from = max(bisect.bisect_right(self._times, horizon) - 1, 0)
@@ -127,8 +126,8 @@ class XiHistory:
 
     # -- evaluation ----------------------------------------------------------
     def interpolate_into(self, when: float, out: np.ndarray) -> np.ndarray:
-        """xi of every robot at time ``when`` [s] (no later than the newest sample), written
-        into ``out`` (n m,) (robot-major), and returned."""
+        """y of every robot at time ``when`` [s] (no later than the newest sample), written
+        into ``out`` (n k,) (robot-major), and returned."""
         times = self._times
         count = len(times)
         if count == 0 or when < times[0]:
@@ -144,7 +143,7 @@ class XiHistory:
         s2 = s * s
         s3 = s2 * s
         w = self._weights
-        # rows xi_k, d_right_k, d_left_{k+1}, xi_{k+1}
+        # rows y_k, d_right_k, d_left_{k+1}, y_{k+1}
         w[0] = 2 * s3 - 3 * s2 + 1
         w[1] = (s3 - 2 * s2 + s) * h
         w[2] = (s3 - s2) * h
@@ -153,13 +152,13 @@ class XiHistory:
         return out
 
     def at_edges(self, tau: np.ndarray, sources: np.ndarray) -> np.ndarray:
-        """xi_{sources[e]}(tau[e]) for every edge e, shape (E, m).
+        """y_{sources[e]}(tau[e]) for every edge e, shape (E, k).
 
         ``tau`` (E,) are query times [s], no later than the newest sample.
         """
         count = len(self._times)
         times = np.asarray(self._times)
-        out = np.empty((tau.shape[0], self.m))
+        out = np.empty((tau.shape[0], self.k))
         before = tau < times[0] if count else np.ones(tau.shape, bool)
         if before.any():
             if self.initial_history is None:
@@ -171,7 +170,7 @@ class XiHistory:
         if inside.any():
             ti = tau[inside]
             src = sources[inside]
-            samples = self._rows[: 3 * count].reshape(count, 3, self.n, self.m)
+            samples = self._rows[: 3 * count].reshape(count, 3, self.n, self.k)
             if count == 1:
                 out[inside] = samples[0, 1, src]
                 return out
@@ -196,13 +195,18 @@ class XiHistory:
 
     def _initial(self, t: float) -> np.ndarray:
         if self.initial_history is not None:
-            return real_array(
-                self.initial_history(t),
-                f"initial_history(t={t:.6g})",
-                shape=(self.n, self.m),
-                expected=f"(n, m) = ({self.n}, {self.m})",
-                hint=": xi = v + alpha q of every robot before t = 0",
-            )
-        if self._xi0 is None:
-            raise RuntimeError("XiHistory.start(xi0) must be called before the first query")
-        return self._xi0
+            return initial_value(self.initial_history, t, self.n, self.k)
+        if self._y0 is None:
+            raise RuntimeError("SignalHistory.start(y0) must be called before the first query")
+        return self._y0
+
+
+def initial_value(phi: Callable[[float], np.ndarray], t: float, n: int, k: int) -> np.ndarray:
+    """phi(t), the signal (n, k) before t = 0 of a user's ``initial_history``, checked."""
+    return real_array(
+        phi(t),
+        f"initial_history(t={t:.6g})",
+        shape=(n, k),
+        expected=f"(n, k) = ({n}, {k})",
+        hint=": the signal of every robot before t = 0",
+    )

@@ -1,0 +1,53 @@
+"""What the fleet forms of the two adaptive laws share: gains, estimates, s energy, V_i."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...control.batched import FleetController
+from ...control.estimates import initial_theta_hat
+from ...control.gains import FleetGain
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ...control.adaptive import AdaptiveConsensus
+    from ...fleet import Fleet
+
+__all__ = ["AdaptiveFleet"]
+
+
+class AdaptiveFleet(FleetController):
+    """Base of the adaptive laws' fleet forms: alpha, K_i (on the joints), Gamma_i (on the
+    flat theta_hat), theta_hat(0), the recorded s and s^T M s / 2, and V_i's terms."""
+
+    trusted = True
+
+    def __init__(self, law: AdaptiveConsensus, fleet: Fleet) -> None:
+        self.law = law
+        self.kind = law.kind
+        law.bind(list(fleet.robots))
+        gains = law.gains
+        self.alpha = float(gains.alpha)
+        self.K = FleetGain(gains.K, gains.K_scalar, fleet.dofs, fleet.m)
+        self.Gamma = FleetGain(gains.Gamma, gains.Gamma_scalar, fleet.n_parameters, None)
+
+    def initial_theta(self, fleet: Fleet) -> np.ndarray:
+        """theta_hat(0), flat (n_theta,)."""
+        form = self.law.theta_hat0
+        parts = [initial_theta_hat(form, i, r) for i, r in enumerate(fleet.robots)]
+        return np.concatenate(parts) if parts else np.zeros(0)
+
+    def recorded(self, fleet: Fleet, q: np.ndarray, s: np.ndarray) -> Mapping[str, np.ndarray]:
+        """s (n, m) and s^T M(q) s / 2 (n,) [J], the first term of V_i."""
+        return {"s": s, "s_energy": fleet.kinetic_energy(q, s)}
+
+    def stiffness(self, fleet: Fleet) -> np.ndarray:
+        return self.K.max_eigenvalues()
+
+    def lyapunov_terms(self, fleet: Fleet) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
+        return self.law.lyapunov_terms(list(fleet.robots))
+
+    def to_dict(self) -> dict[str, Any]:
+        return self.law.to_dict()

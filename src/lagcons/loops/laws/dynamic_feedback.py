@@ -1,0 +1,85 @@
+"""The paper's law, eqs. (3)-(5), for the whole fleet (numpy) and its compiled form.
+
+Per stage, for every robot at once (the per-robot definition, one line per equation,
+is :class:`lagcons.DynamicFeedbackConsensus`):
+
+    xi      = v + alpha q                                   (14), the signal
+    z'      = -alpha v - e,   e_i = sum_j w_ij [xi_i - xi_j(t - T_ij)]   (3), (21), (25)
+    s       = v - z                                         (4)
+    tau     = -K s + Y(q, v, z, z') theta_hat               (5)
+    theta_hat' = -Gamma Y^T s                               (5)
+
+Y theta_hat and Y^T s come from :meth:`lagcons.Fleet.slotine_li` (the O(n) pass in the
+compiled physics).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...control.batched import FleetPart
+from .adaptive import AdaptiveFleet
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ...fleet import Fleet
+
+__all__ = ["backends", "DynamicFeedbackFleet"]
+
+
+class DynamicFeedbackFleet(AdaptiveFleet):
+    """The fleet form of :class:`lagcons.DynamicFeedbackConsensus` (module docstring)."""
+
+    def signal_size(self, fleet: Fleet) -> int:
+        return fleet.m
+
+    def state_parts(self, fleet: Fleet) -> list[FleetPart]:
+        return [("z", fleet.m), ("theta_hat", [int(p) for p in fleet.n_parameters])]
+
+    def initial_state(self, fleet: Fleet, q0: np.ndarray, v0: np.ndarray) -> dict[str, np.ndarray]:
+        return {"z": np.zeros((fleet.n, fleet.m)), "theta_hat": self.initial_theta(fleet)}
+
+    def signal(
+        self, fleet: Fleet, t: float, q: np.ndarray, v: np.ndarray, x: Mapping[str, np.ndarray]
+    ) -> np.ndarray:
+        return v + self.alpha * q  # (14)
+
+    def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
+        return a + self.alpha * v
+
+    def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
+        z, theta = x["z"], x["theta_hat"]
+        z_dot = -self.alpha * v - e  # (3), (21), (25)
+        s = v - z  # (4)
+        y_theta, y_s = fleet.slotine_li(q, v, z, z_dot, theta, s)
+        tau = self.K.apply(s)
+        np.subtract(y_theta, tau, out=tau)  # (5): -K s + Y theta_hat
+        theta_dot = self.Gamma.apply(y_s)
+        np.negative(theta_dot, out=theta_dot)  # (5): -Gamma Y^T s
+        return tau, {"z": z_dot, "theta_hat": theta_dot}
+
+    def outputs(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
+        return self.recorded(fleet, q, v - x["z"])
+
+
+def backends(law: Any) -> dict[str, Any]:
+    """The backend table of the law: compiled, numpy (:class:`DynamicFeedbackFleet`), per-robot."""
+    from ... import kernel
+    from ..compiled import compiled_backend, gain_spec
+    from ..numpy_loop import numpy_backend
+    from ..per_robot import per_robot_backend
+
+    def native_law(native: Any, form: DynamicFeedbackFleet) -> Any:
+        return kernel.module().dynamic_feedback(
+            fleet=native, alpha=form.alpha, K=gain_spec(form.K), Gamma=gain_spec(form.Gamma)
+        )
+
+    return {
+        "compiled": compiled_backend(
+            lambda spec: DynamicFeedbackFleet(law, spec.fleet), native_law, ("s", "s_energy")
+        ),
+        "numpy": numpy_backend(lambda spec: DynamicFeedbackFleet(law, spec.fleet)),
+        "per_robot": per_robot_backend(law),
+    }

@@ -1,0 +1,75 @@
+"""The static Slotine-Li consensus design for the whole fleet (numpy) and compiled.
+
+Per stage (the per-robot definition is :class:`lagcons.StaticFeedbackConsensus`):
+y = (q, v); with e = (e_q, e_v), q_r' = -alpha e_q, q_r'' = -alpha e_v, s = v - q_r',
+tau = -K s + Y(q, v, q_r', q_r'') theta_hat, theta_hat' = -Gamma Y^T s.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ...control.batched import FleetPart
+from .adaptive import AdaptiveFleet
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ...fleet import Fleet
+
+__all__ = ["backends", "StaticFeedbackFleet"]
+
+
+class StaticFeedbackFleet(AdaptiveFleet):
+    """The fleet form of :class:`lagcons.StaticFeedbackConsensus` (module docstring)."""
+
+    def signal_size(self, fleet: Fleet) -> int:
+        return 2 * fleet.m
+
+    def state_parts(self, fleet: Fleet) -> list[FleetPart]:
+        return [("theta_hat", [int(p) for p in fleet.n_parameters])]
+
+    def initial_state(self, fleet: Fleet, q0: np.ndarray, v0: np.ndarray) -> dict[str, np.ndarray]:
+        return {"theta_hat": self.initial_theta(fleet)}
+
+    def signal(self, fleet, t, q, v, x):  # type: ignore[no-untyped-def]
+        return np.concatenate([q, v], axis=1)
+
+    def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
+        return np.concatenate([v, a], axis=1)
+
+    def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
+        m = fleet.m
+        qr_dot = -self.alpha * e[:, :m]
+        qr_ddot = -self.alpha * e[:, m:]
+        s = v - qr_dot
+        y_theta, y_s = fleet.slotine_li(q, v, qr_dot, qr_ddot, x["theta_hat"], s)
+        tau = self.K.apply(s)
+        np.subtract(y_theta, tau, out=tau)
+        theta_dot = self.Gamma.apply(y_s)
+        np.negative(theta_dot, out=theta_dot)
+        return tau, {"theta_hat": theta_dot}
+
+    def outputs(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
+        return self.recorded(fleet, q, v + self.alpha * e[:, : fleet.m])
+
+
+def backends(law: Any) -> dict[str, Any]:
+    """The backend table of the law: compiled, numpy (:class:`StaticFeedbackFleet`), per-robot."""
+    from ... import kernel
+    from ..compiled import compiled_backend, gain_spec
+    from ..numpy_loop import numpy_backend
+    from ..per_robot import per_robot_backend
+
+    def native_law(native: Any, form: StaticFeedbackFleet) -> Any:
+        return kernel.module().static_feedback(
+            fleet=native, alpha=form.alpha, K=gain_spec(form.K), Gamma=gain_spec(form.Gamma)
+        )
+
+    return {
+        "compiled": compiled_backend(
+            lambda spec: StaticFeedbackFleet(law, spec.fleet), native_law, ("s", "s_energy")
+        ),
+        "numpy": numpy_backend(lambda spec: StaticFeedbackFleet(law, spec.fleet)),
+        "per_robot": per_robot_backend(law),
+    }
