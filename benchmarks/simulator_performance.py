@@ -1,8 +1,15 @@
-"""Simulator performance (issue 7): paper run, scaling, Pinocchio-call floor, memory, delays.
+"""Simulator performance (issues 7, 13, 19): the paper run, every law on every backend, a
+user's law, scaling and the rigid-body floor, memory, delays, the controller comparison
+example and studies on Dask.
 
-Run: python benchmarks/simulator_performance.py [--quick] [--only paper,scaling,memory,delay]
-Each case runs in its own subprocess (peak RSS from resource.getrusage). Numbers vary with
-machine load; run it alone on the machine.
+Run: python benchmarks/simulator_performance.py [--quick] [--only SECTIONS] [--before DIR]
+
+Sections (--only, comma-separated): paper, laws, scaling, memory, delay, comparison, sweep.
+``--before DIR`` also runs the cases that DIR (a checkout of an earlier lagcons, e.g.
+``git worktree add /tmp/before <commit>`` with its kernel built) can run, interleaved with
+this tree's, so both columns see the same machine load. Each case runs in its own
+subprocess (peak RSS from resource.getrusage). Numbers vary with machine load: run it
+alone on the machine.
 """
 
 from __future__ import annotations
@@ -17,17 +24,70 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "src"))
 
-import lagcons  # noqa: E402
-
-PAPER_Q0 = lagcons.paper_initial_positions()
+SECTIONS = ("paper", "laws", "scaling", "memory", "delay", "comparison", "sweep")
 
 
-def ring_with_chords(n: int, seed: int) -> lagcons.Digraph:
+# -- a case, in its own interpreter --------------------------------------------------------
+def run_case(spec: dict) -> dict:
+    """One simulation (in this interpreter, on the tree spec['src']); returns the loop's wall
+    time per run, process CPU time, steps, peak RSS and, with spec['floor'], the rigid-body
+    floor."""
+    sys.path.insert(0, str(Path(spec["src"]) / "src"))
+    import numpy as np
+
+    import lagcons
+
+    new_api = hasattr(lagcons, "Fleet")
+    robots, law, topo, q0 = _setup(spec, lagcons, np)
+    kw = dict(
+        t_final=spec["t_final"],
+        dt=spec["dt"],
+        delays=spec.get("delays"),
+        record_every=spec.get("record_every", 1),
+        progress=False,
+        threads=spec.get("threads"),
+    )
+    backend = spec["backend"]
+    if new_api:
+        physics = spec.get("physics", "auto")
+        fleet = lagcons.Fleet(robots, physics=physics)
+        kw["backend"] = backend
+    else:
+        fleet = robots
+        if backend == "per_robot":
+            kw["batched"] = False
+        else:
+            kw["backend"] = backend
+    walls, cpus = [], []
+    for _ in range(int(spec.get("repeats", 1))):
+        c0 = time.process_time()
+        traj = lagcons.simulate(fleet, law, topo, q0, **kw)
+        cpus.append(time.process_time() - c0)
+        walls.append(traj.settings["wall_time"])
+    ran = traj.settings.get("backend")
+    if new_api or backend != "per_robot":
+        assert ran == backend, (ran, backend)
+    out = {
+        "wall": min(walls),
+        "cpu": min(cpus),
+        "steps": int(traj.settings["n_steps"]),
+        "samples": int(traj.t.shape[0]),
+        "recorded_mb": sum(
+            np.asarray(a).nbytes
+            for a in [traj.t, traj.q, traj.v, traj.tau, traj.y, traj.x, traj.graph_index]
+            + list(traj.outputs.values())
+        )
+        / 2**20,
+        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+    if spec.get("floor"):
+        out["floor"] = _floor(fleet, traj, np, spec)
+    return out
+
+
+def _ring_with_chords(lagcons, np, n: int, seed: int):  # noqa: ANN001, ANN202
     """A directed ring plus n // 3 random chords (bounded degree)."""
     rng = np.random.default_rng(seed)
     edges = {(i, (i + 1) % n) for i in range(n)}
@@ -38,118 +98,131 @@ def ring_with_chords(n: int, seed: int) -> lagcons.Digraph:
     return lagcons.Digraph.from_edges(n, sorted(edges))
 
 
-def fleet(kind: str, n: int) -> list[lagcons.Robot]:
-    """n UR5 arms (nominal and perturbed copies) or n of the six paper arms, cycled."""
-    if kind == "ur5":
-        ur5 = lagcons.Robot.from_example_robot_data("ur5", load_geometry=False)
-        return [ur5] * n
-    arms = lagcons.load_paper_fleet()
-    return [arms[i % 6] for i in range(n)]
+def _setup(spec: dict, lagcons, np):  # noqa: ANN001, ANN202
+    """(robots, law, topology, q0) of a case: the paper's fleet and switching, or n UR5 /
+    2-link arms on two rings with chords switching every 50 ms; laws with the case's gains."""
+    kind, n = spec["kind"], spec["n"]
+    if kind == "paper":
+        robots = lagcons.load_paper_fleet(plane="horizontal")
+        topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+        q0 = lagcons.paper_initial_positions()
+        gains = (3.0, 30.0, 6.0)
+    else:
+        if kind == "ur5":
+            ur5 = lagcons.Robot.from_example_robot_data("ur5", load_geometry=False)
+            robots = [ur5] * n
+            gains = (1.0, 10.0, 1.0)  # the static design diverges at dt = 1 ms with K = 30
+        else:
+            arms = lagcons.load_paper_fleet()
+            robots = [arms[i % 6] for i in range(n)]
+            gains = (3.0, 30.0, 6.0)
+        graphs = [_ring_with_chords(lagcons, np, n, 1), _ring_with_chords(lagcons, np, n, 2)]
+        topo = lagcons.RandomSwitching(graphs, period=0.05, seed=0)
+        q0 = np.random.default_rng(0).uniform(-1, 1, (n, robots[0].dof))
+    alpha, K, Gamma = gains
+    law = spec.get("law", "dynamic")
+    if law == "dynamic":
+        ctrl = lagcons.DynamicFeedbackConsensus(alpha=alpha, K=K, Gamma=Gamma)
+    elif law == "static":
+        ctrl = lagcons.StaticFeedbackConsensus(alpha=alpha, K=K, Gamma=Gamma)
+    elif law == "pd":
+        ctrl = lagcons.PDConsensus(alpha * K, K, gravity_model=robots)
+    else:
+        ctrl = _user_law(law, lagcons, np, alpha * K, K)
+    return robots, ctrl, topo, q0
 
 
-def floor_per_step(robots: list[lagcons.Robot], repeats: int = 5) -> float:
-    """Time [s] of the Pinocchio calls one RK4 step makes (4 stages x n robots x two
-    regressor calls and one aba), from Python, preallocated inputs, best of ``repeats``."""
-    import pinocchio as pin
+def _user_law(law: str, lagcons, np, kp: float, kd: float):  # noqa: ANN001, ANN202
+    """The README's user law, PD with exact gravity, in fleet form or per robot."""
+    if law == "user-fleet":
 
-    m = robots[0].dof
+        class GravityPD(lagcons.FleetController):
+            def signal_size(self, fleet):  # noqa: ANN001, ANN202
+                return fleet.m
+
+            def signal(self, fleet, t, q, v, x):  # noqa: ANN001, ANN202
+                return q
+
+            def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # noqa: ANN001, ANN202
+                return v
+
+            def control(self, fleet, t, q, v, x, e):  # noqa: ANN001, ANN202
+                return fleet.gravity(q) - kd * v - kp * e, {}
+
+            def stiffness(self, fleet):  # noqa: ANN001, ANN202
+                return np.full(fleet.n, kd)
+
+        return GravityPD()
+
+    class RobotGravityPD(lagcons.Controller):
+        def signal_size(self, robot):  # noqa: ANN001, ANN202
+            return robot.dof
+
+        def state_size(self, robot):  # noqa: ANN001, ANN202
+            return 0
+
+        def initial_state(self, i, robot, q0, v0):  # noqa: ANN001, ANN202
+            return np.zeros(0)
+
+        def signal(self, i, robot, q, v, x):  # noqa: ANN001, ANN202
+            return q
+
+        def signal_rate(self, i, robot, q, v, x, a, x_dot):  # noqa: ANN001, ANN202
+            return v
+
+        def control(self, i, robot, t, q, v, x, e):  # noqa: ANN001, ANN202
+            return robot.gravity_torque(q) - kd * v - kp * e, np.zeros(0)
+
+        def stiffness(self, i, robot):  # noqa: ANN001, ANN202
+            return kd
+
+    return RobotGravityPD()
+
+
+def _floor(fleet, traj, np, spec: dict) -> float:  # noqa: ANN001
+    """The rigid-body work of one RK4 step alone [s]: 4 stages x (Y theta and Y^T s, forward
+    dynamics) for the whole fleet through the Fleet API (one call each per stage), at a
+    state of the run; the best of 5 timings."""
+    q, v = np.asarray(traj.q[-1]), np.asarray(traj.v[-1])
     rng = np.random.default_rng(1)
-    args = [
-        (r.model, r.data, r._model0, r._data0, *rng.standard_normal((4, m)) * 0.3, np.zeros(m))
-        for r in robots
-    ]
-    reg, aba = pin.computeJointTorqueRegressor, pin.aba
-    loops = max(3, 2000 // len(robots))
+    zeta, zd = rng.standard_normal(q.shape) * 0.3, rng.standard_normal(q.shape) * 0.3
+    theta = fleet.parameters("nominal")
+    tau = np.zeros_like(q)
+    loops = max(5, 4000 // fleet.n)
     best = float("inf")
-    for _ in range(repeats):
+    for _ in range(5):
         t0 = time.perf_counter()
         for _ in range(loops):
             for _stage in range(4):
-                for M, D, M0, D0, q, a, b, c, z in args:
-                    reg(M, D, q, a, b)
-                    reg(M0, D0, q, c, z)
-                    aba(M, D, q, a, b)
+                fleet.slotine_li(q, v, zeta, zd, theta, v)
+                fleet.forward_dynamics(q, v, tau)
         best = min(best, (time.perf_counter() - t0) / loops)
     return best
 
 
-def run_case(spec: dict) -> dict:
-    """One simulation; returns wall time, steps, floor and peak RSS."""
-    kind, n, dt, t_final = spec["kind"], spec["n"], spec["dt"], spec["t_final"]
-    robots = fleet(kind, n)
-    if kind == "paper":
-        topo = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
-        q0 = PAPER_Q0
-        ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
-    else:
-        graphs = [ring_with_chords(n, 1), ring_with_chords(n, 2)]
-        topo = lagcons.RandomSwitching(graphs, period=0.05, seed=0)
-        q0 = np.random.default_rng(0).uniform(-1, 1, (n, robots[0].dof))
-        gains = (2.0, 20.0, 2.0) if kind == "ur5" else (3.0, 30.0, 6.0)
-        ctrl = lagcons.DynamicFeedbackConsensus(alpha=gains[0], K=gains[1], Gamma=gains[2])
-    walls, cpus = [], []
-    for _ in range(int(spec.get("repeats", 1))):
-        c0 = time.process_time()
-        traj = lagcons.simulate(
-            robots,
-            ctrl,
-            topo,
-            q0,
-            t_final=t_final,
-            dt=dt,
-            delays=spec.get("delays"),
-            record_every=spec.get("record_every", 1),
-            progress=False,
-            backend=spec.get("backend", "numpy"),
-            threads=spec.get("threads"),
-        )
-        assert traj.settings["backend"] == spec.get("backend", "numpy")
-        cpus.append(time.process_time() - c0)
-        walls.append(traj.settings["wall_time"])
-    steps = int(traj.settings["n_steps"])
-    out = {
-        "wall": min(walls),
-        "cpu": min(cpus),
-        "steps": steps,
-        "samples": int(traj.t.shape[0]),
-        "recorded_mb": sum(
-            np.asarray(getattr(traj, name)).nbytes
-            for name in ("t", "q", "v", "z", "s", "tau", "theta_hat", "graph_index", "s_energy")
-        )
-        / 2**20,
-        "maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-    }
-    if spec.get("floor"):
-        out["floor"] = floor_per_step(robots)
-    if spec.get("cpp_floor"):
-        from lagcons.sim.compiled import CompiledNetworkDynamics
-
-        dyn = CompiledNetworkDynamics(robots, ctrl.bind(robots), topo.graphs)
-        x = np.asarray(traj.x[-1])  # a state of the run: z and theta_hat
-        nm = n * robots[0].dof
-        state = np.concatenate([traj.q[-1].ravel(), traj.v[-1].ravel(), x])
-        assert state.size == dyn.size and nm > 0
-        dyn.derivative(0.0, state, 0)
-        out["cpp_floor"] = dyn.pinocchio_floor(loops=max(3, 2000 // n))
-        out["cpp_floor_y"] = dyn.pinocchio_floor(loops=max(3, 2000 // n), form_y=True)
-    return out
-
-
-def in_subprocess(spec: dict) -> dict:
-    """Run a case in a fresh interpreter (its own peak RSS)."""
+def in_subprocess(spec: dict) -> dict | None:
+    """Run a case in a fresh interpreter (its own peak RSS); None when the tree cannot."""
     proc = subprocess.run(
         [sys.executable, __file__, "--case", json.dumps(spec)],
         capture_output=True,
         text=True,
-        check=True,
     )
+    if proc.returncode != 0:
+        last = (proc.stderr.strip().splitlines() or ["?"])[-1]
+        if spec["src"] != str(ROOT):
+            return None  # an earlier tree without the feature
+        raise RuntimeError(f"case {spec} failed: {last}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def machine() -> str:
-    """Cores, CPU model and library versions."""
+    """Cores, CPU model, load and library versions."""
+    import numpy as np
     import pinocchio
     import scipy
+
+    sys.path.insert(0, str(ROOT / "src"))
+    import lagcons
 
     model = platform.processor()
     try:
@@ -167,126 +240,229 @@ def machine() -> str:
     )
 
 
+def _trees(before: str | None) -> list[tuple[str, str]]:
+    trees = [("after", str(ROOT))]
+    if before:
+        trees.insert(0, ("before", str(Path(before).resolve())))
+    return trees
+
+
+def _fmt(r: dict | None, per_step: bool = True) -> str:
+    if r is None:
+        return f"{'-':>10}"
+    per = r["wall"] / r["steps"]
+    return f"{per * 1e6:10.1f}" if per_step else f"{r['wall']:10.3f}"
+
+
+def section_paper(trees: list[tuple[str, str]], quick: bool) -> None:
+    print("\n1. the paper's Simulation 1 (6 horizontal 2-link arms, 20 s, switching every 50 ms,")
+    print("   every step recorded): the simulate loop's wall time [s] and real-time factor")
+    print(
+        f"{'dt [ms]':>8} {'backend':>10} {'tree':>7} {'wall [s]':>9} {'cpu [s]':>8} {'x real':>8}"
+    )
+    t_final = 5.0 if quick else 20.0
+    for dt in (0.005, 0.001):
+        for backend in ("numpy", "compiled"):
+            for label, src in trees:
+                spec = {"src": src, "kind": "paper", "n": 6, "dt": dt, "t_final": t_final}
+                r = in_subprocess({**spec, "backend": backend, "repeats": 3})
+                if r is None:
+                    continue
+                print(
+                    f"{dt * 1e3:8.0f} {backend:>10} {label:>7} {r['wall']:9.3f} {r['cpu']:8.3f} "
+                    f"{t_final / r['wall']:8.1f}"
+                )
+
+
+def section_laws(trees: list[tuple[str, str]], quick: bool) -> None:
+    print("\n2. every law on 24 UR5 (dt = 1 ms, switching rings, alpha 1, K 10, Gamma 1; PD")
+    print("   Kp 10, Kd 10, exact gravity): us per RK4 step; 'x paper' = / the compiled")
+    print("   paper law's step of the same tree; user = the README's law (PD, exact gravity)")
+    print(f"{'law':>12} {'backend':>10} {'tree':>7} {'us/step':>10} {'x paper':>8}")
+    steps = 100 if quick else 300
+    rows = [
+        ("dynamic", "compiled"),
+        ("static", "compiled"),
+        ("pd", "compiled"),
+        ("dynamic", "numpy"),
+        ("static", "numpy"),
+        ("pd", "numpy"),
+        ("user-fleet", "numpy"),
+        ("dynamic", "per_robot"),
+        ("static", "per_robot"),
+        ("pd", "per_robot"),
+        ("user-robot", "per_robot"),
+    ]
+    paper: dict[str, float] = {}
+    for law, backend in rows:
+        for label, src in trees:
+            n_steps = steps if backend != "per_robot" else max(10, steps // 10)
+            spec = {"src": src, "kind": "ur5", "n": 24, "dt": 0.001, "law": law}
+            spec.update(backend=backend, t_final=n_steps * 1e-3, record_every=50, repeats=2)
+            spec["threads"] = 1
+            r = in_subprocess(spec)
+            if r is None:
+                continue
+            per = r["wall"] / r["steps"]
+            if (law, backend) == ("dynamic", "compiled"):
+                paper[label] = per
+            ratio = f"{per / paper[label]:8.2f}" if label in paper else f"{'-':>8}"
+            print(f"{law:>12} {backend:>10} {label:>7} {per * 1e6:10.1f} {ratio}")
+
+
+def section_scaling(trees: list[tuple[str, str]], quick: bool) -> None:
+    print("\n3. scaling at dt = 1 ms (the paper's law, rings + chords, switching): us per RK4")
+    print("   step and per robot-step; floor = the rigid-body work alone through the Fleet")
+    print("   API (4 stages x one slotine_li + one forward_dynamics call for the fleet, the")
+    print("   fleet's physics), ratio = step / floor; 'compiled k' = k threads asked (>= 12")
+    print("   robots each)")
+    print(
+        f"{'robots':>12} {'backend':>11} {'us/step':>9} {'us/robot':>9} {'x real':>8} "
+        f"{'floor us':>9} {'ratio':>6}"
+    )
+    cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100), ("2link", 1000)]
+    for kind, n in cases:
+        t_final = (0.1 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
+        t_final = max(round(t_final, 3), 0.02)
+        for label in ("numpy", "compiled 1", "compiled 2"):
+            backend, _, threads = label.partition(" ")
+            compiled = backend == "compiled"
+            spec = {"src": str(ROOT), "kind": kind, "n": n, "dt": 0.001, "backend": backend}
+            spec.update(t_final=5 * t_final if compiled else t_final, floor=True)
+            spec.update(record_every=10, threads=int(threads) if threads else 1)
+            if not compiled:
+                spec["physics"] = "numpy"
+            r = in_subprocess(spec)
+            assert r is not None
+            per = r["wall"] / r["steps"]
+            print(
+                f"{f'{n} {kind}':>12} {label:>11} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
+                f"{1e-3 / per:8.3f} {r['floor'] * 1e6:9.0f} {per / r['floor']:6.2f}"
+            )
+
+
+def section_memory(quick: bool) -> None:
+    print("\n4. peak RSS, 100 UR5 at dt = 1 ms (compiled, fresh process per run)")
+    runs = [(0.5, 100), (2.0, 400), (2.0, 100)] if quick else [(2.0, 100), (20.0, 1000)]
+    for t_final, every in runs:
+        spec = {"src": str(ROOT), "kind": "ur5", "n": 100, "dt": 0.001, "backend": "compiled"}
+        r = in_subprocess({**spec, "t_final": t_final, "record_every": every, "threads": 1})
+        assert r is not None
+        print(
+            f"  {t_final:5.1f} s ({r['steps']:6d} steps), recording every {every:4d}: "
+            f"{r['samples']:4d} samples = {r['recorded_mb']:6.2f} MB recorded; "
+            f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
+        )
+
+
+def section_delay(quick: bool) -> None:
+    print("\n5. delay machinery: the paper's setting at dt = 1 ms with 1 s on every edge, and")
+    print("   100 UR5 (compiled, one thread) with 0.1 s on every edge: loop wall time")
+    t_final = 5.0 if quick else 20.0
+    paper = {"src": str(ROOT), "kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final}
+    cases = [({**paper, "backend": b, "repeats": 3}, 1.0) for b in ("numpy", "compiled")]
+    ur5 = {"src": str(ROOT), "kind": "ur5", "n": 100, "dt": 0.001, "backend": "compiled"}
+    cases.append(({**ur5, "t_final": 0.3 if quick else 1.0, "threads": 1, "repeats": 2}, 0.1))
+    for spec, delay in cases:
+        base, late = in_subprocess(spec), in_subprocess({**spec, "delays": delay})
+        assert base is not None and late is not None
+        print(
+            f"  {spec['n']} {spec['kind']} {spec['backend']:>8}: undelayed {base['wall']:.3f} s, "
+            f"delayed {late['wall']:.3f} s: overhead {100 * (late['wall'] / base['wall'] - 1):.1f} %"
+        )
+
+
+def _timed_command(argv: list[str], cwd: Path, src: str) -> float:
+    env = {**os.environ, "PYTHONPATH": str(Path(src) / "src"), "MPLBACKEND": "Agg"}
+    t0 = time.perf_counter()
+    subprocess.run(argv, cwd=cwd, env=env, check=True, capture_output=True)
+    return time.perf_counter() - t0
+
+
+def section_comparison(trees: list[tuple[str, str]]) -> None:
+    import tempfile
+
+    print("\n6. examples/controller_comparison.py, full run (12 runs, figure, table): wall [s]")
+    for label, src in trees:
+        with tempfile.TemporaryDirectory() as tmp:
+            script = Path(src) / "examples" / "controller_comparison.py"
+            wall = _timed_command([sys.executable, str(script), "--out", "out"], Path(tmp), src)
+        print(f"  {label:>7}: {wall:.1f} s")
+
+
+def section_sweep(trees: list[tuple[str, str]], quick: bool) -> None:
+    import tempfile
+
+    runs = 10 if quick else 40
+    print(f"\n7. studies: {runs} runs of the paper's Simulation 1 (20 s at 5 ms, seeds 0..), the")
+    print("   whole `lagcons sweep` command on a local cluster of 1 and 2 workers, against the")
+    print("   same runs one after another in one Python process (scenario build + simulate +")
+    print("   the study's metrics; imports excluded): wall [s]")
+    study = f'scenario = "paper_switching"\n[repeat]\n"topology.seed" = {{ range = {runs} }}\n'
+    for label, src in trees:
+        with tempfile.TemporaryDirectory() as tmp:
+            Path(tmp, "study.toml").write_text(study, encoding="utf-8")
+            serial = _serial_runs(src, Path(tmp, "study.toml"))
+            walls = []
+            for workers in (1, 2):
+                argv = [sys.executable, "-m", "lagcons.cli", "sweep", "study.toml"]
+                argv += ["--out", f"out{workers}", "--workers", str(workers), "--quiet"]
+                walls.append(_timed_command(argv, Path(tmp), src))
+        print(
+            f"  {label:>7}: serial {serial:.1f} s; sweep 1 worker {walls[0]:.1f} s "
+            f"({walls[0] / serial:.2f} x serial), 2 workers {walls[1]:.1f} s "
+            f"({walls[0] / walls[1]:.2f} x faster than 1)"
+        )
+
+
+def _serial_runs(src: str, study: Path) -> float:
+    code = (
+        "import sys, time\n"
+        f"sys.path.insert(0, {str(Path(src) / 'src')!r})\n"
+        "from lagcons.study import read_study\n"
+        "from lagcons.study.run import execute_run\n"
+        f"study = read_study({str(study)!r})\n"
+        "t0 = time.perf_counter()\n"
+        "for run in study.runs:\n"
+        "    execute_run(dict(run.document), str(study.scenario_path), run.run_id, False)\n"
+        "print(time.perf_counter() - t0)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(proc.stdout.strip().splitlines()[-1])
+
+
 def main() -> None:
-    """Print the table."""
-    parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--quick", action="store_true", help="short horizons (about a minute)")
-    parser.add_argument("--only", default="paper,scaling,memory,delay")
+    """Print the tables."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="short horizons")
+    parser.add_argument("--only", default="paper,laws,scaling,memory,delay")
+    parser.add_argument("--before", default=None, metavar="DIR", help="an earlier checkout")
     parser.add_argument("--case", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.case:
         print(json.dumps(run_case(json.loads(args.case))))
         return
-    only = set(args.only.split(","))
-    quick = args.quick
+    only = args.only.split(",")
+    unknown = sorted(set(only) - set(SECTIONS))
+    if unknown:
+        parser.error(f"unknown sections {unknown}; choose from {', '.join(SECTIONS)}")
     print(machine())
     print("times are the best of the repeats; wall = simulate's loop, cpu = process CPU time")
-    from lagcons.sim.compiled import compiled_available, compiled_missing
-
-    backends = ["numpy", "compiled"] if compiled_available() else ["numpy"]
-    if not compiled_available():
-        print(f"compiled column left out: {compiled_missing()}")
+    trees = _trees(args.before)
     if "paper" in only:
-        print("\n1. paper Simulation 1 (6 two-link arms, 20 s, switching every 50 ms, every")
-        print("   step recorded); whole simulate loop")
-        print(
-            f"{'dt [ms]':>8} {'backend':>9} {'wall [s]':>9} {'cpu [s]':>8} {'us/step':>8} "
-            f"{'real-time x':>12}"
-        )
-        for dt in (0.005, 0.001):
-            for backend in backends:
-                spec = {"kind": "paper", "n": 6, "dt": dt, "t_final": 20.0, "repeats": 2}
-                r = in_subprocess({**spec, "backend": backend})
-                print(
-                    f"{dt * 1e3:8.0f} {backend:>9} {r['wall']:9.3f} {r['cpu']:8.3f} "
-                    f"{r['wall'] / r['steps'] * 1e6:8.1f} {20.0 / r['wall']:12.2f}"
-                )
+        section_paper(trees, args.quick)
+    if "laws" in only:
+        section_laws(trees, args.quick)
     if "scaling" in only:
-        print("\n2-3. scaling at dt = 1 ms (ring + random chords, switching); floor = the")
-        print("     rigid-body work alone, 4 stages x n robots: numpy rows, from Python, 2")
-        print("     regressor calls + aba; compiled rows, timed in C++ inside the kernel (one")
-        print("     thread), 'C++' = what the kernel runs (the O(n) Slotine-Li pass + aba),")
-        print("     'C++ Y' = 2 regressor calls + aba in C++ (forming Y, the issue's prototype);")
-        print("     ratio = step / floor; 'compiled k' = k threads asked (>= 12 robots each)")
-        print(
-            f"{'robots':>12} {'backend':>10} {'us/step':>9} {'us/robot':>9} {'real-time x':>12} "
-            f"{'floor us':>11} {'ratio':>6} {'C++ Y us':>9} {'ratio':>6}"
-        )
-        cases = [("ur5", 6), ("ur5", 24), ("ur5", 100), ("2link", 6), ("2link", 100)]
-        cases.append(("2link", 1000))
-        for kind, n in cases:
-            t_final = (
-                (0.1 if quick else 0.3) * (6 / max(n, 6)) ** 0.5 * (3 if kind == "2link" else 1)
-            )
-            t_final = max(round(t_final, 3), 0.02)
-            for label in [b for b in backends if b != "compiled"] + (
-                ["compiled 1", "compiled 2"] if "compiled" in backends else []
-            ):
-                backend, _, threads = label.partition(" ")
-                compiled = backend == "compiled"
-                r = in_subprocess(
-                    {
-                        "kind": kind,
-                        "n": n,
-                        "dt": 0.001,
-                        # compiled runs are 3-5x faster: 5x the horizon, so that each
-                        # row times about as long (at least 0.3 s: pool start-up is noise)
-                        "t_final": 5 * t_final if compiled else t_final,
-                        "floor": not compiled,
-                        "cpp_floor": compiled,
-                        "record_every": 10,
-                        "backend": backend,
-                        "threads": int(threads) if threads else None,
-                    }
-                )
-                per = r["wall"] / r["steps"]
-                floor = r["cpp_floor"] if compiled else r["floor"]
-                extra = (
-                    f" {r['cpp_floor_y'] * 1e6:9.0f} {per / r['cpp_floor_y']:6.2f}"
-                    if compiled
-                    else ""
-                )
-                print(
-                    f"{f'{n} {kind}':>12} {label:>10} {per * 1e6:9.0f} {per / n * 1e6:9.2f} "
-                    f"{1e-3 / per:12.3f} {floor * 1e6:7.0f} {'C++' if compiled else 'py ':>3} "
-                    f"{per / floor:6.2f}{extra}"
-                )
+        section_scaling(trees, args.quick)
     if "memory" in only:
-        print("\n4. peak RSS, 100 UR5 at dt = 1 ms (fresh process per run)")
-        if quick:
-            runs = [(0.5, 100), (2.0, 400), (2.0, 100)]
-        else:
-            runs = [(2.0, 100), (20.0, 1000), (60.0, 100)]
-        for t_final, every in runs:
-            r = in_subprocess(
-                {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": t_final, "record_every": every}
-            )
-            print(
-                f"  {t_final:5.1f} s ({r['steps']:6d} steps), recording every {every:4d}: "
-                f"{r['samples']:4d} samples = {r['recorded_mb']:6.2f} MB recorded; "
-                f"peak RSS {r['maxrss_mb']:.0f} MB, wall {r['wall']:.1f} s"
-            )
+        section_memory(args.quick)
     if "delay" in only:
-        print("\n5. delay machinery: paper setting at dt = 1 ms, 1 s on every edge; and 100 UR5")
-        print("   (compiled, one thread), 0.1 s on every edge")
-        t_final = 5.0 if quick else 20.0
-        cases = [
-            (backend, {"kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final, "repeats": 3}, 1.0)
-            for backend in backends
-        ]
-        if "compiled" in backends:
-            ur5 = {"kind": "ur5", "n": 100, "dt": 0.001, "t_final": 0.3 if quick else 1.0}
-            cases.append(("compiled", {**ur5, "repeats": 2, "threads": 1, "record_every": 10}, 0.1))
-        for backend, spec, delay in cases:
-            spec = {**spec, "backend": backend}
-            base = in_subprocess(spec)
-            late = in_subprocess({**spec, "delays": delay})
-            for what in ("wall", "cpu"):
-                print(
-                    f"  {spec['n']} {spec['kind']} {backend:>8} {what}: undelayed "
-                    f"{base[what]:.3f} s, delayed {late[what]:.3f} s: overhead "
-                    f"{100 * (late[what] / base[what] - 1):.1f} %"
-                )
+        section_delay(args.quick)
+    if "comparison" in only:
+        section_comparison(trees)
+    if "sweep" in only:
+        section_sweep(trees, args.quick)
 
 
 if __name__ == "__main__":
