@@ -1,13 +1,15 @@
 // The network's coupling: e_i = sum_j w_ij(t) [y_i(t) - y_j(t - T_ij)] for every robot, as
 // lagcons.loops.coupling.Coupling evaluates it. Each graph is CSR over the sources
 // [y (n rows); delayed sources], k values a row: a delayed source p is y_{source[p]} at
-// t - value[p], read from the history once per distinct delay at each stage.
+// t - value[p] (constant delays, located once per distinct delay at each stage) or at
+// t - T_slot[p](t) (delays that vary in time: slot[p] >= 0 in the DelayTable).
 #pragma once
 
 #include <stdexcept>
 #include <string>
 #include <vector>
 
+#include "delays.hpp"
 #include "history.hpp"
 
 namespace lagcons {
@@ -24,6 +26,8 @@ class Coupling {
   std::vector<Graph> graphs;
   std::vector<double> delay_value;  // per delayed source [s], sorted by value
   std::vector<long> delay_source;   // its robot
+  std::vector<long> delay_slot;     // its slot in `table` (-1: the constant delay_value)
+  DelayTable table;                 // delays that vary in time
   std::vector<double> sources;      // (n + P) k: y, then the delayed sources
 
   void setup(long n_, long k_, std::vector<double> values, std::vector<long> robots) {
@@ -35,6 +39,7 @@ class Coupling {
       if (j < 0 || j >= n) throw std::invalid_argument("delays: source robot out of range");
     delay_value = std::move(values);
     delay_source = std::move(robots);
+    delay_slot.assign(delay_value.size(), -1);
     sources.assign(static_cast<size_t>((n + static_cast<long>(delay_value.size())) * k), 0.0);
   }
 
@@ -70,8 +75,11 @@ class Coupling {
     History::Located at;
     double at_when = 0.0;
     bool located = false;
+    const double* varying = table.empty() ? nullptr : table.at(t);
     for (long p : g.delayed) {
-      const double when = t - delay_value[static_cast<size_t>(p)];
+      const long slot = delay_slot[static_cast<size_t>(p)];
+      const double when =
+          slot < 0 ? t - delay_value[static_cast<size_t>(p)] : t - varying[slot];
       if (!located || when != at_when) {
         at = history.locate(when);
         at_when = when;

@@ -18,11 +18,14 @@
 #include "fleet.hpp"
 #include "history.hpp"
 #include "laws.hpp"
+#include "messages.hpp"
 
 namespace lagcons {
 
-// the schedule's interval flags (lagcons.sim.schedule)
-constexpr long kStart = 1, kEnd = 2, kRecord = 4, kSwitch = 8;
+// the schedule's interval flags (lagcons.sim.schedule) and the events' kinds
+// (lagcons.loops.messages)
+constexpr long kStart = 1, kEnd = 2, kRecord = 4, kSwitch = 8, kEvents = 16;
+constexpr long kSend = 0, kArrive = 1, kSample = 2;
 
 // where run() records samples (the simulator's Recorder arrays)
 struct Record {
@@ -40,6 +43,9 @@ class ClosedLoop {
   long n, m, k, nm, size;
   Coupling coupling;
   History history;
+  Messages messages;          // sampled communication (messages.active())
+  bool sampled_control = false;  // a sampled-data controller: tau, rates, e held
+  std::vector<long> ev_kind, ev_payload;  // the run's events, sorted
   // the external torque of every robot at time t into out (n m), or empty
   std::function<void(double, const double*, const double*, double*)> external;
   // true when the run must stop (a signal arrived); checked every 16 steps
@@ -58,14 +64,22 @@ class ClosedLoop {
   // the history sample at step boundary t after derivative(x, t) gave dx (and dx_left,
   // the old graph's, at a switch; null: the same)
   void push_history(double t, const double* dx, const double* dx_left);
-  // run `count` intervals of the schedule in place on x; returns the intervals done (it
-  // stops after a step that leaves |x| < 1e10), or -1 when interrupted (x is then the
-  // state at the end of a finished step)
+  // the events lo .. hi - 1 at time t with graph `graph`, state x: messages leave (carrying
+  // y(t)), arrive, then the controller samples
+  void handle_events(const double* x, double t, int graph, long lo, long hi);
+  // at t = 0: what every receiver of a sampled network holds first; no sample held yet
+  void start_network(const double* y0);
+  // run `count` intervals of the schedule in place on x (ev_lo/ev_hi: each interval's
+  // events); returns the intervals done (it stops after a step that leaves |x| < 1e10), or
+  // -1 when interrupted (x is then the state at the end of a finished step)
   long run(double* x, const double* a, const double* b, const long long* g, const long long* flags,
-           long count, Record* rec);
+           const long long* ev_lo, const long long* ev_hi, long count, Record* rec);
   // the law's outputs of the last stage's robots (its state and e) into out
   void outputs(double* const* out);
-  void restart() { prev_graph_ = -1; }
+  void restart() {
+    prev_graph_ = -1;
+    held_valid_ = false;
+  }
 
   const std::vector<double>& y() const { return y_; }
   const std::vector<double>& e() const { return e_; }
@@ -75,6 +89,7 @@ class ClosedLoop {
  private:
   void evaluate(double t, int graph, double* dx);
   void robot_stage(long i, int tid);
+  void sample(double t, int graph);
   void record(Record* rec, double t, int graph);
 
   std::shared_ptr<FleetModel> fleet_;
@@ -83,6 +98,8 @@ class ClosedLoop {
   double* stage_dx_ = nullptr;
   double stage_t_ = 0.0;
   long prev_graph_ = -1;
+  bool sampling_ = false, held_valid_ = false, held_stage_ = false;
+  std::vector<double> held_tau_, held_rates_, held_e_, scratch_, sent_y_;
 };
 
 }  // namespace lagcons

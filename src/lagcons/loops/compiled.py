@@ -13,7 +13,7 @@ stage; results are bit-identical for any thread count.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -88,25 +88,12 @@ class CompiledLoop(FormLoop):
         law = native_law(native_fleet, form)
         if 2 * fleet.n * fleet.m + int(law.n_state) != self.size or self.k != int(law.k):
             raise AssertionError("the compiled law's layout differs from its fleet form's")
-        self.output_names = tuple(output_names)
+        self.output_names: tuple[str, ...] = tuple(output_names)
         if len(self.output_names) != len(law.output_widths):
             raise AssertionError("the compiled law's outputs differ from the names given")
         self.native = kernel.module().ClosedLoop(fleet=native_fleet, law=law)
-        sources = delayed_sources(spec.graphs, spec.delays)
-        self.native.set_delays(
-            values=[d for d, _ in sources],
-            robots=[j for _, j in sources],
-            max_delay=float(np.max(spec.delays)) if spec.delays is not None else 0.0,
-        )
-        slot = {pair: fleet.n + p for p, pair in enumerate(sources)}
-        for g in spec.graphs:
-            self._add_graph(g, slot)
-        self.history = _History(self.native) if sources else None
-        if spec.initial_history is not None and sources:
-            phi, n, k = spec.initial_history, fleet.n, self.k
-            self.native.set_initial_history(
-                phi=lambda t: np.ascontiguousarray(initial_value(phi, t, n, k)).reshape(-1)
-            )
+        self.history: _History | None = None
+        self._setup_network()
         if spec.external_torque is not None:
             self.native.set_external(external=self._external_into)
         threads = kernel.default_threads() if spec.threads is None else int(spec.threads)
@@ -114,10 +101,63 @@ class CompiledLoop(FormLoop):
         self.native.set_threads(threads=self.threads)
         n = fleet.n
         self._outputs = [np.zeros((n, w)) if w > 1 else np.zeros(n) for w in law.output_widths]
-        self._widths = list(law.output_widths)
+        if spec.messages is not None:  # what each robot holds from its in-neighbours
+            self.output_names += ("received",)
+            self._outputs.append(np.zeros((n, int(self.native.received_width), self.k)))
 
-    def _add_graph(self, graph: Any, slot: Mapping[tuple[float, int], int]) -> None:
-        """e = [D - A_0, -A_delayed] over the sources [y; delayed (T, j)], as CSR."""
+    def _setup_network(self) -> None:
+        """The coupling the kernel evaluates: the graphs as CSR over its sources, the delayed
+        sources (constant or varying delays) and the history, or the messages of a sampled
+        network; the events; a sampled-data controller."""
+        spec, n = self.spec, self.fleet.n
+        column: Callable[[int, int, float], int]
+        if spec.messages is not None:  # sampled: delays act on the messages, no history
+            self.native.set_delays(values=[], robots=[], max_delay=0.0)
+            column, n_sources = (lambda i, j, d: j), 0
+        elif spec.varying_delays is not None:
+            from ..network.delay_models import DelayTable
+
+            models = spec.varying_delays.models
+            edges = sorted(e for e, m in models.items() if m.upper > 0)
+            table = DelayTable([models[e] for e in edges], spec.t_final)
+            self.native.set_delays(
+                values=[models[e].upper for e in edges],
+                robots=[j for _, j in edges],
+                max_delay=max((models[e].upper for e in edges), default=0.0),
+            )
+            slot = {e: n + s for s, e in enumerate(edges)}
+            column, n_sources = (lambda i, j, d: slot.get((i, j), j)), len(edges)
+        else:
+            sources = delayed_sources(spec.graphs, spec.delays)
+            self.native.set_delays(
+                values=[d for d, _ in sources],
+                robots=[j for _, j in sources],
+                max_delay=float(np.max(spec.delays)) if spec.delays is not None else 0.0,
+            )
+            pairs = {pair: n + p for p, pair in enumerate(sources)}
+            column, n_sources = (lambda i, j, d: pairs[(d, j)] if d > 0 else j), len(sources)
+        for g in spec.graphs:
+            self._add_graph(g, column, n_sources)
+        if spec.varying_delays is not None and n_sources:
+            self._set_table(table)
+        if spec.messages is not None:
+            self._set_messages(spec.messages)
+        elif n_sources:
+            self.history = _History(self.native)
+            if spec.initial_history is not None:
+                phi, k = spec.initial_history, self.k
+                self.native.set_initial_history(
+                    phi=lambda t: np.ascontiguousarray(initial_value(phi, t, n, k)).reshape(-1)
+                )
+        if spec.events is not None:
+            self.native.set_events(
+                kinds=spec.events.kinds.tolist(), payload=spec.events.payload.tolist()
+            )
+        self.native.sampled_control = spec.control_period is not None
+
+    def _add_graph(self, graph: Any, column: Callable[[int, int, float], int], extra: int) -> None:
+        """e = [D - A] over the sources [y; the delayed sources], as CSR (``column(i, j, T)``:
+        the source edge (i, j) with constant delay T reads)."""
         from scipy.sparse import csr_matrix
 
         n = self.fleet.n
@@ -126,11 +166,8 @@ class CompiledLoop(FormLoop):
         deg = np.zeros(n)
         np.add.at(deg, rows, w)
         delays = self.spec.delays
-        if delays is not None:
-            d = delays[rows, cols].tolist()
-            src = [slot[(float(a), int(j))] if a > 0 else int(j) for a, j in zip(d, cols.tolist())]
-        else:
-            src = cols.tolist()
+        d = delays[rows, cols].tolist() if delays is not None else [0.0] * rows.size
+        src = [column(int(i), int(j), float(a)) for i, j, a in zip(rows, cols, d)]
         lap = csr_matrix(
             (
                 np.concatenate([deg, -w]),
@@ -139,12 +176,57 @@ class CompiledLoop(FormLoop):
                     np.array(list(range(n)) + src, dtype=np.int64),
                 ),
             ),
-            shape=(n, n + len(slot)),
+            shape=(n, n + extra),
         )
         lap.sum_duplicates()
         lap.sort_indices()
         self.native.add_graph(
             indptr=lap.indptr.tolist(), indices=lap.indices.tolist(), values=lap.data.tolist()
+        )
+
+    def _set_table(self, table: Any) -> None:
+        """The delay table in C++; user functions stay a Python hook (once per stage)."""
+        spec = table.spec()
+        fun = spec["fun"]
+        knots = spec.get("rnd_knots", np.zeros(0))
+        self.native.set_delay_table(
+            constant=spec["constant"],
+            slots=list(range(len(spec["constant"]))),
+            sin_e=spec["sin"],
+            sin_mean=spec["sin_mean"],
+            sin_amp=spec["sin_amp"],
+            sin_w=spec["sin_w"],
+            sin_phase=spec["sin_phase"],
+            rnd_e=spec["rnd"],
+            rnd_tc=spec.get("rnd_tc", []),
+            rnd_mean=spec.get("rnd_mean", []),
+            rnd_amp=spec.get("rnd_amp", []),
+            rnd_knots=np.ascontiguousarray(knots, dtype=float).reshape(-1),
+            fun_e=fun,
+            functions=(lambda t: np.array(table.at(float(t))[fun], dtype=float)) if fun else None,
+        )
+
+    def _set_messages(self, plan: Any) -> None:
+        """The sampled network in C++: its edges, messages, and per graph the CSR of the
+        held values' sum (as :class:`~lagcons.loops.messages.Messages`)."""
+        n = self.fleet.n
+        index = {(int(i), int(j)): e for e, (i, j) in enumerate(plan.edges)}
+        graphs = []
+        for g in self.spec.graphs:
+            rows, cols, w = (np.asarray(a) for a in g.edge_arrays())
+            deg = np.zeros(n)
+            np.add.at(deg, rows, np.asarray(w, float))
+            indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))])
+            edges = [index[(int(i), int(j))] for i, j in zip(rows, cols)]
+            graphs.append((indptr.tolist(), edges, np.asarray(w, float).tolist(), deg.tolist()))
+        self.native.set_messages(
+            edge_receiver=plan.edges[:, 0].tolist(),
+            edge_sender=plan.edges[:, 1].tolist(),
+            edge=plan.edge.tolist(),
+            source=plan.source.tolist(),
+            send=plan.send.tolist(),
+            lost=plan.lost.tolist(),
+            graphs=graphs,
         )
 
     def _external_into(self, t: float, q: np.ndarray, v: np.ndarray, out: np.ndarray) -> None:
@@ -166,6 +248,18 @@ class CompiledLoop(FormLoop):
     ) -> np.ndarray:
         self.native.rk4(x=x, k1=k1, t=float(t), h=float(h), graph=int(graph), out=out)
         return out
+
+    def start_network(self, y0: np.ndarray) -> None:
+        if self.history is not None:
+            self.history.start(y0)
+        held0 = y0
+        phi = self.spec.initial_history
+        if self.spec.messages is not None and phi is not None:
+            held0 = initial_value(phi, 0.0, self.fleet.n, self.k)
+        self.native.start_network(y0=np.ascontiguousarray(held0, dtype=float).reshape(-1))
+
+    def handle_events(self, t: float, x: np.ndarray, graph: int, lo: int, hi: int) -> None:
+        self.native.handle_events(x=x, t=float(t), graph=int(graph), lo=int(lo), hi=int(hi))
 
     def push_history(
         self, t: float, x: np.ndarray, k1: np.ndarray, left: np.ndarray | None
@@ -190,7 +284,14 @@ class CompiledLoop(FormLoop):
             k=recorder.k,
         )
         done, k = self.native.run(
-            x=x, a=schedule.a, b=schedule.b, g=schedule.g, flags=schedule.flags, record=record
+            x=x,
+            a=schedule.a,
+            b=schedule.b,
+            g=schedule.g,
+            flags=schedule.flags,
+            ev_lo=schedule.ev_lo,
+            ev_hi=schedule.ev_hi,
+            record=record,
         )
         recorder.k = int(k)
         # the last stage evaluated is inside the step: tau and y are those of x only after

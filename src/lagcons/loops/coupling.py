@@ -9,7 +9,11 @@ weight (zero off its edges). :class:`Coupling` evaluates e for the whole fleet:
   stage and the next step's first, so a copy is reused); then e is one product of the
   graph's stacked Laplacian [D - A_0, -A_1, ...] with [y; y(t - d_1); ...] (A_k: the
   edges of delay d_k; dense up to 48 robots, sparse beyond);
-* with more distinct delays, each edge's y_j(t - T_ij) is interpolated (per-edge mode).
+* with more distinct delays, each edge's y_j(t - T_ij) is interpolated (per-edge mode);
+* with delays that vary in time (``varying``: :class:`~lagcons.network.delay_models.EdgeDelays`
+  with a model per edge), every edge's T_ij(t) is evaluated at each stage (all edges in
+  one vectorized call, :class:`~lagcons.network.delay_models.DelayTable`) and its
+  y_j(t - T_ij(t)) interpolated, per edge.
 
 The compiled kernel builds the same sums (``src/kernel/coupling.hpp``).
 """
@@ -22,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..network.delay_models import DelayTable, EdgeDelays
     from ..network.graph import Digraph
     from .history import SignalHistory
 
@@ -62,12 +67,26 @@ class Coupling:
     MAX_DELAY_GROUPS = 8
 
     def __init__(
-        self, n: int, k: int, graphs: Sequence[Digraph], delays: np.ndarray | None
+        self,
+        n: int,
+        k: int,
+        graphs: Sequence[Digraph],
+        delays: np.ndarray | None,
+        varying: EdgeDelays | None = None,
+        t_final: float = 0.0,
     ) -> None:
         self.n, self.k = n, k
         self.delays = delays
+        self.table: DelayTable | None = None
+        if varying is not None:
+            from ..network.delay_models import DelayTable
+
+            # edges whose delay can be positive read the table; the others are undelayed
+            self._varying_edges = sorted(e for e, m in varying.models.items() if m.upper > 0)
+            self._edge_slot = {e: s for s, e in enumerate(self._varying_edges)}
+            self.table = DelayTable([varying.models[e] for e in self._varying_edges], t_final)
         distinct = sorted({d for d, _ in delayed_sources(graphs, delays)})
-        self.per_edge = len(distinct) > self.MAX_DELAY_GROUPS
+        self.per_edge = varying is not None or len(distinct) > self.MAX_DELAY_GROUPS
         self.delay_values = [] if self.per_edge else distinct
         n_delayed = len(self.delay_values)
         self.history: SignalHistory | None = None
@@ -100,6 +119,11 @@ class Coupling:
             prep["cols"] = cols
             prep["edge_delay"] = edge_delay
             prep["delayed"] = edge_delay > 0
+            if self.table is not None:  # T_ij(t) from the table: which slot each edge reads
+                slots = [self._edge_slot.get((int(i), int(j)), -1) for i, j in zip(rows, cols)]
+                prep["slot"] = np.array(slots, dtype=np.intp)
+                prep["delayed"] = prep["slot"] >= 0
+                prep["slot_delayed"] = prep["slot"][prep["delayed"]]
             prep["sum_edges"] = csr_matrix((w, (rows, np.arange(e))), shape=(n, max(e, 1)))
             return prep
         lookup = {d: p + 1 for p, d in enumerate(self.delay_values)}
@@ -134,7 +158,11 @@ class Coupling:
             delayed = g["delayed"]
             if delayed.any():
                 assert hist is not None
-                src[delayed] = hist.at_edges(t - g["edge_delay"][delayed], cols[delayed])
+                if self.table is not None:
+                    when = t - self.table.at(t)[g["slot_delayed"]]
+                else:
+                    when = t - g["edge_delay"][delayed]
+                src[delayed] = hist.at_edges(when, cols[delayed])
             np.multiply(g["deg"], self.y, out=self.e)
             if g["has_edges"]:
                 self.e -= g["sum_edges"] @ src

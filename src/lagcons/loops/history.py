@@ -60,7 +60,7 @@ class SignalHistory:
         capacity: int = 64,
     ) -> None:
         self.n, self.k = n, k
-        self.kax_delay = float(max_delay)
+        self.max_delay = float(max_delay)
         self.initial_history = initial_history
         cap = max(int(capacity), 4)
         self._rows = np.zeros((3 * cap, n * k))
@@ -101,7 +101,7 @@ class SignalHistory:
         right[...] = d_right
 
     def _make_room(self, t_now: float) -> None:
-        horizon = t_now - self.kax_delay
+        horizon = t_now - self.max_delay
         count = len(self._times)
         # keep the last sample at or before the horizon: it bounds the oldest interval
         keep_from = max(bisect.bisect_right(self._times, horizon) - 1, 0)

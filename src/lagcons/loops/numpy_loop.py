@@ -25,7 +25,8 @@ from .._validation import real_array
 from ..errors import ControllerError, InvalidArgumentError
 from .base import FormLoop
 from .coupling import Coupling
-from .history import SignalHistory
+from .history import SignalHistory, initial_value
+from .messages import ARRIVE, SAMPLE, SEND, Messages
 from .protocol import LoopSpec
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -65,12 +66,21 @@ class NumpyLoop(FormLoop):
         self._e = np.zeros((n, k))
         self._t = 0.0
         self._tau_eff = np.zeros((n, m))
-        self.coupling = Coupling(n, k, spec.graphs, spec.delays)
         self.history: SignalHistory | None = None
-        if spec.delays is not None:
-            max_delay = float(np.max(spec.delays))
-            self.history = SignalHistory(n, k, max_delay, initial_history=spec.initial_history)
-            self.coupling.history = self.history
+        self.messages: Messages | None = None
+        if spec.messages is not None:  # sampled: delays act on the messages, not a history
+            self.messages = Messages(spec.messages, n, k, spec.graphs)
+        else:
+            self.coupling = Coupling(
+                n, k, spec.graphs, spec.delays, spec.varying_delays, spec.t_final
+            )
+            if spec.delays is not None:
+                max_delay = float(np.max(spec.delays))
+                self.history = SignalHistory(n, k, max_delay, initial_history=spec.initial_history)
+                self.coupling.history = self.history
+        # a sampled-data controller: tau, the state's rates and e held between samples
+        self._held: tuple[np.ndarray, list[np.ndarray], np.ndarray] | None = None
+        self._sampling = False
         self._stage_buffers = tuple(np.zeros(self.size) for _ in range(4))
         self._out_views: dict[int, tuple[np.ndarray, ...]] = {}
 
@@ -119,10 +129,38 @@ class NumpyLoop(FormLoop):
         if self._check:
             y = self._checked(y, self._y.shape, "signal")
         np.copyto(self._y, y)
-        e = self.coupling.disagreement(t, graph, self._y)
-        np.copyto(self._e, e)
+        _, dq, dv, *dparts = views
+        if self.spec.control_period is not None and not self._sampling:
+            if self._held is None:  # the first stage of a run: the sample at t = 0
+                self._sample(t, graph)
+            assert self._held is not None
+            tau_held, rates_held, e_held = self._held
+            np.copyto(self._tau, tau_held)
+            for target, rate in zip(dparts, rates_held):
+                np.copyto(target, rate)
+            np.copyto(self._e, e_held)
+        else:
+            self._control(t, graph, dparts)
+        ext = self.spec.external_torque
+        tau_in = self._tau
+        if ext is not None:
+            tau_in = self._tau_eff
+            np.copyto(tau_in, self._tau)
+            add_external_torque(ext, t, q, v, fleet.dofs, tau_in)
+        fleet.forward_dynamics(q, v, tau_in, out=dv)
+        np.copyto(dq, v)
+
+    def _disagreement(self, t: float, graph: int) -> np.ndarray:
+        if self.messages is not None:
+            return self.messages.disagreement(graph, self._y)
+        return self.coupling.disagreement(t, graph, self._y)
+
+    def _control(self, t: float, graph: int, dparts: list[np.ndarray]) -> None:
+        """e over the network, then the law: tau into :attr:`tau`, the rates into dparts."""
+        law, fleet = self.law, self.fleet
+        np.copyto(self._e, self._disagreement(t, graph))
         self._t = t
-        result = law.control(fleet, t, q, v, xs, self._e)
+        result = law.control(fleet, t, self._q, self._v, self._parts, self._e)
         if self._check:
             if not (isinstance(result, tuple) and len(result) == 2):
                 raise InvalidArgumentError(
@@ -137,7 +175,6 @@ class NumpyLoop(FormLoop):
         np.copyto(self._tau, tau)
         if not fleet.uniform:
             self._tau *= fleet.mask
-        _, dq, dv, *dparts = views
         names = self.layout.names
         if self._check:
             if not isinstance(rates, Mapping) or set(rates) != set(names):
@@ -153,14 +190,51 @@ class NumpyLoop(FormLoop):
             if self._check:
                 rate = self._checked(rate, target.shape, f"control (rate of {name!r})")
             np.copyto(target, rate)
-        ext = self.spec.external_torque
-        tau_in = self._tau
-        if ext is not None:
-            tau_in = self._tau_eff
-            np.copyto(tau_in, self._tau)
-            add_external_torque(ext, t, q, v, fleet.dofs, tau_in)
-        fleet.forward_dynamics(q, v, tau_in, out=dv)
-        np.copyto(dq, v)
+
+    def _sample(self, t: float, graph: int) -> None:
+        """A sample of the sampled-data controller at the state in the stage buffer: e,
+        tau and the state's rates, held until the next sample."""
+        dparts = [np.zeros_like(self.layout.part(self._x, name)) for name in self.layout.names]
+        y = self.law.signal(self.fleet, t, self._q, self._v, self._parts)  # y at the sample
+        np.copyto(self._y, self._checked(y, self._y.shape, "signal") if self._check else y)
+        self._sampling = True
+        try:
+            self._control(t, graph, dparts)
+        finally:
+            self._sampling = False
+        self._held = (self._tau.copy(), dparts, self._e.copy())
+
+    def handle_events(self, t: float, x: np.ndarray, graph: int, lo: int, hi: int) -> None:
+        """The run's events lo .. hi - 1, all at time t [s] (state x, graph ``graph``
+        active): messages leave (carrying y(t)), arrive, then the controller samples."""
+        events = self.spec.events
+        kinds = events.kinds[lo:hi]
+        payload = events.payload[lo:hi]
+        if x is not self._x:
+            np.copyto(self._x, x)
+        if self.messages is not None:
+            sends = payload[kinds == SEND]
+            if sends.size:
+                y = self.law.signal(self.fleet, t, self._q, self._v, self._parts)
+                if self._check:
+                    y = self._checked(y, self._y.shape, "signal")
+                self.messages.send(sends, y)
+            arrivals = payload[kinds == ARRIVE]
+            if arrivals.size:
+                self.messages.arrive(arrivals)
+        if np.any(kinds == SAMPLE):
+            self._sample(t, graph)
+
+    def start_network(self, y0: np.ndarray) -> None:
+        """At t = 0: the history's default past, and what every receiver holds first
+        (y(0), or the initial history's value at t = 0)."""
+        if self.history is not None:
+            self.history.start(y0)
+        if self.messages is not None:
+            phi = self.spec.initial_history
+            held0 = y0 if phi is None else initial_value(phi, 0.0, self.fleet.n, self.k)
+            self.messages.start(held0)
+        self._held = None
 
     def step(
         self, t: float, x: np.ndarray, h: float, graph: int, k1: np.ndarray, out: np.ndarray
@@ -209,6 +283,8 @@ class NumpyLoop(FormLoop):
                     valid=f"({self.fleet.n}, ...)",
                 )
             out[str(name)] = arr
+        if self.messages is not None:  # what each robot holds from its in-neighbours
+            out["received"] = self.messages.received()
         return out
 
     def run_steps(self, x: np.ndarray, schedule: Any, recorder: Any) -> int:  # pragma: no cover

@@ -147,8 +147,14 @@ class LoopSpec:
     """What a closed loop is built from (a backend table's builders receive it).
 
     ``fleet`` the robots; ``graphs`` the topology's graphs (indexed as it does);
-    ``delays`` (n, n) T_ij [s] or None; ``external_torque`` and ``initial_history``
-    (see :func:`lagcons.simulate`); ``threads`` the compiled kernel's (None: the cores).
+    ``delays`` (n, n) constant T_ij [s] (the models' upper bounds when they vary) or
+    None; ``varying_delays`` the per-edge models when some vary in time
+    (:class:`~lagcons.network.delay_models.EdgeDelays`), else None; ``messages`` the
+    message plan of sampled communication (None: continuous); ``events`` the run's sorted
+    events (messages, controller samples; :mod:`lagcons.loops.messages`);
+    ``control_period`` the sampled-data controller's period h [s] (None: continuous);
+    ``t_final`` the horizon [s]; ``external_torque`` and ``initial_history`` (see
+    :func:`lagcons.simulate`); ``threads`` the compiled kernel's (None: the cores).
     """
 
     fleet: Fleet
@@ -157,6 +163,11 @@ class LoopSpec:
     external_torque: ExternalTorque | None = None
     initial_history: InitialHistory | None = None
     threads: int | None = None
+    varying_delays: Any = None
+    messages: Any = None
+    events: Any = None
+    control_period: float | None = None
+    t_final: float = 0.0
 
 
 @runtime_checkable
@@ -211,6 +222,16 @@ class ClosedLoop(Protocol):
         self, t: float, x: np.ndarray, h: float, graph: int, k1: np.ndarray, out: np.ndarray
     ) -> np.ndarray:
         """One classical RK4 step of length h from (t, x), k1 = f(t, x) given, into out."""
+        ...
+
+    def start_network(self, y0: np.ndarray) -> None:
+        """At t = 0, before the first stage: the delay history's default past y(0) and what
+        every receiver of a sampled network holds first."""
+        ...
+
+    def handle_events(self, t: float, x: np.ndarray, graph: int, lo: int, hi: int) -> None:
+        """The run's events lo .. hi - 1 (``spec.events``), all at time t [s], at state x
+        with graph ``graph`` active (messages sent and delivered, controller samples)."""
         ...
 
     def push_history(

@@ -138,11 +138,13 @@ def check_memory(
     t_final: float,
     max_delay: float | None,
     n_switches: int,
+    extra: int = 0,
 ) -> None:
-    """Refuse a run whose record would exceed the memory limit, suggesting what would fit."""
+    """Refuse a run whose record would exceed the memory limit, suggesting what would fit;
+    ``extra`` [bytes] is what the network keeps besides (messages and events)."""
     history = history_bytes(n, k, max_delay, dt, t_final)
     switch_list = 40 * n_switches  # an array and a list of Python floats
-    fixed = history + switch_list
+    fixed = history + switch_list + extra
     samples = record_count(n_steps, record_every)
     total = samples * sample + fixed
     limit, why = _memory_limit()
@@ -154,6 +156,8 @@ def check_memory(
         parts += f" + {_format_bytes(history)} of delay history"
     if switch_list:
         parts += f" + {_format_bytes(switch_list)} for {n_switches:,} switch instants"
+    if extra:
+        parts += f" + {_format_bytes(extra)} of messages and events"
     if fits >= 2:
         every = max(math.ceil(n_steps / (fits - 1)), record_every + 1)
         t_fit = (fits - 1) * record_every * dt

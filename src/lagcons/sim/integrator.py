@@ -2,8 +2,9 @@
 
 :func:`integrate` executes a :class:`~lagcons.sim.schedule.StepSchedule` on a
 :class:`~lagcons.loops.protocol.ClosedLoop`: at the start of every interval it
-evaluates k1 = f(t, x) (and, at a switch with delays, the old graph's derivative for
-the history's left rate), records a sample where the schedule says, keeps the delay
+handles the events at its start (messages, controller samples), evaluates k1 = f(t, x)
+(and, at a switch or an event with delays, the derivative just before it for the
+history's left rate), records a sample where the schedule says, keeps the delay
 history, and takes one RK4 step (``loop.step``). A loop that runs steps itself (the
 compiled kernel, ``loop.runs_steps``) is handed whole chunks of the schedule instead.
 After every step the state is checked: a non-finite or exploding state raises
@@ -20,7 +21,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import SimulationDiverged
-from .schedule import END, RECORD, SWITCH, StepSchedule
+from .schedule import END, EVENTS, RECORD, SWITCH, StepSchedule
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..loops.protocol import ClosedLoop
@@ -120,13 +121,21 @@ def _python_loop(
     t_final = schedule.t_final
     derivative, step = loop.derivative, loop.step
     for chunk in schedule.chunks(PYTHON_CHUNK):
-        for a, b, g, f in zip(
-            chunk.a.tolist(), chunk.b.tolist(), chunk.g.tolist(), chunk.flags.tolist()
+        for a, b, g, f, lo, hi in zip(
+            chunk.a.tolist(),
+            chunk.b.tolist(),
+            chunk.g.tolist(),
+            chunk.flags.tolist(),
+            chunk.ev_lo.tolist(),
+            chunk.ev_hi.tolist(),
         ):
-            switched = hist is not None and g_prev is not None and f & SWITCH
+            # the dynamics jump here (a switch, a message, a sample): with delays the
+            # history needs the left derivative too, taken before the jump
+            switched = hist is not None and g_prev is not None and f & (SWITCH | EVENTS)
             if switched and g_prev is not None:
-                # the left derivative at this switch instant, with the old graph
                 derivative(a, x, g_prev, out=left)
+            if f & EVENTS:
+                loop.handle_events(a, x, g, lo, hi)
             derivative(a, x, g, out=k1)
             if f & RECORD:
                 recorder.record(a, x, loop, g)

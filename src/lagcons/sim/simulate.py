@@ -29,7 +29,10 @@ from ..errors import (
 )
 from ..fleet import Fleet
 from ..loops.backends import build_loop
+from ..loops.messages import Events, build_events
 from ..loops.protocol import ClosedLoop, ExternalTorque, InitialHistory, LoopSpec
+from ..network.communication import MAX_MESSAGES, Communication, MessagePlan
+from ..network.delay_models import EdgeDelays, edge_delays
 from . import budget
 from .integrator import integrate
 from .progress import Progress, progress_callback
@@ -67,6 +70,8 @@ def simulate(
     step_check: Literal["error", "warn", "off"] = "error",
     backend: Backend = "auto",
     threads: int | None = None,
+    communication: Communication | None = None,
+    control_period: float | None = None,
     batched: bool | None = None,
 ) -> Trajectory:
     """Simulate the fleet under a consensus law on a switching, delayed network.
@@ -92,9 +97,12 @@ def simulate(
         Horizon and RK4 step [s]. A step that contains a switch instant is
         split there; the last step is shortened to end at t_final.
     delays:
-        ``None``, a scalar T [s] on every edge, or an (n, n) matrix T_ij:
-        robot i receives y_j(t - T_ij) (only the signal y is delayed).
-        Positive delays must be >= dt.
+        ``None``; a scalar T [s] on every edge; an (n, n) matrix T_ij; a delay model
+        that varies in time on every edge (``SinusoidalDelay``, ``RandomDelay``,
+        ``FunctionDelay``: :mod:`lagcons.network.delay_models`); or a dict
+        ``{(i, j): number or model}``. Robot i receives y_j(t - T_ij(t)) (only the
+        signal y is delayed); with continuous communication every positive delay must
+        stay >= dt.
     record_every:
         Record one step in ``record_every`` (and always the last).
     external_torque:
@@ -123,6 +131,19 @@ def simulate(
         The compiled kernel only: robots split across up to this many threads
         inside each stage (``None``: the machine's cores), for fleets large
         enough (12 robots per thread). Results are bit-identical for any count.
+    communication:
+        ``None`` (continuous: every robot sends y all the time) or a
+        :class:`~lagcons.network.communication.Communication`: robots transmit at a
+        period (offset, jitter), messages arrive after the edge's delay (evaluated at
+        the send time) unless lost (Bernoulli or Gilbert-Elliott), and each receiver
+        holds the latest message (zero-order hold). ``settings["communication"]``
+        records, per edge, the messages sent and lost.
+    control_period:
+        ``None`` (the controller runs continuously) or h [s] >= dt: a sampled-data
+        controller, run at t = 0, h, 2h, ...: at each sample it reads q, v and the
+        received signals, computes tau and the rate of its own state, holds tau over
+        the period and advances its state by the held rate (its digital
+        implementation: zero-order hold, forward Euler for the controller state).
     batched:
         Deprecated: ``batched=False`` is ``backend="per_robot"``.
 
@@ -148,12 +169,16 @@ def simulate(
     _check_options(record_every, step_check, threads)
     q0a = fleet.joint_array(q0, "q0", "rad or m")
     v0a = fleet.zeros() if v0 is None else fleet.joint_array(v0, "v0", "rad/s or m/s")
-    delay_matrix = _delay_matrix(delays, topology, dt)
+    edge = _edge_delays(delays, topology, dt, sampled=communication is not None)
+    delay_matrix = None if edge is None else np.array(edge.matrix())
+    period = _control_period(control_period, dt)
 
     # sizes first: refuse (with the numbers) what would take days or all the memory
     n_steps = budget.check_step_count(t_final, dt, n)
     budget.check_switching(topology, t_final, dt)
     switches = np.asarray(topology.switch_times(t_final), dtype=float)  # at most MAX_SWITCHES
+    plan = _message_plan(communication, topology, edge, t_final, dt)
+    events = build_events(plan, period, t_final)
 
     spec = LoopSpec(
         fleet=fleet,
@@ -162,12 +187,16 @@ def simulate(
         external_torque=external_torque,
         initial_history=initial_history,
         threads=threads,
+        varying_delays=None if edge is None or edge.constant else edge,
+        messages=plan,
+        events=events,
+        control_period=period,
+        t_final=t_final,
     )
     loop = build_loop(controller, spec, backend)
     limits = check_step_size(list(fleet.robots), loop.stiffness(), dt, step_check)
     x = loop.initial_state(q0a, v0a, _state_overrides(loop, controller, z0, theta_hat0))
-    if loop.history is not None:
-        loop.history.start(loop.signal_of(x))  # y(0): the history before t = 0 by default
+    loop.start_network(loop.signal_of(x))  # y(0): the history before t = 0 by default
     # the first stage tells the size of the controller's outputs
     loop.derivative(0.0, x, int(topology.index_at(0.0)))
     shapes = {name: tuple(np.shape(a))[1:] for name, a in loop.outputs(x).items()}
@@ -181,11 +210,20 @@ def simulate(
         int(record_every),
         dt,
         t_final,
-        None if delay_matrix is None else float(delay_matrix.max()),
+        None if delay_matrix is None or plan is not None else float(delay_matrix.max()),
         int(switches.size),
+        extra=_network_bytes(plan, events, loop.k),
     )
     recorder = Recorder(budget.record_count(n_steps, record_every), loop, shapes)
-    schedule = StepSchedule(dt, t_final, n_steps, switches, topology, int(record_every))
+    schedule = StepSchedule(
+        dt,
+        t_final,
+        n_steps,
+        switches,
+        topology,
+        int(record_every),
+        None if events is None else events.times,
+    )
 
     wall0 = _time.perf_counter()
     x = integrate(loop, x, schedule, recorder, progress_callback(progress, t_final))
@@ -201,7 +239,10 @@ def simulate(
         "n_steps": n_steps,
         "record_every": int(record_every),
         "topology": topology.to_dict() if hasattr(topology, "to_dict") else repr(topology),
-        "delays": None if delay_matrix is None else delay_matrix.tolist(),
+        "delays": None if edge is None else edge.to_json(),
+        "delay_model": "none" if edge is None else edge.describe(),
+        "communication": None if plan is None else _communication_record(communication, plan, n),
+        "control_period": period,
         "robots": list(fleet.names),
         "step_limit": float(limits.min()),
         "theta_hat0": (
@@ -313,22 +354,91 @@ def _as_topology(topology: Any, n: int) -> Topology:
     return topology
 
 
-def _delay_matrix(delays: Any, topology: Topology, dt: float) -> np.ndarray | None:
-    """The (n, n) delays T_ij [s], checked against the topology and the step."""
-    if delays is None:
-        return None
-    from ..network.delays import validate_delays
-
-    delay_matrix = np.array(validate_delays(delays, topology), dtype=float)
-    positive = delay_matrix[delay_matrix > 0]
-    if positive.size and positive.min() < dt * (1 - 1e-9):
+def _edge_delays(delays: Any, topology: Topology, dt: float, *, sampled: bool) -> EdgeDelays | None:
+    """The run's delays edge by edge, checked against the topology and (with continuous
+    communication, where y_j(t - T) must be in the history) the step."""
+    edge = edge_delays(delays, topology)
+    if edge is None or sampled:
+        return edge
+    low = edge.min_positive
+    if low is not None and low < dt * (1 - 1e-9):
+        worst = min((m.lower, e) for e, m in edge.models.items() if m.upper > 0 and m.lower == low)[
+            1
+        ]
+        model = edge.models[worst]
+        what = "" if model.constant else f" ({model.describe()})"
+        if getattr(model, "kind", "") == "function":
+            what += ", its declared lower bound (FunctionDelay(..., lower=...))"
         raise DelayError(
-            f"the smallest positive delay ({positive.min():.6g} s) is shorter than dt "
-            f"({dt:.6g} s): the delayed signal would be needed inside the current step",
-            value=float(positive.min()),
-            valid=f"delays of 0 or >= dt; choose dt <= {positive.min():.6g} s",
+            f"the delay of edge {worst} can be {low:.6g} s{what}, shorter than dt ({dt:.6g} s): "
+            "the delayed signal would be needed inside the current step",
+            value=float(low),
+            valid=f"delays of 0 or >= dt; choose dt <= {low:.6g} s",
         )
-    return delay_matrix
+    return edge
+
+
+def _control_period(control_period: Any, dt: float) -> float | None:
+    if control_period is None:
+        return None
+    h = positive_number(control_period, "control_period", unit="s")
+    if h < dt * (1 - 1e-9):
+        raise InvalidArgumentError(
+            f"control_period = {h:g} s is shorter than the step dt = {dt:g} s: the controller "
+            "cannot sample faster than the plant is integrated",
+            value=h,
+            valid=f"control_period >= dt = {dt:g} s (or a smaller dt)",
+        )
+    return h
+
+
+def _message_plan(
+    communication: Any, topology: Topology, edge: EdgeDelays | None, t_final: float, dt: float
+) -> MessagePlan | None:
+    """Every message of a sampled network, drawn before the run (None: continuous)."""
+    if communication is None:
+        return None
+    if not isinstance(communication, Communication):
+        raise InvalidArgumentError(
+            f"communication must be None or a lagcons Communication, got "
+            f"{type(communication).__name__}",
+            value=type(communication).__name__,
+            valid="None or Communication(Transmission(period=...), loss=...)",
+        )
+    communication.check(topology, dt)
+    bound = communication.count_bound(topology, t_final)
+    if bound > MAX_MESSAGES:
+        raise InvalidArgumentError(
+            f"this run would send up to {bound:,} messages, more than MAX_MESSAGES = "
+            f"{MAX_MESSAGES:,}: transmit less often (a longer period) or shorten t_final",
+            value=bound,
+            valid=f"at most {MAX_MESSAGES:,} messages",
+        )
+    return communication.plan(topology, edge, t_final)
+
+
+def _network_bytes(plan: MessagePlan | None, events: Events | None, k: int) -> int:
+    """Memory of the message plan, the messages' values and the events [bytes]."""
+    out = 0 if events is None else 24 * len(events)
+    if plan is not None:
+        out += len(plan) * (8 * 4 + 1 + 8 * k)
+    return out
+
+
+def _communication_record(communication: Any, plan: MessagePlan, n: int) -> dict[str, Any]:
+    """What settings['communication'] holds: the model, and per edge of the union graph the
+    messages sent and lost (and the senders each robot's 'received' output lists)."""
+    in_neighbours: list[list[int]] = [[] for _ in range(n)]
+    for i, j in plan.edges.tolist():
+        in_neighbours[i].append(int(j))
+    return {
+        **communication.to_dict(n),
+        "description": communication.describe(n),
+        "edges": plan.edges.tolist(),
+        "sent": plan.sent_count.tolist(),
+        "lost": plan.lost_count.tolist(),
+        "in_neighbours": in_neighbours,
+    }
 
 
 def _state_overrides(
