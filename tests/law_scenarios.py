@@ -63,6 +63,8 @@ def scenario(name, fleet, law="dynamic"):
         # its q_r'' feeds the neighbours' accelerations back: RK4 needs a shorter step than
         # the bound of stability_step_limit (StaticFeedbackConsensus.stiffness)
         kw = {**kw, "dt": min(kw["dt"], 0.002)}
+        if "control_period" in kw:  # held torques destabilize the design sooner still
+            kw["dt"] = kw["control_period"] = 0.001
         if "initial_history" in kw:  # the static design sends (q, v): twice the columns
             phi = kw["initial_history"]
             kw["initial_history"] = lambda t: np.concatenate([phi(t), phi(t)], axis=1)
@@ -170,6 +172,58 @@ def dynamic_scenario(name, fleet):
 
         kw = dict(t_final=0.4, dt=0.005, delays=0.05, external_torque=push, record_every=3)
         return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "delays-sinusoidal":
+        from lagcons.network.delay_models import SinusoidalDelay
+
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        kw = dict(t_final=0.5, dt=0.005, delays=SinusoidalDelay(0.1, 0.04, 0.3, phase=0.5))
+        return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "delays-random-function":
+        # every edge its own random path, two edges a user's function, one undelayed
+        from lagcons.network.delay_models import FunctionDelay, RandomDelay
+
+        topo = lagcons.SwitchingTopology(list(g), [0.0123, 0.2], [0, 1, 2])
+        union = np.argwhere(lagcons.union(g).adjacency > 0)
+        f = FunctionDelay(lambda t: 0.03 + 0.01 * np.cos(7 * t), upper=0.04, rate=0.07, lower=0.02)
+        d = {tuple(int(a) for a in e): RandomDelay(0.05, 0.03, 0.1, seed=5) for e in union}
+        d[tuple(int(a) for a in union[0])] = f
+        d[tuple(int(a) for a in union[1])] = f
+        d[tuple(int(a) for a in union[2])] = 0.0
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        return fleet, ctrl, topo, PAPER_Q0, dict(t_final=0.3, dt=0.004, delays=d, record_every=3)
+    if name == "sampled-lossy":
+        # transmission with offsets and jitter off the step grid, a bursty channel, delays
+        from lagcons.network.communication import Communication, GilbertElliott, Transmission
+
+        topo = lagcons.RandomSwitching(g, period=0.03, seed=2)
+        tx = [Transmission(0.011 + 0.002 * j, offset=0.0007 * j, jitter=0.003, seed=j)
+              for j in range(6)]  # fmt: skip
+        comm = Communication(tx, loss=GilbertElliott(0.2, 0.4, 0.05, 0.7, seed=1))
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        kw = dict(t_final=0.4, dt=0.004, delays=0.013, communication=comm)
+        return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "sampled-varying-delays":
+        from lagcons.network.communication import BernoulliLoss, Communication, Transmission
+        from lagcons.network.delay_models import SinusoidalDelay
+
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=1)
+        comm = Communication(Transmission(0.005), loss=BernoulliLoss(0.3, seed=4))
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        kw = dict(
+            t_final=0.4, dt=0.005, delays=SinusoidalDelay(0.02, 0.015, 0.2), communication=comm
+        )
+        return fleet, ctrl, topo, PAPER_Q0, kw
+    if name == "sampled-data":
+        # the controller at 7.5 ms on a 2.5 ms step: tau held over three steps
+        topo = lagcons.RandomSwitching(g, period=0.05, seed=0)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        return fleet, ctrl, topo, PAPER_Q0, dict(t_final=0.3, dt=0.0025, control_period=0.0075)
+    if name == "sampled-data-delays":
+        topo = lagcons.RandomSwitching(g, period=0.0317, seed=1)
+        ctrl = lagcons.DynamicFeedbackConsensus(**PAPER_GAINS)
+        kw = dict(t_final=0.3, dt=0.002, control_period=0.0031, delays=0.05, record_every=2)
+        return fleet, ctrl, topo, PAPER_Q0, kw
     if name == "ur5-delays":
         # spatial arms with gravity off their joint axes (the 2-link arms are planar)
         ur5 = lagcons.Robot.from_example_robot_data("ur5", load_geometry=False)
@@ -238,4 +292,10 @@ SCENARIOS = [
     "external-torque",
     "ur5-delays",
     "spatial-joints",
+    "delays-sinusoidal",
+    "delays-random-function",
+    "sampled-lossy",
+    "sampled-varying-delays",
+    "sampled-data",
+    "sampled-data-delays",
 ]

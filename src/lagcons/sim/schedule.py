@@ -76,6 +76,8 @@ class StepSchedule:
         if self.event_times.size and np.any(np.diff(self.event_times) < 0):
             raise ValueError("event_times must be sorted")
         self.ev_owner, self.ev_cut = self._assign(self.event_times)
+        #: intervals (RK4 steps) handed out so far: n_steps plus one per cut
+        self.intervals = 0
 
     def step_end(self, k: int) -> float:
         """The end of step k [s]."""
@@ -161,6 +163,7 @@ class StepSchedule:
             ev_hi = elo + np.cumsum(counts)
             ev_lo = ev_hi - counts
             flags |= np.where(counts > 0, EVENTS, 0)
+        self.intervals += int(starts.shape[0])
         return Chunk(first, last, starts, ends, g, flags.astype(np.int64), ev_lo, ev_hi)
 
     def chunks(self, size: int) -> Any:

@@ -237,6 +237,7 @@ def simulate(
         "dt": dt,
         "t_final": t_final,
         "n_steps": n_steps,
+        "rk4_steps": schedule.intervals,
         "record_every": int(record_every),
         "topology": topology.to_dict() if hasattr(topology, "to_dict") else repr(topology),
         "delays": None if edge is None else edge.to_json(),
