@@ -50,6 +50,19 @@ __all__ += [
 ]
 # --- graph layer (issue 3) ---
 from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
+from .network.communication import (  # noqa: E402
+    BernoulliLoss,
+    Communication,
+    GilbertElliott,
+    Transmission,
+)
+from .network.delay_models import (  # noqa: E402
+    ConstantDelay,
+    DelayModel,
+    FunctionDelay,
+    RandomDelay,
+    SinusoidalDelay,
+)
 from .network.delays import max_delay, validate_delays  # noqa: E402
 from .network.graph import Digraph, paper_graphs, union  # noqa: E402
 from .network.topology import (  # noqa: E402
@@ -71,6 +84,15 @@ __all__ += [
     "topology_from_dict",
     "validate_delays",
     "max_delay",
+    "DelayModel",
+    "ConstantDelay",
+    "SinusoidalDelay",
+    "RandomDelay",
+    "FunctionDelay",
+    "Communication",
+    "Transmission",
+    "BernoulliLoss",
+    "GilbertElliott",
     "ConnectivityReport",
     "check_joint_connectivity",
 ]
