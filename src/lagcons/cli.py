@@ -262,8 +262,34 @@ def _common_run_options(p: argparse.ArgumentParser) -> None:
         "--t-final", type=float, default=None, metavar="T", help="override the horizon [s]"
     )
     _kernel_options(p)
+    _check_step_option(p)
     _force_option(p)
     _debug_option(p)
+
+
+def _check_step_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--check-step",
+        type=_positive_float,
+        nargs="?",
+        const=True,
+        default=None,
+        metavar="WINDOW",
+        help="run again at dt/2 (the whole run, or [0, WINDOW] s) and add max |q(dt) - q(dt/2)| "
+        "and the headline numbers at both steps to the summary; a warning on stderr when the "
+        "difference exceeds 1e-4 (default: the scenario's check_step key)",
+    )
+
+
+def _positive_float(text: str) -> float:
+    """argparse type: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a window > 0 [s]")
+    return value
 
 
 def _kernel_options(p: argparse.ArgumentParser) -> None:
@@ -313,7 +339,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run_options(args: argparse.Namespace) -> dict:
     """The options of run and demo that go to run_scenario."""
     names = ("html", "quiet", "force", "loop", "autoplay", "view", "orthographic", "backend")
-    return {name: getattr(args, name) for name in (*names, "threads")}
+    return {name: getattr(args, name) for name in (*names, "threads", "check_step")}
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

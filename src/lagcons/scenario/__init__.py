@@ -16,6 +16,8 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     dt = 0.005                        # required, > 0 (RK4 step)
     record_every = 1                  # record one step in this many
     step_check = "error"              # or "warn", "off" (RK4 step limit)
+    check_step = false                # true: run again at dt/2 and report the difference
+                                      #   (lagcons.sim.step_check); or a window [s]: [0, window]
     gravity = [0.0, 0.0, -9.81]       # [m/s^2], in every robot's base frame
     delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
 

@@ -48,6 +48,7 @@ _TOP_KEYS = (
     "dt",
     "record_every",
     "step_check",
+    "check_step",
     "gravity",
     "delays",
     "controller",
@@ -188,6 +189,9 @@ class Scenario:
     topology_options: Mapping[str, Any] = field(default_factory=dict)
     pushes: tuple[Push, ...] = ()
     text: str = ""
+    #: the step-doubling check (:mod:`lagcons.sim.step_check`): False (off), True (the
+    #: whole run again at dt/2) or a window [s] (only [0, window] at dt/2)
+    check_step: bool | float = False
 
     @property
     def n_robots(self) -> int:
@@ -734,6 +738,21 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         topology_options=options,
         pushes=tuple(pushes),
         text=text,
+        check_step=_parse_check_step(r, doc.get("check_step", False)),
+    )
+
+
+def _parse_check_step(r: _Reader, value: Any) -> bool | float:
+    """``check_step``: true, false, or a window [s] > 0."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, (int, float)) and math.isfinite(value) and value > 0:
+        return float(value)
+    r.error(
+        f"{value!r} is not true, false or a window > 0 [s]",
+        "check_step",
+        value,
+        "true (the whole run at dt/2), false, or a window [s] > 0",
     )
 
 

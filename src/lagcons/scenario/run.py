@@ -45,6 +45,7 @@ def run_scenario(
     orthographic: bool = False,
     backend: str = "auto",
     threads: int | None = None,
+    check_step: bool | float | None = None,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -55,7 +56,11 @@ def run_scenario(
     manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
     ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
     checked before the run); ``backend`` and ``threads`` go to
-    :func:`lagcons.simulate` (the summary says what ran). When the
+    :func:`lagcons.simulate` (the summary says what ran). ``check_step``
+    (default: the scenario's ``check_step`` key) runs the scenario again at dt/2
+    (True: the whole run; a number: the window [0, check_step] s) and adds the
+    step-doubling estimate to the summary (:mod:`lagcons.sim.step_check`); when it
+    exceeds its tolerance a warning goes to stderr even with ``quiet``. When the
     joint-connectivity condition fails, a warning goes to stderr even with
     ``quiet`` (the run still proceeds: a failing network is a legitimate
     experiment).
@@ -110,7 +115,8 @@ def run_scenario(
             **built.simulate_kwargs,
         )
         wall = time.perf_counter() - wall0
-        summary = summarize(traj, wall_time=wall)
+        step = _check_step(scenario, built, traj, check_step, quiet, backend, threads)
+        summary = summarize(traj, wall_time=wall, step_check=step)
         summary["scenario"] = scenario.name
         summary["scenario_dir"] = str(scenario.path.parent.resolve())
         summary["connectivity_ok"] = bool(report.ok)
@@ -157,3 +163,37 @@ def run_scenario(
     _say(quiet, text)
     _say(quiet, f"wrote {folder.path}")
     return RunResult(folder.path, traj, summary, tuple(files))
+
+
+def _check_step(
+    scenario: Scenario,
+    built: Any,
+    traj: Any,
+    check: bool | float | None,
+    quiet: bool,
+    backend: str,
+    threads: int | None,
+) -> Any:
+    """The step-doubling check of a finished run (None when off); a warning on stderr."""
+    from ..sim.step_check import check_step
+
+    wanted = scenario.check_step if check is None else check
+    if wanted is False:
+        return None
+    _say(quiet, "step check: the same run at dt/2 ...")
+    kwargs = {**built.simulate_kwargs, "backend": backend, "threads": threads}
+    result = check_step(
+        built.robots,
+        built.controller,
+        built.topology,
+        window=None if wanted is True else float(wanted),
+        trajectory=traj,
+        warn=False,
+        progress=False if quiet else None,
+        **kwargs,
+    )
+    if result.ok:
+        _say(quiet, result.message())
+    else:
+        print(f"warning: {scenario.name}: {result.message()}", file=sys.stderr, flush=True)
+    return result

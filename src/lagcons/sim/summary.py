@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .step_check import StepCheck
     from .trajectory import Trajectory
 
 import numpy as np
@@ -15,7 +16,12 @@ CONSENSUS_TOLERANCE = 1e-3
 """The tolerance [rad or m] of "time to consensus" in summaries."""
 
 
-def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict[str, Any]:
+def summarize(
+    trajectory: Trajectory,
+    *,
+    wall_time: float | None = None,
+    step_check: StepCheck | None = None,
+) -> dict[str, Any]:
     """A JSON-compatible summary of a :class:`~lagcons.Trajectory`.
 
     Keys: ``robots`` (names), ``t_final`` [s], ``dt`` [s], ``steps``,
@@ -24,7 +30,10 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
     None if never), ``consensus_value`` (mean position at t_final, (m,) [rad]),
     ``peak_torque`` ((n,) max |tau_i| over time and joints [N m]),
     ``final_velocity_norm`` [rad/s], ``wall_time`` [s] (the given one, else
-    the simulator's), ``backend`` ("compiled" or "numpy") and ``threads`` (what ran).
+    the simulator's), ``backend`` ("compiled" or "numpy") and ``threads`` (what ran);
+    with ``step_check`` (:func:`lagcons.sim.step_check.check_step` of this run),
+    ``step_check``: its :meth:`~lagcons.sim.step_check.StepCheck.to_json` (the
+    difference to the same run at dt/2 and the headline numbers at both steps).
     """
     settings = trajectory.settings
     tau = np.abs(np.asarray(trajectory.tau))
@@ -43,6 +52,7 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
         "wall_time": None if wall is None else float(wall),
         "backend": settings.get("backend"),
         "threads": settings.get("threads"),
+        **({} if step_check is None else {"step_check": step_check.to_json()}),
     }
 
 
@@ -69,6 +79,10 @@ def format_summary(summary: dict[str, Any]) -> str:
     ]
     for name, peak in zip(summary["robots"], summary["peak_torque"]):
         rows.append((f"peak torque {name}", f"{peak:.3g} N m"))
+    if summary.get("step_check"):
+        from .step_check import format_step_check
+
+        rows += format_step_check(summary["step_check"])
     ran = summary.get("backend")
     if ran is not None:
         threads = summary.get("threads") or 1
