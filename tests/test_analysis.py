@@ -9,9 +9,11 @@ from scipy.linalg import expm
 
 import lagcons
 from lagcons.analysis import (
+    decay_bound_excess,
     difference_matrix,
     disagreement_matrix,
     fit_decay_bound,
+    long_run_decay_rate,
     measured_decay_rate,
     signal_norms,
     transition_matrix,
@@ -66,6 +68,26 @@ def test_paper_switching_decays(paper_topology):
     assert np.all(bound.envelope[floor] <= np.log(bound.l1) - bound.l2 * bound.lags[floor] + 1e-9)
     norms = transition_norms(paper_topology, 0.0, [0.0, 5.0, 10.0])
     assert norms[0] == pytest.approx(1.0) and norms[2] < norms[1] < 1.0
+
+
+def test_fitted_envelope_holds_at_its_own_starts_and_not_beyond(paper_topology):
+    """The fitted l1, l2 hold at the sampled t0 (excess <= 0) but denser t0 exceed them."""
+    bound = fit_decay_bound(paper_topology, 20.0, n_starts=6, n_lags=80)
+    assert decay_bound_excess(paper_topology, bound, n_starts=6) <= 1e-9
+    assert decay_bound_excess(paper_topology, bound, n_starts=60) > 0.0
+
+
+def test_long_run_rate_of_a_fixed_graph_is_its_eigenvalue():
+    """On a fixed graph -log |Phi(T, 0)| / T tends to min Re(lambda) (error ~ log(cond) / T)."""
+    expected = np.sort(np.linalg.eigvals(_G.laplacian).real)[1]
+    top = lagcons.FixedTopology(_G)
+    errors = [abs(long_run_decay_rate(top, T) - expected) for T in (10.0, 100.0, 1000.0)]
+    assert errors[2] < 1e-2 * expected and errors[2] < errors[1] < errors[0]
+
+
+def test_long_run_rate_does_not_underflow(paper_topology):
+    """Over 2000 s (|Phi| ~ e^-1100, below the smallest double) the rate stays finite, ~0.55."""
+    assert long_run_decay_rate(paper_topology, 2000.0) == pytest.approx(0.55, abs=0.03)
 
 
 def test_bad_analysis_inputs(paper_topology):

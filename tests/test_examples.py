@@ -21,7 +21,7 @@ CASES = {
     "push_one_arm.py": (["--t-final", "6.0"], "invariant's prediction"),
     "user_controller.py": (["--t-final", "0.5"], "your controller vs lagcons.PDConsensus"),
     "controller_comparison.py": (["--t-final", "0.5"], "controller_comparison.png"),
-    "decay_rates.py": (["--t-final", "2.0", "--seeds", "1"], "predicted l2"),
+    "decay_rates.py": (["--t-final", "2.0", "--seeds", "1", "--dense", "5"], "fitted l2"),
 }
 
 

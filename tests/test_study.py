@@ -411,12 +411,79 @@ def test_shipped_stability_map_study():
     assert len(study.runs) == 400 and list(study.grid) == ["delays", "controller.alpha"]
 
 
-def test_predicted_decay_in_a_row():
-    """predict_decay adds eq. (9)'s fitted l2 > 0 (the paper's switching) beside the measured."""
+def test_fitted_decay_and_step_check_in_a_row():
+    """fit_decay adds eq. (9)'s fitted l1, l2 and Phi's measured rate; check_step its estimate."""
     path = lagcons.shipped_scenario("paper_switching")
-    doc = apply_overrides(read_scenario_document(path)[0], {"t_final": 2.0})
+    doc = apply_overrides(read_scenario_document(path)[0], {"t_final": 2.0, "check_step": True})
     row = execute_run(doc, str(path), "x", True)
-    assert row["status"] == "ok" and row["l2_predicted"] > 0 and row["l1_predicted"] >= 1
+    assert row["status"] == "ok" and row["l2_fitted"] > 0 and row["l1_fitted"] >= 1
+    assert row["phi_decay_rate"] > 0 and row["horizon"] == 2.0
+    assert 0 < row["step_max_dq"] < 1e-4 and row["step_ok"] is True
+    assert row["peak_torque_max_half"] == pytest.approx(row["peak_torque_max"], rel=1e-3)
+
+
+def test_fit_decay_keeps_its_former_name(tmp_path):
+    """predict_decay (fit_decay's former name) is still read; both at once are refused."""
+    for key in ("fit_decay", "predict_decay"):
+        text = f'scenario = "paper_switching"\n{key} = true\n[grid]\n"delays" = [0.0]\n'
+        assert read_study(write(tmp_path, text)).fit_decay is True
+    both = 'scenario = "paper_switching"\nfit_decay = true\npredict_decay = true\n'
+    with pytest.raises(lagcons.ScenarioError, match="both given"):
+        read_study(write(tmp_path, both + '[grid]\n"delays" = [0.0]\n'))
+
+
+def test_censored_median_is_not_biased_low():
+    """Runs past the horizon count as longer: the Kaplan-Meier median equals the median of the
+    uncensored times (while fewer than half are censored); the converged-only median is lower."""
+    from lagcons.study.table import censored_times
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        times = rng.lognormal(3.0, 0.3, size=int(rng.integers(3, 12)))
+        horizon = float(np.quantile(times, rng.uniform(0.55, 0.95)))
+        seen = np.where(times <= horizon, times, np.nan)
+        stats = censored_times(seen, horizon)
+        if np.isnan(seen).sum() * 2 < times.size:
+            assert stats.median_known and stats.median == pytest.approx(np.median(times))
+        if np.isnan(seen).any():
+            assert np.median(seen[np.isfinite(seen)]) < np.median(times)
+    # half or more censored: only a lower bound is known, and it is said
+    stats = censored_times([10.0, np.nan, np.nan], 40.0)
+    assert not stats.median_known and stats.median == 40.0 and stats.label() == ">= 40.0 s"
+
+
+def test_cell_statistics_of_a_censored_cell():
+    """A cell where one run of three did not converge shows 19.3 s, not the biased 14.7 s."""
+    from lagcons.study.table import cell_statistics
+
+    rows = [
+        {
+            "index": k,
+            "delays": 0.0,
+            "time_to_consensus": t,
+            "horizon": 40.0,
+            "status": "ok",
+            "diverged": False,
+            "peak_torque_max": 10.0 + k,
+        }
+        for k, t in enumerate([10.0, 19.3, float("nan")])
+    ]
+    rows.append(
+        {
+            "index": 3,
+            "delays": 0.0,
+            "time_to_consensus": float("nan"),
+            "horizon": float("nan"),
+            "status": "failed",
+            "diverged": True,
+            "peak_torque_max": float("nan"),
+        }
+    )
+    cell = cell_statistics(_table(rows, ["delays"]), ["delays"]).iloc[0]
+    assert cell["median_time"] == 19.3 and cell["median_known"]
+    assert (cell["runs"], cell["failed"], cell["reached"], cell["censored"]) == (4, 1, 2, 1)
+    assert not cell["q3_known"] and cell["q3_time"] == 40.0
+    assert cell["peak_torque_median"] == 11.0
 
 
 @pytest.mark.slow
@@ -466,11 +533,14 @@ def test_figures_of_one_and_two_keys(tmp_path):
                 "final_consensus_error": 1e-4 * (k + 1),
                 "status": status,
                 "diverged": div,
+                "horizon": 10.0,
+                "peak_torque_max": 5.0 + k,
             }
         )
     one = save_study_figures(_table(rows, ["delays"]), tmp_path / "one")
     assert sorted(p.name for p in one) == [
         "final_consensus_error_vs_delays.png",
+        "peak_torque_max_vs_delays.png",
         "time_to_consensus_vs_delays.png",
     ]
     two = save_study_figures(_table(rows, ["delays", "controller.alpha"]), tmp_path / "two")

@@ -10,11 +10,22 @@ active at t (E L = Omega E because L 1 = 0). Each joint follows the same
 * :func:`transition_matrix` Phi(t, t0) of xi_E' = -Omega(t) xi_E (eq. (17)
   without input: a product of matrix exponentials over the switching intervals);
 * :func:`transition_norms` |Phi(t, t0)| (spectral norm) on a time grid;
-* :func:`fit_decay_bound` a bound |Phi(t, t0)| <= l1 exp(-l2 (t - t0)) (eq. (9))
-  fitted over many t0, :class:`DecayBound`;
+* :func:`fit_decay_bound` l1, l2 of eq. (9), |Phi(t, t0)| <= l1 exp(-l2 (t - t0)),
+  *fitted* to |Phi| over sampled t0 and lags of a finite horizon (:class:`DecayBound`);
+  :func:`decay_bound_excess` how far denser start times exceed that fitted envelope;
+* :func:`long_run_decay_rate` -log |Phi(T, 0)| / T, the measured long-run rate of Phi;
 * :func:`measured_decay_rate` the exponential rate of a run's consensus error;
 * :func:`signal_norms` the L2 and L_inf norms of s, q_E and xi_E (the signals
   the proof shows are in L2 and L_inf).
+
+Fitted is not predicted: eq. (9) states that *some* l1, l2 exist when the
+system is uniformly asymptotically stable; the fitted pair describes the
+sampled part of one switching sequence. For i.i.d. random switching among
+graphs none of which has a spanning tree (the paper's), one graph can stay
+active arbitrarily long with positive probability, and no single pair holds
+uniformly on an infinite horizon; the fitted l2 is a finite-horizon rate, and
+the envelope is exceeded between the sampled start times (measure by how much
+with :func:`decay_bound_excess`).
 
 Times in s, rates in 1/s.
 """
@@ -37,6 +48,8 @@ __all__ = [
     "transition_matrix",
     "transition_norms",
     "fit_decay_bound",
+    "decay_bound_excess",
+    "long_run_decay_rate",
     "measured_decay_rate",
     "signal_norms",
 ]
@@ -137,11 +150,15 @@ def transition_norms(topology: Any, t0: float, times: Any) -> np.ndarray:
 
 @dataclass(frozen=True)
 class DecayBound:
-    """|Phi(t, t0)| <= l1 exp(-l2 (t - t0)) (eq. (9)) over the sampled t0 and t - t0.
+    """l1, l2 of eq. (9) *fitted* to |Phi(t0 + lag, t0)| at the sampled t0 and lags.
 
     ``l1`` (>= 1), ``l2`` [1/s] (> 0 when the fitted norms decay), ``starts`` the
     t0 [s] used, ``lags`` the t - t0 [s] sampled, ``envelope`` the largest
     log |Phi(t0 + lag, t0)| over the t0 at each lag (shape (len(lags),)).
+
+    ``l1 exp(-l2 lag)`` holds at the samples by construction; it is a description
+    of them, not a bound proved for other t0 or longer horizons
+    (:func:`decay_bound_excess` measures how far other start times exceed it).
     """
 
     l1: float
@@ -160,12 +177,15 @@ def fit_decay_bound(
     n_lags: int = 200,
     floor: float = 1e-12,
 ) -> DecayBound:
-    """Fit eq. (9)'s bound to |Phi(t0 + lag, t0)| for ``n_starts`` t0 in [0, horizon - window].
+    """Fit eq. (9)'s l1, l2 to |Phi(t0 + lag, t0)| for ``n_starts`` t0 in [0, horizon - window].
 
     ``window`` [s] (default horizon / 2) is the longest lag; l2 is minus the
-    least-squares slope of the worst case (over t0) log-norm on the second half
-    of the lags (the asymptotic rate; norms below ``floor`` are left out as
-    round-off), and l1 the smallest constant making the bound hold at every sample.
+    least-squares slope of the worst case (over the sampled t0) log-norm on the
+    second half of the lags (norms below ``floor`` are left out as round-off), and
+    l1 the smallest constant making the envelope hold at every sample. A fit over
+    a finite horizon and a finite set of t0: see the module docstring for why it
+    is not a prediction, :func:`decay_bound_excess` for how much other t0 exceed
+    it and :func:`long_run_decay_rate` for the measured long-run rate.
     """
     horizon = positive_number(horizon, "horizon")
     window = horizon / 2 if window is None else positive_number(window, "window")
@@ -197,6 +217,67 @@ def fit_decay_bound(
     ok = envelope > math.log(floor)
     l1 = float(math.exp(np.max(logs[:, ok] + l2 * lags[ok])))
     return DecayBound(max(l1, 1.0), l2, starts, lags, envelope)
+
+
+def decay_bound_excess(
+    topology: Any, bound: DecayBound, *, n_starts: int = 200, floor: float = 1e-12
+) -> float:
+    """How far |Phi(t0 + lag, t0)| exceeds the fitted l1 exp(-l2 lag) at denser start times.
+
+    ``n_starts`` t0 evenly spaced over the fit's span of start times, at the fit's
+    lags (norms below ``floor`` left out). Returns max |Phi| / (l1 exp(-l2 lag)) - 1:
+    <= 0 when the envelope holds there too, e.g. 0.02 when it is exceeded by 2 %.
+    """
+    if not is_integer(n_starts, 2):
+        raise InvalidArgumentError(
+            f"n_starts = {n_starts!r}", value=n_starts, valid="an integer >= 2"
+        )
+    lags = np.asarray(bound.lags, dtype=float)
+    end = float(bound.starts[-1]) + float(lags[-1])
+    prop = _Propagator(topology, max(end, 1e-12))
+    log_env = math.log(bound.l1) - bound.l2 * lags
+    worst = -math.inf
+    for t0 in np.linspace(float(bound.starts[0]), float(bound.starts[-1]), n_starts):
+        norms = np.linalg.norm(prop.along(float(t0), t0 + lags), ord=2, axis=(1, 2))
+        ok = norms > floor
+        if ok.any():
+            worst = max(worst, float(np.max(np.log(norms[ok]) - log_env[ok])))
+    return math.expm1(worst) if math.isfinite(worst) else math.nan
+
+
+def long_run_decay_rate(topology: Any, horizon: float, t0: float = 0.0) -> float:
+    """-log |Phi(t0 + horizon, t0)| / horizon [1/s]: the rate Phi decays at over one long span.
+
+    Measured on the topology's own switching sequence (the product of the matrix
+    exponentials, renormalised at every switch and within long intervals, so that
+    long horizons do not underflow). For random switching it converges, as the horizon grows, to the
+    sequence's top Lyapunov exponent (with a minus sign); over a short horizon it
+    depends on the draws.
+    """
+    horizon = positive_number(horizon, "horizon")
+    t0 = float(t0)
+    prop = _Propagator(topology, t0 + horizon)
+    size = prop.omegas[0].shape[0]
+    phi = np.eye(size)
+    log_norm = 0.0
+    t_now, t_end = t0, t0 + horizon
+    j = int(np.searchsorted(prop.switches, t_now, side="right"))
+    # a long interval is cut into pieces over which |exp(-Omega h)| >= e^-20: no underflow
+    pieces = [20.0 / max(1.0, float(np.linalg.norm(om, ord=2))) for om in prop.omegas]
+    while t_now < t_end:
+        end = min(float(prop.switches[j]) if j < prop.switches.size else math.inf, t_end)
+        k = int(prop.indices[j])
+        stop = min(end, t_now + pieces[k])
+        phi = prop.step(k, stop - t_now) @ phi
+        scale = float(np.linalg.norm(phi, ord=2))
+        if scale == 0.0:
+            return math.inf
+        log_norm += math.log(scale)
+        phi /= scale
+        t_now = stop
+        if stop >= end:
+            j += 1
+    return -log_norm / horizon
 
 
 def measured_decay_rate(trajectory: Any, *, low: float = 1e-9, high: float = 0.1) -> float:

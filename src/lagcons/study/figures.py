@@ -1,11 +1,20 @@
 """A study's figures (matplotlib, Agg): 1-D metric vs key, 2-D stability map.
 
-* one grid key: ``<metric>_vs_<key>.png`` for the time to consensus and the
-  final consensus error: the median over the repeats with the quartiles as a band;
-* two grid keys: ``stability_map.png``: a heatmap of the median time to
-  consensus over the repeats, each cell annotated with it and with how many
-  repeats converged; cells where a run diverged are hatched and marked
-  ``diverged``, cells where no run converged within t_final marked ``n.c.``.
+Times to consensus are censored data (a run that did not reach 1e-3 rad by its
+horizon T took longer than T): every figure shows their Kaplan-Meier median and
+quartiles (:func:`lagcons.study.table.cell_statistics`), never the median of the
+runs that converged, and says where only a lower bound (">= T") is known.
+
+* one grid key: ``time_to_consensus_vs_<key>.png`` (median and quartiles; a
+  median known only as a lower bound is an open triangle at it),
+  ``final_consensus_error_vs_<key>.png`` and ``peak_torque_max_vs_<key>.png``
+  (median and quartiles over the runs that finished);
+* two grid keys: ``stability_map.png``: beside each other, the median time to
+  consensus and the median peak torque per cell, each cell with its quartiles
+  and its run count; the time's colour scale runs from 0 to the horizon (a
+  cell not reached by half its runs is at the top, marked ">="), the torque's
+  from 0 to the largest median, both stated on their colour bars; cells where
+  a run failed or diverged are hatched in red and say how many.
 
 Other designs (no grid key, more than two, samples) get no figure.
 """
@@ -22,11 +31,11 @@ import numpy as np
 
 __all__ = ["save_study_figures"]
 
+#: the 1-D figures beside the time to consensus: (metric, axis label, log scale)
 _METRICS_1D = (
-    ("time_to_consensus", "time to consensus (1e-3 rad) [s]", False),
     ("final_consensus_error", "final consensus error [rad]", True),
+    ("peak_torque_max", "peak torque (max over robots) [N m]", False),
 )
-
 
 #: Units of the scenario keys a study varies, by the key's last part.
 _UNITS = {
@@ -67,6 +76,235 @@ def _levels(df: Any, key: str) -> list[Any]:
     return list(dict.fromkeys(df.sort_values("index")[key].tolist()))
 
 
+def _cells(df: Any, keys: list[str]) -> Any:
+    from .table import cell_statistics
+
+    return cell_statistics(df, keys)
+
+
+def _spread(row: Any) -> str:
+    """``"[15.0, 22.1]"`` (the quartiles of the time), with ">=" where only a bound is known."""
+    q1 = f"{row.q1_time:.1f}" if row.q1_known else f">={row.q1_time:.0f}"
+    q3 = f"{row.q3_time:.1f}" if row.q3_known else f">={row.q3_time:.0f}"
+    return f"[{q1}, {q3}]"
+
+
+def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Path]:
+    cells = _cells(df, [key])
+    levels = list(cells[key])
+    numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in levels)
+    x = np.array(levels, dtype=float) if numeric else np.arange(len(levels), dtype=float)
+    out = []
+    # the time: Kaplan-Meier median and quartiles; a lower bound drawn open, at the bound
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    med = cells["median_time"].to_numpy(float)
+    known = cells["median_known"].to_numpy(bool)
+    ax.fill_between(
+        x,
+        cells["q1_time"].to_numpy(float),
+        cells["q3_time"].to_numpy(float),
+        alpha=0.3,
+        label="quartiles (Kaplan-Meier)",
+    )
+    ax.plot(x, med, "-", color="tab:blue", lw=1.0)
+    ax.plot(x[known], med[known], "o", color="tab:blue", label="median (Kaplan-Meier)")
+    if (~known).any():
+        ax.plot(
+            x[~known],
+            med[~known],
+            "^",
+            mfc="white",
+            color="tab:blue",
+            ms=8,
+            label="median >= this (not reached by half the runs)",
+        )
+    horizon = float(np.nanmax(cells["horizon"].to_numpy(float)))
+    if math.isfinite(horizon):
+        ax.axhline(horizon, color="0.4", lw=0.8, ls="--", label=f"horizon {horizon:g} s")
+    for xv, row in zip(x, cells.itertuples(index=False)):
+        notes = [f"{row.censored} > {row.horizon:g} s"] if row.censored else []
+        notes += [f"{row.failed} failed"] if row.failed else []
+        if notes:
+            ax.annotate(
+                ", ".join(notes),
+                (xv, row.median_time),
+                textcoords="offset points",
+                xytext=(0, 9),
+                ha="center",
+                fontsize=7,
+                color="tab:red",
+            )
+    ax.set_ylim(0.0, (horizon if math.isfinite(horizon) else np.nanmax(med)) * 1.08)
+    _label_1d(ax, cells, x, levels, numeric, key)
+    ax.set_ylabel("time to consensus (1e-3 rad) [s]")
+    ax.set_title(
+        f"{name}: time to consensus vs {key}\n"
+        "runs that did not reach it by the horizon count as longer",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out.append(_save(fig, folder / f"time_to_consensus_vs_{_file_key(key)}.png"))
+    plt.close(fig)
+    for metric, label, log in _METRICS_1D:
+        fig, ax = plt.subplots(figsize=(6.4, 4.2))
+        stats = []
+        for v in levels:
+            cell = df[(df[key] == v) & df["status"].eq("ok")]
+            vals = cell[metric].astype(float).to_numpy()
+            vals = vals[np.isfinite(vals)]
+            stats.append(np.quantile(vals, [0.25, 0.5, 0.75]) if vals.size else [math.nan] * 3)
+        q = np.array(stats, dtype=float).reshape(-1, 3)
+        ax.fill_between(x, q[:, 0], q[:, 2], alpha=0.3, label="quartiles over the runs")
+        ax.plot(x, q[:, 1], "o-", label="median")
+        if log:
+            ax.set_yscale("log")
+            _decade_ticks(ax)
+        else:
+            ax.set_ylim(0.0, np.nanmax(q[:, 2]) * 1.08 if np.isfinite(q).any() else 1.0)
+        _label_1d(ax, cells, x, levels, numeric, key)
+        ax.set_ylabel(label)
+        ax.set_title(f"{name}: {metric} vs {key}", fontsize=10)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        out.append(_save(fig, folder / f"{metric}_vs_{_file_key(key)}.png"))
+        plt.close(fig)
+    return out
+
+
+def _label_1d(ax: Any, cells: Any, x: np.ndarray, levels: list, numeric: bool, key: str) -> None:
+    if not numeric:
+        ax.set_xticks(x, [str(v) for v in levels])
+    ax.set_xlabel(_axis_label(key) + "; runs per point: " + _counts(cells["runs"]))
+    ax.grid(True, which="both", alpha=0.3)
+
+
+def _counts(runs: Any) -> str:
+    values = sorted({int(r) for r in runs})
+    return str(values[0]) if len(values) == 1 else f"{values[0]}-{values[-1]}"
+
+
+def _decade_ticks(ax: Any) -> None:
+    """A tick and a label at every decade of a log axis."""
+    from matplotlib.ticker import LogLocator
+
+    ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=100))
+    ax.yaxis.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(2, 10)), numticks=100))
+
+
+def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: Any) -> Path:
+    cells = _cells(df, [ykey, xkey])
+    ys, xs = _levels(df, ykey), _levels(df, xkey)
+    shape = (len(ys), len(xs))
+    med = np.full(shape, np.nan)
+    peak = np.full(shape, np.nan)
+    bound = np.zeros(shape, dtype=bool)
+    failed = np.zeros(shape, dtype=int)
+    t_text = [["" for _ in xs] for _ in ys]
+    p_text = [["" for _ in xs] for _ in ys]
+    for row in cells.itertuples(index=False):
+        a, b = ys.index(row[0]), xs.index(row[1])
+        med[a, b], peak[a, b] = row.median_time, row.peak_torque_median
+        bound[a, b] = not row.median_known
+        failed[a, b] = row.failed
+        ok = row.runs - row.failed
+        runs = f"{row.runs} runs" + (
+            f", {row.censored} > {row.horizon:g} s" if row.censored else ""
+        )
+        if ok:
+            med_text = (
+                f"{row.median_time:.1f} s" if row.median_known else f">= {row.median_time:g} s"
+            )
+            t_text[a][b] = f"{med_text}\n{_spread(row)}\n{runs}"
+            p_text[a][b] = (
+                f"{row.peak_torque_median:.3g} N m\n"
+                f"[{row.peak_torque_q1:.3g}, {row.peak_torque_q3:.3g}]"
+            )
+        if row.failed:
+            what = f"{row.failed}/{row.runs} failed" if row.failed < row.runs else "all failed"
+            t_text[a][b] = (t_text[a][b] + "\n" if t_text[a][b] else "") + what
+            p_text[a][b] = (p_text[a][b] + "\n" if p_text[a][b] else "") + what
+    horizon = float(np.nanmax(cells["horizon"].to_numpy(float)))
+    if not math.isfinite(horizon):
+        horizon = float(np.nanmax(med)) if np.isfinite(med).any() else 1.0
+    width = 1.7 * len(xs) + 2.4
+    fig, axes = plt.subplots(1, 2, figsize=(2 * width, 1.15 * len(ys) + 2.4))
+    panels = (
+        (
+            axes[0],
+            med,
+            t_text,
+            "viridis",
+            horizon,
+            f"median time to 1e-3 rad [s] (Kaplan-Meier); scale 0 to the horizon {horizon:g} s",
+            "median time to consensus (1e-3 rad) [quartiles], runs",
+        ),
+        (
+            axes[1],
+            peak,
+            p_text,
+            "magma",
+            float(np.nanmax(peak)) if np.isfinite(peak).any() else 1.0,
+            "median peak torque [N m] (max over robots); scale from 0",
+            "median peak torque [quartiles]",
+        ),
+    )
+    for ax, values, text, cmap_name, top, bar_label, title in panels:
+        cmap = plt.get_cmap(cmap_name).with_extremes(bad="lightgray")
+        im = ax.imshow(
+            np.ma.masked_invalid(values),
+            cmap=cmap,
+            aspect="auto",
+            origin="lower",
+            vmin=0.0,
+            vmax=top,
+        )
+        for a in range(len(ys)):
+            for b in range(len(xs)):
+                if failed[a, b]:
+                    ax.add_patch(
+                        plt.Rectangle(
+                            (b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0
+                        )
+                    )
+                if values is med and bound[a, b]:
+                    ax.add_patch(
+                        plt.Rectangle(
+                            (b - 0.5, a - 0.5),
+                            1,
+                            1,
+                            fill=False,
+                            hatch="//",
+                            edgecolor="white",
+                            lw=0,
+                        )
+                    )
+                ax.text(
+                    b,
+                    a,
+                    text[a][b],
+                    ha="center",
+                    va="center",
+                    fontsize=7.5,
+                    bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.8, "lw": 0},
+                )
+        ax.set_xticks(range(len(xs)), [str(v) for v in xs])
+        ax.set_yticks(range(len(ys)), [str(v) for v in ys])
+        ax.set_xlabel(_axis_label(xkey))
+        ax.set_ylabel(_axis_label(ykey))
+        ax.set_title(title, fontsize=9)
+        fig.colorbar(im, ax=ax, label=bar_label, fraction=0.05, pad=0.02)
+    fig.suptitle(
+        f"{name}: runs that did not reach 1e-3 rad by the horizon count as longer "
+        "(white hatch: the median is only a lower bound); red hatch: a run failed or diverged",
+        fontsize=9,
+    )
+    fig.tight_layout()
+    path = _save(fig, folder / "stability_map.png")
+    plt.close(fig)
+    return path
+
+
 def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
     """Draw the figures of a study table (:func:`~lagcons.study.load_study`) into ``folder``.
 
@@ -80,96 +318,9 @@ def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
 
     grid = list(df.attrs.get("axes", {}).get("grid", []))
     sample = list(df.attrs.get("axes", {}).get("sample", []))
-    out: list[Path] = []
     name = df.attrs.get("name") or "study"
     if sample or len(grid) not in (1, 2) or any(k not in df for k in grid):
-        return out
+        return []
     if len(grid) == 1:
-        key = grid[0]
-        levels = _levels(df, key)
-        x = np.arange(len(levels), dtype=float)
-        numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in levels)
-        xpos = np.array(levels, dtype=float) if numeric else x
-        for metric, label, log in _METRICS_1D:
-            fig, ax = plt.subplots(figsize=(6, 4))
-            med_1d: list[float] = []
-            q1: list[float] = []
-            q3: list[float] = []
-            for v in levels:
-                vals = df.loc[df[key] == v, metric].astype(float).to_numpy()
-                vals = vals[np.isfinite(vals)]
-                med_1d.append(float(np.median(vals)) if vals.size else math.nan)
-                q1.append(float(np.quantile(vals, 0.25)) if vals.size else math.nan)
-                q3.append(float(np.quantile(vals, 0.75)) if vals.size else math.nan)
-            ax.fill_between(xpos, q1, q3, alpha=0.3, label="quartiles over repeats")
-            ax.plot(xpos, med_1d, "o-", label="median")
-            if not numeric:
-                ax.set_xticks(x, [str(v) for v in levels])
-            if log:
-                ax.set_yscale("log")
-            ax.set_xlabel(_axis_label(key))
-            ax.set_ylabel(label)
-            ax.set_title(f"{name}: {metric} vs {key}")
-            ax.legend()
-            fig.tight_layout()
-            out.append(_save(fig, Path(folder) / f"{metric}_vs_{_file_key(key)}.png"))
-            plt.close(fig)
-        return out
-
-    ykey, xkey = grid  # first grid key on the rows, second on the columns
-    ys, xs = _levels(df, ykey), _levels(df, xkey)
-    med = np.full((len(ys), len(xs)), np.nan)
-    text = [["" for _ in xs] for _ in ys]
-    diverged = np.zeros_like(med, dtype=bool)
-    for a, yv in enumerate(ys):
-        for b, xv in enumerate(xs):
-            cell = df[(df[ykey] == yv) & (df[xkey] == xv)]
-            n = len(cell)
-            ttc = cell["time_to_consensus"].astype(float).to_numpy()
-            conv = int(np.isfinite(ttc).sum())
-            div = int((cell["diverged"].astype(bool) | (cell["status"] != "ok")).sum())
-            diverged[a, b] = div > 0
-            if conv:
-                med[a, b] = float(np.median(ttc[np.isfinite(ttc)]))
-            if conv == n and n:
-                text[a][b] = f"{med[a, b]:.1f} s"
-            elif conv:
-                text[a][b] = f"{med[a, b]:.1f} s\n{conv}/{n} conv."
-            else:
-                text[a][b] = "n.c."
-            if div:
-                text[a][b] += f"\n{div}/{n} diverged" if div < n else "\ndiverged"
-    fig, ax = plt.subplots(figsize=(1.6 * len(xs) + 2.5, 0.9 * len(ys) + 2.0))
-    cmap = plt.get_cmap("viridis").with_extremes(bad="lightgray")
-    im = ax.imshow(np.ma.masked_invalid(med), cmap=cmap, aspect="auto", origin="lower")
-    for a in range(len(ys)):
-        for b in range(len(xs)):
-            if diverged[a, b]:
-                ax.add_patch(
-                    plt.Rectangle(
-                        (b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0
-                    )
-                )
-            ax.text(
-                b,
-                a,
-                text[a][b],
-                ha="center",
-                va="center",
-                fontsize=7,
-                bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.75, "lw": 0},
-            )
-    ax.set_xticks(range(len(xs)), [str(v) for v in xs])
-    ax.set_yticks(range(len(ys)), [str(v) for v in ys])
-    ax.set_xlabel(_axis_label(xkey))
-    ax.set_ylabel(_axis_label(ykey))
-    ax.set_title(
-        f"{name}: median time to consensus (1e-3 rad)\n"
-        "gray n.c.: no repeat converged within t_final; red hatch: a run diverged or failed",
-        fontsize=9,
-    )
-    fig.colorbar(im, ax=ax, label="median time to consensus [s]")
-    fig.tight_layout()
-    out.append(_save(fig, Path(folder) / "stability_map.png"))
-    plt.close(fig)
-    return out
+        return _figures_1d(df, grid[0], Path(folder), name, plt)
+    return [_stability_map(df, grid[0], grid[1], Path(folder), name, plt)]

@@ -49,19 +49,35 @@ class StudyResult:
 
 
 def run_metrics(
-    trajectory: Any, *, predict_decay: bool = False, topology: Any = None
+    trajectory: Any,
+    *,
+    fit_decay: bool = False,
+    topology: Any = None,
+    step_check: Any = None,
 ) -> dict[str, Any]:
     """The metrics of one run, JSON-compatible (NaN for what does not apply).
 
     ``final_consensus_error`` [rad], ``time_to_consensus`` (1e-3 rad, and stay;
-    NaN when never) [s], ``converged``, ``final_velocity_norm`` [rad/s],
+    NaN when never: the run is *censored* at its ``horizon`` [s], the time is
+    longer than it, see :func:`lagcons.study.table.censored_times`),
+    ``converged``, ``horizon`` [s], ``final_velocity_norm`` [rad/s],
     ``peak_torque`` (per robot, max over time and joints) [N m] and
     ``peak_torque_max``, ``consensus_value`` (m,) [rad], the L2 / L_inf norms of
-    :func:`lagcons.analysis.signal_norms`, ``decay_rate`` (measured, 1/s) and,
-    with ``predict_decay``, ``l2_predicted`` / ``l1_predicted`` (eq. (9) for
-    ``topology`` over the run's horizon).
+    :func:`lagcons.analysis.signal_norms`, ``decay_rate`` (measured on the
+    consensus error, 1/s) and, with ``fit_decay``, ``l2_fitted`` / ``l1_fitted``
+    (eq. (9) fitted to Phi of ``topology`` over the run's horizon: a fit, not a
+    prediction) beside ``phi_decay_rate`` (-log |Phi(T, 0)| / T, measured over the
+    horizon T). With ``step_check`` (a :class:`~lagcons.sim.step_check.StepCheck`
+    of the run): ``step_max_dq`` (max |q(dt) - q(dt/2)| [rad]), ``step_ok``, and the
+    dt/2 run's ``time_to_consensus_half`` [s], ``peak_torque_max_half`` [N m] and
+    ``final_consensus_error_half`` [rad].
     """
-    from ..analysis import fit_decay_bound, measured_decay_rate, signal_norms
+    from ..analysis import (
+        fit_decay_bound,
+        long_run_decay_rate,
+        measured_decay_rate,
+        signal_norms,
+    )
     from ..sim.summary import summarize
 
     summary = summarize(trajectory)
@@ -70,6 +86,7 @@ def run_metrics(
         "final_consensus_error": summary["final_consensus_error"],
         "time_to_consensus": math.nan if ttc is None else float(ttc),
         "converged": ttc is not None,
+        "horizon": float(trajectory.t[-1]),
         "final_velocity_norm": summary["final_velocity_norm"],
         "peak_torque": summary["peak_torque"],
         "peak_torque_max": max(summary["peak_torque"]),
@@ -77,15 +94,27 @@ def run_metrics(
         **signal_norms(trajectory),
         "decay_rate": measured_decay_rate(trajectory),
     }
-    if predict_decay:
+    if fit_decay:
         bound = fit_decay_bound(topology, float(trajectory.t[-1]))
-        row["l2_predicted"], row["l1_predicted"] = bound.l2, bound.l1
+        row["l2_fitted"], row["l1_fitted"] = bound.l2, bound.l1
+        row["phi_decay_rate"] = long_run_decay_rate(topology, float(trajectory.t[-1]))
+    if step_check is not None:
+        head = step_check.headline
+        ttc_half = head["time_to_1e-3"][1]
+        row.update(
+            step_max_dq=step_check.max_q_difference,
+            step_ok=step_check.ok,
+            time_to_consensus_half=math.nan if ttc_half is None else float(ttc_half),
+            peak_torque_max_half=head["peak_torque_max"][1],
+            final_consensus_error_half=head["final_consensus_error"][1],
+        )
     return row
 
 
 _METRIC_KEYS = (
     "final_consensus_error",
     "time_to_consensus",
+    "horizon",
     "final_velocity_norm",
     "peak_torque_max",
     "s_L2",
@@ -103,7 +132,7 @@ def execute_run(
     document: dict[str, Any],
     scenario_path: str,
     run_id: str,
-    predict_decay: bool,
+    fit_decay: bool,
     trajectories: int = 0,
 ) -> dict[str, Any]:
     """Run one study run (on a Dask worker) and return its row; never raises for the run.
@@ -139,7 +168,22 @@ def execute_run(
         # one thread per run: the study already runs one worker process per core
         kwargs = {"threads": 1, **built.simulate_kwargs}
         traj = simulate(built.robots, built.controller, built.topology, progress=False, **kwargs)
-        row.update(run_metrics(traj, predict_decay=predict_decay, topology=built.topology))
+        step = None
+        if scenario.check_step is not False:
+            from ..sim.step_check import check_step
+
+            window = None if scenario.check_step is True else float(scenario.check_step)
+            step = check_step(
+                built.robots,
+                built.controller,
+                built.topology,
+                trajectory=traj,
+                window=window,
+                warn=False,
+                progress=False,
+                **kwargs,
+            )
+        row.update(run_metrics(traj, fit_decay=fit_decay, topology=built.topology, step_check=step))
         if trajectories:
             row["_trajectory"] = traj.decimate(trajectories).to_npz_bytes()
         row["versions"] = json.dumps(traj.settings.get("versions", {}), sort_keys=True, default=str)
@@ -369,7 +413,7 @@ def run_study(
                     dict(run.document),
                     str(study.scenario_path),
                     run.run_id,
-                    study.predict_decay,
+                    study.fit_decay,
                     study.trajectories,
                     key=f"lagcons-run-{run.run_id}",
                     pure=False,

@@ -4,7 +4,8 @@ The format (TOML; see :mod:`lagcons.study`)::
 
     scenario = "paper_switching_delays"   # a shipped scenario name, or a path (from this file)
     name = "delay_alpha"                  # default: the file's stem
-    predict_decay = false                 # also record the predicted l2 of eq. (9) per run
+    fit_decay = false                     # also record eq. (9)'s l1, l2 fitted to Phi per run
+                                          #   (former name: predict_decay)
     trajectories = 0                      # N > 0: keep each run's trajectory, one sample in N,
                                           #   as runs/<run id>.npz (off by default)
     t_final = 40.0                        # any scenario key may be overridden, top level ...
@@ -59,7 +60,16 @@ else:  # pragma: no cover - exercised on 3.10 only
 __all__ = ["Run", "Study", "read_study", "apply_overrides"]
 
 #: the keys of a study file that are not scenario overrides
-STUDY_KEYS = ("scenario", "name", "predict_decay", "trajectories", "grid", "repeat", "sample")
+STUDY_KEYS = (
+    "scenario",
+    "name",
+    "fit_decay",
+    "predict_decay",  # fit_decay's former name, still read
+    "trajectories",
+    "grid",
+    "repeat",
+    "sample",
+)
 _SAMPLE_KEYS = ("count", "seed")
 _DISTRIBUTIONS = ("uniform", "log_uniform")
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
@@ -97,7 +107,8 @@ class Study:
     sample: Mapping[str, tuple[str, float, float]]
     sample_count: int
     sample_seed: int
-    predict_decay: bool
+    #: record eq. (9)'s l1, l2 fitted to Phi(t, t0) per run (``fit_decay``)
+    fit_decay: bool
     #: 0: no trajectories kept; N >= 1: each run's trajectory, one sample in N, in runs/.
     trajectories: int
     runs: tuple[Run, ...]
@@ -324,9 +335,17 @@ def read_study(path: str | os.PathLike[str]) -> Study:
             keep_every,
             "0 (off) or N >= 1: keep one sample in N of each run",
         )
-    predict = doc.get("predict_decay", False)
+    if "fit_decay" in doc and "predict_decay" in doc:
+        r.error(
+            "fit_decay and its former name predict_decay are both given",
+            "predict_decay",
+            doc["predict_decay"],
+            "fit_decay only",
+        )
+    fit_key = "predict_decay" if "predict_decay" in doc else "fit_decay"
+    predict = doc.get(fit_key, False)
     if not isinstance(predict, bool):
-        r.error(f"{predict!r} is not true or false", "predict_decay", predict, "true or false")
+        r.error(f"{predict!r} is not true or false", fit_key, predict, "true or false")
 
     overrides = _flatten({k: v for k, v in doc.items() if k not in STUDY_KEYS})
     tables: dict[str, dict[str, tuple[Any, ...]]] = {}
@@ -474,7 +493,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         "grid": grid,
         "repeat": repeat,
         "sample": {"count": count, "seed": seed, "keys": sample},
-        "predict_decay": predict,
+        "predict_decay": predict,  # fit_decay's former name: kept, so digests do not change
         "trajectories": keep_every,
     }
     digest = hashlib.sha256(_canonical(digest_doc).encode()).hexdigest()
@@ -488,7 +507,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         sample=sample,
         sample_count=count,
         sample_seed=seed,
-        predict_decay=predict,
+        fit_decay=predict,
         trajectories=keep_every,
         runs=tuple(runs),
         digest=digest,
