@@ -52,6 +52,7 @@ from ..errors import (
     URDFParseError,
 )
 from .base_parameters import BaseParameters, find_base_parameters
+from .basis import BoundBasis, ParameterBasis
 from .example_robots import example_robot
 from .urdf import UrdfJoint, UrdfSource, read_urdf
 
@@ -241,6 +242,7 @@ class Robot:
         base: BaseParameters | None = None,
         nominal_full_parameters: np.ndarray | None = None,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> None:
         """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
         self.name = name
@@ -256,6 +258,7 @@ class Robot:
         self._set_structural_zeros(structural_zeros)
         self._set_parameterisation(parameterization, base, nominal_full_parameters)
         self._set_layout()
+        self._set_basis(basis)
 
     # ------------------------------------------------------------------ construction steps
     def _set_models(
@@ -462,6 +465,31 @@ class Robot:
         self._shape = (m, self.n_parameters)
         self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
 
+    def _set_basis(self, basis: ParameterBasis | str | None) -> None:
+        """The user's basis of the identifiable parameters (checked to span them), or None."""
+        from .basis import ParameterBasis, basis_by_name
+
+        with blame("basis"):
+            if isinstance(basis, str):
+                basis = basis_by_name(basis, self)
+            if basis is not None and not isinstance(basis, ParameterBasis):
+                raise InvalidArgumentError(
+                    f"{self.name}: basis = {basis!r} is not a ParameterBasis nor a basis name",
+                    value=basis,
+                    valid="None, a lagcons.models.basis.ParameterBasis or a name ('slotine_li')",
+                )
+        #: The basis the adaptive gain is written in (:mod:`lagcons.models.basis`), checked
+        #: against this robot; None: the structural base parameters themselves.
+        self.basis: BoundBasis | None = None if basis is None else basis.bind(self)
+
+    @property
+    def parameters_in_basis(self) -> np.ndarray:
+        """The true parameters in :attr:`basis` (theta = T theta_full); :attr:`parameters`
+        when there is none."""
+        if self.basis is None:
+            return self.parameters
+        return _read_only(self.basis.from_base(self.parameters))
+
     def _set_layout(self) -> None:
         """The regressor's assembly (:class:`RegressorLayout`), for batched evaluation."""
         idx = {
@@ -510,6 +538,7 @@ class Robot:
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> Robot:
         """Load a robot from a URDF file or URDF text.
 
@@ -554,6 +583,15 @@ class Robot:
             ``"link2.mcy"``) that are zero by construction, e.g. a link's centre
             of mass on its axis: the base set drops them (``theta_base`` does not
             estimate them). Each must be 0 in the model, or the load is refused.
+        basis:
+            The basis an adaptive gain Gamma is written in
+            (:class:`lagcons.models.basis.ParameterBasis`, or a name of
+            :data:`lagcons.models.basis.BASES` such as ``"slotine_li"``); checked to
+            span the identifiable parameters (else the load is refused naming the row
+            at fault). The robot still simulates in its base parameters:
+            :attr:`basis` maps between them and :func:`lagcons.models.basis.gains_in_base`
+            gives the gain the controllers take. Default None: Gamma is in the base
+            parameters.
         """
         _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
         _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
@@ -661,6 +699,7 @@ class Robot:
             friction_velocity=friction_velocity,
             joint_terms=joint_terms,
             structural_zeros=structural_zeros,
+            basis=basis,
         )
 
     @classmethod
@@ -678,6 +717,7 @@ class Robot:
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> Robot:
         """Load a model of the example-robot-data package by name (ur5, panda, kinova, ...).
 
@@ -699,6 +739,7 @@ class Robot:
             joint_terms=joint_terms,
             load_geometry=load_geometry,
             structural_zeros=structural_zeros,
+            basis=basis,
         )
 
     @staticmethod
@@ -834,7 +875,16 @@ class Robot:
             base=self._base,
             nominal_full_parameters=self.nominal_full_parameters,
             structural_zeros=self.structural_zeros,
+            basis=None if self.basis is None else self.basis.basis,
         )
+
+    def with_basis(self, basis: ParameterBasis | str | None) -> Robot:
+        """The same robot with another :attr:`basis` (checked, as in :meth:`from_urdf`)."""
+        import copy
+
+        out = copy.copy(self)
+        out._set_basis(basis)
+        return out
 
     # ------------------------------------------------------------------ properties
     @property

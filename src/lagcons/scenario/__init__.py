@@ -50,6 +50,9 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     plane = "horizontal"              # paper_arm only: the paper's form (3 parameters), or
                                       #   "vertical" (default; the gravity variant, 6)
     structural_zeros = ["link2.mcy"]  # full parameters zero by construction (dropped from the base)
+    basis = "structural"              # the basis [controller] Gamma is written in: "structural"
+                                      #   (lagcons's base parameters) or "slotine_li" (the textbook
+                                      #   a1, a2, a3 of the horizontal paper arms)
 
     [topology]                        # required
     kind = "random"                   # "fixed", "schedule" or "random"

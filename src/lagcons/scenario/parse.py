@@ -78,6 +78,7 @@ _ROBOT_KEYS = (
     "armature",
     "plane",
     "structural_zeros",
+    "basis",
 )
 _BASE_KEYS = ("xyz", "rpy")
 _PERTURB_KEYS = ("spread", "seed")
@@ -133,6 +134,8 @@ class RobotSpec:
     armature: float | tuple[float, ...] | None = None
     plane: Literal["horizontal", "vertical"] = "vertical"
     structural_zeros: tuple[str, ...] = ()
+    #: the basis Gamma is written in (lagcons.models.basis.BASES): "structural" or "slotine_li"
+    basis: str = "structural"
 
 
 class _FleetOptions(TypedDict):
@@ -141,6 +144,7 @@ class _FleetOptions(TypedDict):
     gravity: tuple[float, float, float]
     parameterization: Literal["base", "full"]
     armature: float | tuple[float, ...] | None
+    basis: str | None
 
 
 @dataclass(frozen=True)
@@ -250,6 +254,7 @@ class Scenario:
                 "gravity": self.gravity,
                 "parameterization": spec.parameterization,
                 "armature": spec.armature,
+                "basis": None if spec.basis == "structural" else spec.basis,
             }
             try:
                 zeros = spec.structural_zeros
@@ -279,7 +284,7 @@ class Scenario:
             except LagconsError as exc:
                 if exc.argument == "gravity":
                     key, value = "gravity", list(self.gravity)
-                elif exc.argument in ("locked_joints", "armature", "structural_zeros"):
+                elif exc.argument in ("locked_joints", "armature", "structural_zeros", "basis"):
                     key, value = f"{spec.key}.{exc.argument}", getattr(spec, exc.argument)
                 else:  # the model itself (file, example name, mimic joints, inertias...)
                     key, value = f"{spec.key}.{kind}", what
@@ -330,6 +335,7 @@ class Scenario:
         from ..control.dynamic_feedback import DynamicFeedbackConsensus
         from ..control.pd import PDConsensus
         from ..control.static_feedback import StaticFeedbackConsensus
+        from ..models.basis import gains_in_base
 
         c = self.controller
         kind = c["kind"]
@@ -344,9 +350,11 @@ class Scenario:
                 controller: Any = PDConsensus(c["Kp"], c["Kd"], gravity_model=gravity_model)
             elif kind == "static_feedback":
                 theta0 = None if c["theta_hat0"] == "zeros" else "nominal"
-                controller = StaticFeedbackConsensus(c["alpha"], c["K"], c["Gamma"], theta0)
+                gamma = gains_in_base(robots, c["Gamma"])  # Gamma is in the robots' bases
+                controller = StaticFeedbackConsensus(c["alpha"], c["K"], gamma, theta0)
             else:
-                controller = DynamicFeedbackConsensus(c["alpha"], c["K"], c["Gamma"])
+                gamma = gains_in_base(robots, c["Gamma"])
+                controller = DynamicFeedbackConsensus(c["alpha"], c["K"], gamma)
             if isinstance(controller, DynamicFeedbackConsensus):
                 controller.bind([r.dof for r in robots], [r.n_parameters for r in robots])
             else:
@@ -931,9 +939,17 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     armature=armature,
                     plane=plane,
                     structural_zeros=tuple(zeros),
+                    basis=_basis_name(r, t, key),
                 )
             )
     return out
+
+
+def _basis_name(r: _Reader, t: dict[str, Any], key: str) -> str:
+    """``basis``: a name of lagcons.models.basis.BASES (checked against the robot on build)."""
+    from ..models.basis import BASES
+
+    return r.choice(t.get("basis", "structural"), f"{key}.basis", list(BASES))
 
 
 def _per_copy(

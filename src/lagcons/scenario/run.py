@@ -120,6 +120,9 @@ def run_scenario(
         summary["scenario"] = scenario.name
         summary["scenario_dir"] = str(scenario.path.parent.resolve())
         summary["connectivity_ok"] = bool(report.ok)
+        summary["parameter_basis"] = [
+            "structural" if r.basis is None else r.basis.name for r in built.robots
+        ]
         text = format_summary(summary)
 
         traj.save(staging / "trajectory.npz")

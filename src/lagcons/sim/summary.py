@@ -77,6 +77,9 @@ def format_summary(summary: dict[str, Any]) -> str:
         ),
         ("final max speed (norm of v_i)", f"{summary['final_velocity_norm']:.3g} rad/s"),
     ]
+    if summary.get("parameter_basis"):
+        bases = sorted(set(summary["parameter_basis"]))
+        rows.append(("basis of Gamma (parameters)", ", ".join(bases)))
     for name, peak in zip(summary["robots"], summary["peak_torque"]):
         rows.append((f"peak torque {name}", f"{peak:.3g} N m"))
     if summary.get("step_check"):
