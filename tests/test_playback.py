@@ -409,7 +409,7 @@ def test_page_manifest_holds_graphs_colours_and_options(tmp_path, fleet, paper_r
         for a in paper_run.graph_adjacency
     ]
     assert [sorted(g) for g in manifest["graph_edges"]] == expected
-    assert [r["colour"] for r in manifest["robots"]][:2] == ["#1f77b4", "#ff7f0e"]
+    assert [r["colour"] for r in manifest["robots"]][:2] == ["#0072b2", "#e69f00"]  # Okabe-Ito
     assert (manifest["loop"], manifest["autoplay"], manifest["view"]) == (True, False, "top")
     assert manifest["delays"] is None
     assert 'id="lagcons-time"' in text and 'id="lagcons-legend"' in text

@@ -135,7 +135,13 @@ def run_scenario(
             from ..viz.plots import save_run_figures
 
             _say(quiet, "writing figures ...")
-            save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
+            save_run_figures(  # force: our own staging folder
+                traj,
+                staging,
+                title=scenario.name,
+                force=True,
+                base_placements=built.base_placements,
+            )
         if html:
             from ..viz.playback import export_html
 

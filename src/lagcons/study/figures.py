@@ -90,6 +90,8 @@ def _spread(row: Any) -> str:
 
 
 def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Path]:
+    from ..viz.plots import decade_ticks
+
     cells = _cells(df, [key])
     levels = list(cells[key])
     numeric = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in levels)
@@ -159,7 +161,7 @@ def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Pa
         ax.plot(x, q[:, 1], "o-", label="median")
         if log:
             ax.set_yscale("log")
-            _decade_ticks(ax)
+            decade_ticks(ax)
         else:
             ax.set_ylim(0.0, np.nanmax(q[:, 2]) * 1.08 if np.isfinite(q).any() else 1.0)
         _label_1d(ax, cells, x, levels, numeric, key)
@@ -182,14 +184,6 @@ def _label_1d(ax: Any, cells: Any, x: np.ndarray, levels: list, numeric: bool, k
 def _counts(runs: Any) -> str:
     values = sorted({int(r) for r in runs})
     return str(values[0]) if len(values) == 1 else f"{values[0]}-{values[-1]}"
-
-
-def _decade_ticks(ax: Any) -> None:
-    """A tick and a label at every decade of a log axis."""
-    from matplotlib.ticker import LogLocator
-
-    ax.yaxis.set_major_locator(LogLocator(base=10.0, numticks=100))
-    ax.yaxis.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(2, 10)), numticks=100))
 
 
 def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: Any) -> Path:

@@ -13,6 +13,13 @@ The paper's Figs. 3-8 (positions, torques) are drawn over the paper's horizon,
 the first :data:`PAPER_HORIZON` s of a run; the convergence figure (beyond the
 paper) over the whole run. Switch instants are the recorded instants at which
 ``graph_index`` changes.
+
+Colours (:mod:`lagcons.viz.palette`, the 3D page's too): Okabe-Ito up to 8
+robots, a viridis ramp beyond; figures of more than :data:`LEGEND_MAX` robots
+replace their robot legend by a colour bar of the robot index. The torques are
+small multiples (one row per robot, both joints, shared axes) beside a zoom on
+the first :data:`ZOOM` s with every switch drawn; the graph figure puts each
+robot where it stands, seen from above (the 3D page's top view: x right, y up).
 """
 
 from __future__ import annotations
@@ -28,9 +35,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
 from ..errors import InvalidArgumentError  # noqa: E402
+from .palette import robot_colours_hex  # noqa: E402
 
 if TYPE_CHECKING:
     from ..sim.trajectory import Trajectory
@@ -47,6 +56,9 @@ __all__ = [
     "RUN_FIGURES",
     "PAPER_HORIZON",
     "ZOOM",
+    "LEGEND_MAX",
+    "node_positions",
+    "decade_ticks",
 ]
 
 RUN_FIGURES = ("graphs.png", "positions.png", "torques.png", "convergence.png")
@@ -57,19 +69,92 @@ PAPER_HORIZON = 20.0
 """[s]: the paper's simulations last 20 s; positions and torques are drawn over it."""
 ZOOM = 1.0
 """[s]: the torque figure's zoom panels show the first ``ZOOM`` s, every switch marked."""
+LEGEND_MAX = 10
+"""Robots up to which a figure lists them in a legend; beyond, a colour bar of the index."""
+_JOINT_STYLES = ("-", "--", ":", "-.")
 
 
-def _colours(n: int) -> list[Any]:
-    cmap = plt.get_cmap("tab10")
-    return [cmap(i % 10) for i in range(n)]
+def _colours(n: int) -> list[str]:
+    return robot_colours_hex(n)
 
 
-def _draw_digraph(ax: Any, adjacency: np.ndarray, title: str, colours: Sequence[Any]) -> None:
-    """Vertices on a circle (robot 0 at the top, clockwise), arrows j -> i for w_ij > 0."""
+def _robot_key(fig: Any, n: int, names: Sequence[str], *, where: Any) -> None:
+    """Which colour is which robot: a legend (n <= LEGEND_MAX) or a colour bar of the index."""
+    if n <= LEGEND_MAX:
+        colours = _colours(n)
+        handles = [Line2D([], [], color=colours[i], lw=2) for i in range(n)]
+        labels = [f"{i}: {names[i]}" for i in range(n)]
+        where.legend(
+            handles,
+            labels,
+            title="robot $i$",
+            fontsize=8,
+            title_fontsize=8,
+            loc="upper left",
+            bbox_to_anchor=(1.01, 1.0),
+            frameon=False,
+        )
+        return
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import ListedColormap, Normalize
+
+    cmap = ListedColormap(_colours(n))
+    # beside the panel, inside the figure's margin: the panels keep their widths
+    cax = where.inset_axes((1.015, 0.0, 0.025, 1.0))
+    bar = fig.colorbar(ScalarMappable(Normalize(-0.5, n - 0.5), cmap), cax=cax)
+    bar.set_label(f"robot $i$ (0-{n - 1}, colour by index)", fontsize=8)
+    bar.set_ticks(_thinned(n))
+    bar.ax.tick_params(labelsize=7)
+
+
+def _thinned(n: int, most: int = 8) -> list[int]:
+    """At most ``most`` evenly spread robot indices, 0 and n - 1 included."""
+    return sorted({int(round(x)) for x in np.linspace(0, n - 1, min(n, most))})
+
+
+def node_positions(n: int, base_placements: Any = None) -> np.ndarray:
+    """Where the graph figure draws robot i: its base seen from above, shape (n, 2).
+
+    ``base_placements`` (n, 4, 4) or (n, 3) [m], as the 3D page takes them; None:
+    the page's default circle (robot i at angle 2 pi i / n from +x, counter-clockwise).
+    Scaled so that the farthest robot is at distance 1 from the centre.
+    """
+    if base_placements is None:
+        angles = 2 * np.pi * np.arange(n) / n
+        xy = np.column_stack([np.cos(angles), np.sin(angles)])
+    else:
+        bp = np.asarray(base_placements, dtype=float)
+        xy = bp[:, :2, 3] if bp.ndim == 3 else bp[:, :2]
+        if xy.shape != (n, 2) or not np.all(np.isfinite(xy)):
+            raise InvalidArgumentError(
+                f"base_placements has shape {bp.shape} for {n} robots",
+                value=bp.shape,
+                valid=f"({n}, 4, 4) transforms or ({n}, 3) positions [m]",
+            )
+        xy = xy - xy.mean(axis=0)
+    scale = float(np.max(np.linalg.norm(xy, axis=1), initial=0.0))
+    return xy / scale if scale > 0 else xy
+
+
+def _node_radius(xy: np.ndarray) -> float:
+    """Node radius in the figure's units: a third of the closest pair's distance, <= 0.16."""
+    if len(xy) < 2:
+        return 0.16
+    d = np.linalg.norm(xy[:, None] - xy[None], axis=-1)
+    d[np.diag_indices(len(xy))] = np.inf
+    return float(min(0.16, 0.34 * d.min()))
+
+
+def _draw_digraph(
+    ax: Any, adjacency: np.ndarray, title: str, colours: Sequence[Any], xy: np.ndarray
+) -> None:
+    """Vertices at ``xy`` (n, 2) (the robots seen from above), arrows j -> i for w_ij > 0."""
     n = adjacency.shape[0]
-    angles = np.pi / 2 - 2 * np.pi * np.arange(n) / n
-    xy = np.column_stack([np.cos(angles), np.sin(angles)])
-    radius = 0.16
+    radius = _node_radius(xy)
+    size = radius / 0.16  # 1 for small fleets
+    # points per data unit of this axes: the axes spans 2.7 units over its width
+    ax_width_in = ax.get_position().width * ax.figure.get_figwidth()
+    points = ax_width_in * 72 / 2.7
     for i, j in zip(*np.nonzero(adjacency)):
         both = adjacency[j, i] > 0  # a pair of opposite edges: bend them apart
         ax.add_patch(
@@ -77,23 +162,38 @@ def _draw_digraph(ax: Any, adjacency: np.ndarray, title: str, colours: Sequence[
                 xy[j],
                 xy[i],
                 arrowstyle="-|>",
-                mutation_scale=14,
-                lw=1.3,
+                mutation_scale=max(6.0, 14 * size),
+                lw=max(0.6, 1.3 * size),
                 color="0.15",
-                shrinkA=radius * 72 * 1.05,
-                shrinkB=radius * 72 * 1.05,
+                shrinkA=radius * points * 1.05,
+                shrinkB=radius * points * 1.05,
                 connectionstyle=f"arc3,rad={0.18 if both else 0.0}",
                 zorder=1,
             )
         )
+    dark = [_is_dark(c) for c in colours]
     for k in range(n):
         ax.add_patch(Circle(xy[k], radius, facecolor=colours[k], edgecolor="black", zorder=2))
-        ax.text(*xy[k], str(k), ha="center", va="center", fontsize=11, color="white", zorder=3)
+        ax.text(
+            *xy[k],
+            str(k),
+            ha="center",
+            va="center",
+            fontsize=max(5.0, 11 * size),
+            color="white" if dark[k] else "black",
+            zorder=3,
+        )
     ax.set_title(title, fontsize=11)
-    ax.set_xlim(-1.3, 1.3)
-    ax.set_ylim(-1.3, 1.3)
+    ax.set_xlim(-1.35, 1.35)
+    ax.set_ylim(-1.35, 1.35)
     ax.set_aspect("equal")
     ax.axis("off")
+
+
+def _is_dark(colour: str) -> bool:
+    """Whether white text reads on ``colour`` ('#rrggbb'): its luminance below 0.45."""
+    r, g, b = (int(colour[k : k + 2], 16) / 255 for k in (1, 3, 5))
+    return 0.2126 * r + 0.7152 * g + 0.0722 * b < 0.45
 
 
 def _check(trajectory: Trajectory) -> None:
@@ -106,23 +206,32 @@ def _check(trajectory: Trajectory) -> None:
         )
 
 
-def plot_graphs(trajectory: Trajectory) -> Figure:
-    """The possible interaction graphs (the paper's Fig. 1) and their union (Fig. 2)."""
+def plot_graphs(trajectory: Trajectory, *, base_placements: Any = None) -> Figure:
+    """The possible interaction graphs (the paper's Fig. 1) and their union (Fig. 2).
+
+    Each robot is drawn where it stands, seen from above (:func:`node_positions`:
+    ``base_placements`` as given to the 3D page, default its circle), so the
+    figure and the page's top view agree; nodes shrink as the fleet grows.
+    """
     adj = np.asarray(trajectory.graph_adjacency)
     k_graphs, n = adj.shape[0], adj.shape[1]
     cols = k_graphs + 1 if k_graphs > 1 else 1
-    fig, axes = plt.subplots(1, cols, figsize=(2.9 * cols, 3.4), squeeze=False)
+    side = 2.9 if n <= 12 else 3.6
+    fig, axes = plt.subplots(1, cols, figsize=(side * cols, side + 0.7), squeeze=False)
+    fig.subplots_adjust(left=0.01, right=0.99, bottom=0.02, top=0.78, wspace=0.05)
     colours = _colours(n)
+    xy = node_positions(n, base_placements)
     for k in range(k_graphs):
-        _draw_digraph(axes[0, k], adj[k], f"$G_{{{k + 1}}}$", colours)
+        _draw_digraph(axes[0, k], adj[k], f"$G_{{{k + 1}}}$", colours, xy)
     if k_graphs > 1:
-        _draw_digraph(axes[0, -1], (adj > 0).any(axis=0).astype(float), "union", colours)
+        _draw_digraph(axes[0, -1], (adj > 0).any(axis=0).astype(float), "union", colours, xy)
+    where = "on the 3D page's circle" if base_placements is None else "at their bases"
     fig.suptitle(
         "Interaction graphs: an arrow j \u2192 i means robot i receives from robot j\n"
-        "(robots numbered 0\u2013" + f"{n - 1}; the paper's robot k is robot k\u22121 here)",
-        fontsize=10,
+        f"robots seen from above, {where} (x right, y up); robots 0\u2013{n - 1}, "
+        "the paper's robot k is robot k\u22121",
+        fontsize=9,
     )
-    fig.tight_layout(rect=(0, 0, 1, 0.86))
     return fig
 
 
@@ -152,69 +261,37 @@ def _per_joint(
     ylabel: str,
     title: str,
     unit: str,
-    *,
-    zoom: bool = False,
 ) -> Figure:
-    """One row per joint over the paper's horizon; with ``zoom``, a panel on [0, ZOOM] s.
+    """One panel per joint over the paper's horizon, one line per robot (the paper's Figs. 3-4).
 
-    Every axes is labelled (``ax.get_label()``): ``"joint c"`` for the main panel of
-    joint c (1-based, as the paper's q_{i,c}) and ``"zoom joint c"`` for its zoom.
+    Every axes is labelled (``ax.get_label()``): ``"joint c"`` for joint c (1-based,
+    as the paper's q_{i,c}).
     """
     end = _horizon(trajectory)
     t = np.asarray(trajectory.t)[:end]
     values = values[:end]
     n, m = values.shape[1], values.shape[2]
-    switches = switch_instants(trajectory)
-    switches = switches[switches <= t[-1]]
-    cols, ratios = (2, [3.2, 1.0]) if zoom else (1, [1.0])
     fig, axes = plt.subplots(
         m,
-        cols,
-        figsize=(7.0 + 2.4 * (cols - 1), 1.0 + 2.1 * m),
+        1,
+        figsize=(7.6 if n <= LEGEND_MAX else 7.9, 1.0 + 2.1 * m),
         squeeze=False,
-        gridspec_kw={"width_ratios": ratios},
+        sharex=True,
     )
     colours = _colours(n)
-    names = list(trajectory.robot_names)
     for c in range(m):
         ax = axes[c, 0]
         ax.set_label(f"joint {c + 1}")
         for i in range(n):
-            ax.plot(t, values[:, i, c], color=colours[i], lw=1.1, label=f"{i}: {names[i]}")
+            ax.plot(t, values[:, i, c], color=colours[i], lw=1.1)
         ax.set_ylabel(f"${ylabel}_{{i,{c + 1}}}$ [{unit}]")
         ax.set_xlim(t[0], t[-1])
         ax.grid(True, alpha=0.3)
-        if zoom:
-            # the switch instants as a rug along the top edge (x in data, y in axes units)
-            ax.plot(
-                switches,
-                np.full(switches.shape, 0.985),
-                "|",
-                color="0.35",
-                ms=5,
-                mew=0.6,
-                transform=ax.get_xaxis_transform(),
-                label="_switches",
-            )
-            zax = axes[c, 1]
-            zax.set_label(f"zoom joint {c + 1}")
-            near = t <= ZOOM + 1e-9
-            for i in range(n):
-                zax.plot(t[near], values[near, i, c], color=colours[i], lw=1.0)
-            for sw in switches[switches <= ZOOM]:
-                zax.axvline(sw, color="0.55", lw=0.6, ls="-", zorder=0)
-            zax.set_xlim(0.0, min(ZOOM, float(t[-1])))
-            zax.grid(True, axis="y", alpha=0.3)
-            if c == 0:
-                zax.set_title(f"first {min(ZOOM, float(t[-1])):g} s: switches (grey)", fontsize=9)
     axes[-1, 0].set_xlabel("$t$ [s]")
-    if zoom:
-        axes[-1, 1].set_xlabel("$t$ [s]")
-    axes[0, 0].legend(
-        loc="upper right", fontsize=8, ncol=min(n, 3), title="robot $i$", title_fontsize=8
-    )
-    axes[0, 0].set_title(title, fontsize=10)
+    axes[0, 0].set_title(title, fontsize=9)
     fig.tight_layout()
+    fig.subplots_adjust(right=0.78 if n <= LEGEND_MAX else 0.86)
+    _robot_key(fig, n, list(trajectory.robot_names), where=axes[0, 0])
     return fig
 
 
@@ -263,23 +340,144 @@ def plot_positions(trajectory: Trajectory) -> Figure:
 
 
 def plot_torques(trajectory: Trajectory) -> Figure:
-    """Control torques per coordinate, every robot (the paper's Figs. 5, 6).
+    """Control torques as small multiples: one row per robot (the paper's Figs. 5, 6).
 
-    The torques jump at each graph switch: ticks along each panel's top edge
-    mark the switch instants, and a zoom panel per joint shows the first
-    :data:`ZOOM` s with every switch drawn as a grey line.
+    Each row holds robot i's torques (joint 1 solid, joint 2 dashed, ...) over the
+    paper's horizon and, beside it, a zoom on the first :data:`ZOOM` s where every
+    graph switch is a grey line, so that the jump at each switch reads; a strip
+    above the zooms shows which graph is active. All panels share their time axis
+    (per column) and their torque axis, so robots compare at a glance. Fleets of
+    more than 10 robots are laid out in several blocks of rows side by side.
+    Axes labels: ``"robot i"`` (main panel) and ``"zoom robot i"``.
     """
     _check(trajectory)
     note = _horizon_note(trajectory, _horizon(trajectory))
-    return _per_joint(
-        trajectory,
-        np.asarray(trajectory.tau),
-        "\\tau",
-        "Control torques: they jump at each graph switch (ticks on top)\n"
-        f"({_run_label(trajectory)}{note})",
-        "N m",
-        zoom=True,
+    end = _horizon(trajectory)
+    t = np.asarray(trajectory.t)[:end]
+    tau = np.asarray(trajectory.tau)[:end]
+    g = np.asarray(trajectory.graph_index)[:end]
+    n, m = tau.shape[1], tau.shape[2]
+    switches = switch_instants(trajectory)
+    zoom_end = min(ZOOM, float(t[-1]))
+    early = switches[switches <= zoom_end]
+    per_block = min(n, 10)
+    blocks = int(np.ceil(n / per_block))
+    fig = plt.figure(figsize=(9.4 * blocks, 1.95 + 1.05 * per_block))
+    outer = fig.add_gridspec(
+        1,
+        blocks,
+        wspace=0.22,
+        left=0.07 / blocks,
+        right=0.99,
+        top=1 - 1.0 / fig.get_figheight(),
+        bottom=0.5 / fig.get_figheight(),
     )
+    colours = _colours(n)
+    names = list(trajectory.robot_names)
+    main0 = zoom0 = None
+    near = t <= zoom_end + 1e-9
+    top = 1.05 * float(np.max(np.abs(tau), initial=0.0)) or 1.0
+    strip_colours = plt.get_cmap("Set2")
+    for b in range(blocks):
+        rows = list(range(b * per_block, min(n, (b + 1) * per_block)))
+        inner = outer[0, b].subgridspec(
+            per_block + 1,
+            2,
+            width_ratios=[1.35, 1.0],
+            height_ratios=[0.28] + [1.0] * per_block,
+            hspace=0.12,
+            wspace=0.08,
+        )
+        strip = fig.add_subplot(inner[0, 1], sharex=zoom0)
+        strip.set_label(f"graphs block {b}")
+        _draw_graph_strip(strip, t[near], g[near], strip_colours)
+        strip.set_xlim(0.0, zoom_end)
+        for r, i in enumerate(rows):
+            ax = fig.add_subplot(inner[r + 1, 0], sharex=main0, sharey=main0)
+            main0 = main0 or ax
+            zax = fig.add_subplot(inner[r + 1, 1], sharex=zoom0, sharey=main0)
+            zoom0 = zoom0 or zax
+            ax.set_label(f"robot {i}")
+            zax.set_label(f"zoom robot {i}")
+            for c in range(m):
+                style = _JOINT_STYLES[c % len(_JOINT_STYLES)]
+                ax.plot(t, tau[:, i, c], color=colours[i], lw=0.9, ls=style)
+                zax.plot(t[near], tau[near, i, c], color=colours[i], lw=1.0, ls=style)
+            for sw in early:
+                zax.axvline(sw, color="0.6", lw=0.5, zorder=0)
+            ax.axvspan(0.0, zoom_end, color="0.9", zorder=0, lw=0)
+            ax.axhline(0.0, color="0.5", lw=0.5, zorder=0)
+            zax.axhline(0.0, color="0.5", lw=0.5, zorder=0)
+            ax.text(
+                0.995,
+                0.92,
+                f"robot {i}: {names[i]}",
+                transform=ax.transAxes,
+                ha="right",
+                va="top",
+                fontsize=8,
+                color=colours[i] if _is_dark(colours[i]) else "black",
+                bbox={"facecolor": "white", "alpha": 0.8, "lw": 0, "pad": 1},
+            )
+            ax.grid(True, alpha=0.25)
+            zax.grid(True, axis="y", alpha=0.25)
+            zax.tick_params(labelleft=False)
+            if r < len(rows) - 1:
+                ax.tick_params(labelbottom=False)
+                zax.tick_params(labelbottom=False)
+            ax.set_ylabel("N m", fontsize=8)
+        ax.set_xlabel("$t$ [s]")
+        zax.set_xlabel(f"$t$ [s], the first {zoom_end:g} s")
+    assert main0 is not None and zoom0 is not None
+    main0.set_xlim(t[0], t[-1])
+    main0.set_ylim(-top, top)
+    zoom0.set_xlim(0.0, zoom_end)
+    joints = [Line2D([], [], color="0.2", ls=_JOINT_STYLES[c % 4], lw=1.2) for c in range(m)]
+    switch = Line2D([], [], color="0.6", lw=0.8)
+    height = fig.get_figheight()
+    fig.legend(
+        [*joints, switch],
+        [f"joint {c + 1}: $\\tau_{{i,{c + 1}}}$" for c in range(m)] + ["a graph switch"],
+        loc="upper left",
+        ncol=m + 1,
+        fontsize=8,
+        frameon=False,
+        bbox_to_anchor=(0.005, 1 - 0.62 / height),
+    )
+    fig.suptitle(
+        f"Control torques $\\tau_i$ [N m], one row per robot, shared axes; right: the first "
+        f"{zoom_end:g} s (grey band on the left), where each graph switch makes them jump\n"
+        f"({_run_label(trajectory)}{note}; {switches.size} switches)",
+        fontsize=9,
+        x=0.005,
+        y=1 - 0.17 / height,
+        ha="left",
+        va="top",
+    )
+    return fig
+
+
+def _draw_graph_strip(ax: Any, t: np.ndarray, g: np.ndarray, cmap: Any) -> None:
+    """A thin strip: the active graph G_k over the zoom's span, one colour per graph."""
+    starts = np.concatenate([[0], np.flatnonzero(g[1:] != g[:-1]) + 1])
+    ends = np.concatenate([starts[1:], [len(t) - 1]])
+    for a, b in zip(starts, ends):
+        ax.axvspan(t[a], t[b], color=cmap(int(g[a]) % 8), lw=0)
+        if t[b] - t[a] > 0.035 * (t[-1] - t[0]):
+            ax.text(
+                (t[a] + t[b]) / 2,
+                0.5,
+                f"$G_{{{int(g[a]) + 1}}}$",
+                ha="center",
+                va="center",
+                fontsize=6,
+                transform=ax.get_xaxis_transform(),
+            )
+    ax.set_yticks([])
+    ax.tick_params(labelbottom=False, length=0)
+    ax.set_title("active graph", fontsize=7, pad=2)
+    for side in ax.spines.values():
+        side.set_visible(False)
 
 
 def graph_shares(
@@ -359,6 +557,7 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
             ttc, color="tab:red", lw=0.8, ls=":", label=f"below $10^{{-3}}$ from $t$ = {ttc:.2f} s"
         )
     ax.set_ylabel("$\\max_{i,j,k} |q_{i,k} - q_{j,k}|$ [rad]")
+    decade_ticks(ax)
     ax.set_xlim(t[0], t[-1])
     last = "$V_i$" if adaptive else "speeds"
     ax.set_title(
@@ -371,9 +570,17 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     colours = _colours(n)
     for i in range(n):
         if adaptive:
-            ax.semilogy(t, np.maximum(V[:, i], 1e-16), color=colours[i], lw=1.1, label=str(i))
+            ax.semilogy(
+                t,
+                np.maximum(V[:, i], 1e-16),
+                color=colours[i],
+                lw=1.1,
+                label=str(i) if n <= LEGEND_MAX else "_robot",
+            )
         else:
-            ax.plot(t, V[:, i], color=colours[i], lw=1.1, label=str(i))
+            ax.plot(
+                t, V[:, i], color=colours[i], lw=1.1, label=str(i) if n <= LEGEND_MAX else "_robot"
+            )
     if adaptive:
         ax.set_ylabel("$V_i$")
         ax.set_title(
@@ -392,10 +599,28 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
             fontsize=10,
         )
     ax.set_xlabel("$t$ [s]")
-    ax.legend(loc="upper right", fontsize=8, ncol=min(n, 6), title="robot $i$", title_fontsize=8)
+    if adaptive:
+        decade_ticks(ax)
+    if n <= LEGEND_MAX:
+        ax.legend(
+            loc="upper right", fontsize=8, ncol=min(n, 6), title="robot $i$", title_fontsize=8
+        )
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
+    if n > LEGEND_MAX:
+        fig.subplots_adjust(right=0.86)
+        _robot_key(fig, n, list(trajectory.robot_names), where=axes[2])
     return fig
+
+
+def decade_ticks(ax: Any, axis: str = "y") -> None:
+    """A labelled tick at every decade of a log axis (minor ticks in between)."""
+    from matplotlib.ticker import LogLocator
+
+    target = ax.yaxis if axis == "y" else ax.xaxis
+    target.set_major_locator(LogLocator(base=10.0, numticks=100))
+    # minor ticks between the decades; matplotlib labels them only on a short axis
+    target.set_minor_locator(LogLocator(base=10.0, subs=tuple(range(2, 10)), numticks=100))
 
 
 def save_run_figures(
@@ -404,10 +629,13 @@ def save_run_figures(
     *,
     title: str | None = None,
     force: bool = False,
+    base_placements: Any = None,
 ) -> list[Path]:
     """Write :data:`RUN_FIGURES` (PNG, 150 dpi) into the folder ``out_dir``; return their paths.
 
-    ``title``, when given, is added above each figure (the scenario's name).
+    ``title``, when given, is added above each figure (the scenario's name);
+    ``base_placements`` (as the 3D page takes them; default its circle) places the
+    graph figure's nodes.
     The folder is created when missing. It follows the folder rule of
     :mod:`lagcons._io`: in a folder lagcons did not write (no manifest) that
     is not empty, nothing is written unless ``force=True`` (then only files of
@@ -418,7 +646,11 @@ def save_run_figures(
 
     _check(trajectory)
     folder = OutputFolder(out_dir, force=force)
-    makers = (plot_graphs, plot_positions, plot_torques, plot_convergence)
+
+    def graphs(traj: Trajectory) -> Figure:
+        return plot_graphs(traj, base_placements=base_placements)
+
+    makers = (graphs, plot_positions, plot_torques, plot_convergence)
 
     def writer(make: Callable[[Trajectory], Figure]) -> Callable[[Path], None]:
         def write(path: Path) -> None:

@@ -30,9 +30,9 @@ from .meshes import _indexed_geometry as _indexed_geometry
 from .meshes import _MeshCache as _MeshCache
 from .page import _encode_payload as _encode_payload
 from .page import export_html
-from .scene import TAB10, frame_samples
 from .scene import _build_scene as _build_scene
 from .scene import _geometry_parts as _geometry_parts
 from .scene import _visible_track as _visible_track
+from .scene import frame_samples
 
-__all__ = ["export_html", "play", "LiveViewer", "default_base_placements", "TAB10", "frame_samples"]
+__all__ = ["export_html", "play", "LiveViewer", "default_base_placements", "frame_samples"]

@@ -315,8 +315,9 @@ def export_html(
         ``"base"`` (arrows between bases) or ``"end_effector"`` (between the
         origins of each model's last frame).
     colors:
-        None (one tab10 colour per robot), ``"materials"`` (the robots' own
-        materials) or n colours ('#rrggbb', 0xRRGGBB or RGB in [0, 1]).
+        None (one colour per robot, as in the figures: :mod:`lagcons.viz.palette`),
+        ``"materials"`` (the robots' own materials) or n colours ('#rrggbb', 0xRRGGBB or
+        RGB in [0, 1]).
     title:
         Page title and overlay text; default "lagcons: <n> robots".
     edge_height:

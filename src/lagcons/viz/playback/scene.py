@@ -10,9 +10,10 @@ Scene layout (MeshCat paths)::
     /lagcons/edges/<i>_<j>         arrow of edge (i, j): information flows j -> i
                                    (``visible`` animated with the topology)
 
-Colours: by default every robot is drawn in one colour of its own (matplotlib's
-"tab10" order, so robot i has the colour of its curve in the figures) and each
-arrow in its sender's colour. ``colors="materials"`` keeps the robots' own
+Colours: by default every robot is drawn in one colour of its own
+(:func:`lagcons.viz.palette.robot_colours`: Okabe-Ito up to 8 robots, a viridis
+ramp beyond; robot i has the colour of its curve in the figures) and each arrow
+in its sender's colour. ``colors="materials"`` keeps the robots' own
 materials instead (URDF colours, and per-material colours of DAE meshes).
 
 Time: frame k of the animation is at page time k / fps [s] and shows the
@@ -34,6 +35,7 @@ import numpy.typing as npt
 
 from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
 from ...models.placement import default_base_placements, kinematic_reach
+from ..palette import robot_colours
 from .meshes import _indexed_geometry, _MeshCache, _rgb_int
 
 if TYPE_CHECKING:
@@ -44,26 +46,12 @@ if TYPE_CHECKING:
 
 #: One robot's colour: '#rrggbb', an int 0xRRGGBB or an RGB(A) sequence in [0, 1].
 Colour = str | int | Sequence[float]
-#: ``colors`` of the playback: None (tab10), "materials" or one :data:`Colour` per robot.
+#: ``colors`` of the playback: None (lagcons.viz.palette), "materials" or one :data:`Colour`
+#: per robot.
 Colours = str | Sequence[Colour] | None
 
 
-__all__ = ["TAB10", "frame_samples"]
-
-#: matplotlib's "tab10" colours, 0xRRGGBB; robot i gets TAB10[i % 10].
-TAB10: tuple[int, ...] = (
-    0x1F77B4,
-    0xFF7F0E,
-    0x2CA02C,
-    0xD62728,
-    0x9467BD,
-    0x8C564B,
-    0xE377C2,
-    0x7F7F7F,
-    0xBCBD22,
-    0x17BECF,
-)
-
+__all__ = ["frame_samples"]
 
 _EDGE_ANCHORS = ("base", "end_effector")
 
@@ -186,7 +174,7 @@ def _parse_colour(c: object, i: int) -> int:
 
 def _robot_colours(colors: Colours, n: int) -> tuple[list[int], bool]:
     """Return one colour per robot and whether the robots' own materials are kept."""
-    palette = [TAB10[i % len(TAB10)] for i in range(n)]
+    palette = robot_colours(n)
     if colors is None:
         return palette, False
     if isinstance(colors, str):
