@@ -121,6 +121,44 @@ def test_frames_show_the_sample_at_or_before():
     )
 
 
+def test_every_switch_is_a_frame():
+    """Frame instants are the fps grid plus every switch instant (once, even on the grid)."""
+    t = np.arange(0.0, 0.2001, 0.005)
+    times = playback.frame_times(t, 50.0, [0.025, 0.04, 0.075, 0.3])
+    expected = sorted({*np.round(np.arange(0, 0.2001, 0.02), 9), 0.025, 0.075})
+    np.testing.assert_allclose(times, expected)
+    np.testing.assert_array_equal(playback.frame_samples(t, 50.0, times), np.round(times / 0.005))
+
+
+def test_scene_keys_a_frame_at_each_switch_between_grid_frames(fleet):
+    """Switches at odd multiples of 25 ms (between 50 fps frames) are frames of the scene: the
+    manifest's frame at 0.45 s shows the new graph, and the pose tracks have a key there."""
+    switches = [0.025 * k for k in range(1, 40, 2)]  # 0.025, 0.075, ..., 0.975
+    graphs = [_edges(6, [(1, 0)]), _edges(6, [(2, 1)])]
+    topo = lagcons.SwitchingTopology(graphs, switches, [k % 2 for k in range(len(switches) + 1)])
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    traj = lagcons.simulate(fleet, ctrl, topo, Q0, t_final=1.0, dt=0.005, progress=False)
+    scene = _scene(traj, fleet)
+    times = np.asarray(scene.manifest["frame_times"])
+    at = int(np.flatnonzero(np.isclose(times, 0.475))[0])
+    k = int(np.searchsorted(traj.t, 0.475 + 1e-9) - 1)
+    assert scene.manifest["frame_graph"][at] == traj.graph_index[k] != traj.graph_index[k - 1]
+    anim = next(c for c in scene.commands if c["type"] == "set_animation")["animations"]
+    keys = np.frombuffer(anim[0]["clip"]["tracks"][0]["times"].data, dtype="<f4")
+    assert np.isclose(keys, 0.475 * 50).any() and keys.size == times.size
+
+
+def test_planar_horizontal_fleets_open_from_the_top(tmp_path, fleet):
+    """view="auto" (the default) is "top" for arms turning about the vertical, "iso" else."""
+    horizontal = lagcons.load_paper_fleet(plane="horizontal")
+    traj = _pair_run(horizontal[:2], dt=0.005, t_final=0.1)
+    assert _scene(traj, horizontal[:2]).manifest["auto_view"] == "top"
+    assert (
+        _scene(_pair_run(fleet[:2], dt=0.005, t_final=0.1), fleet[:2]).manifest["auto_view"]
+        == "iso"
+    )
+
+
 def test_visible_track_keys_only_changes():
     """A visibility track has keys only where visibility changes, plus both ends."""
     track = playback._visible_track(np.array([1, 1, 0, 0, 0, 1, 1], dtype=bool))
@@ -460,24 +498,32 @@ def test_arrows_follow_the_graph_at_switch_instants(two_link_page, delayed_page)
     assert "delays Tij = 0.2 s" in state["overlay"]  # the delayed page says so
 
 
+def _overlaps(a, b):
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
 def _check_framing(state, size, robots):
-    """Each robot's box lies in the canvas and off the (collapsed) panel; each has its label."""
+    """Each robot's box lies in the canvas (and off MeshCat's panel when it is shown); each has
+    its label, on screen, and no two labels overlap."""
     w, h = size
     assert state["size"] == [w, h] and state["panel_open"] is False
-
-    def overlaps(a, b):
-        return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
-
     panel = state["panel"]
-    assert panel[2] - panel[0] > 50 and panel[3] - panel[1] > 5  # the collapsed panel's button
+    if state["panel_shown"]:
+        assert panel[2] - panel[0] > 50 and panel[3] - panel[1] > 5  # the collapsed panel
+    else:
+        assert state["axes_shown"] is False  # MeshCat's panel and axes: hidden unless asked
     for i, r in enumerate(state["robots"]):
         x0, y0, x1, y1 = r["screen_box"]
         assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h, (size, r)
-        assert not overlaps(r["screen_box"], panel), (size, r, panel)
+        if state["panel_shown"]:
+            assert not _overlaps(r["screen_box"], panel), (size, r, panel)
         label = r["label"]
         assert label["text"] == f"{i} {robots[i].name}"
         lx0, ly0, lx1, ly1 = label["box"]
         assert 0 <= lx0 < lx1 <= w and 0 <= ly0 < ly1 <= h, (size, label)
+    boxes = [r["label"]["box"] for r in state["robots"]]
+    clash = [(i, j) for i in range(len(boxes)) for j in range(i) if _overlaps(boxes[i], boxes[j])]
+    assert not clash, (size, clash)
 
 
 SIZES = [(800, 500), (1280, 800), (600, 900)]
@@ -530,7 +576,9 @@ def test_live_viewer_serves_the_playback_page(live_delayed):
     manifest = json.loads(raw.replace("<\\/", "</"))
     assert manifest["source"] == "websocket"
     assert [r["name"] for r in manifest["robots"]] == [r.name for r in robots]
-    assert manifest["frame_graph"] == traj.graph_index[playback.frame_samples(traj.t, 50)].tolist()
+    times = np.asarray(manifest["frame_times"]) + traj.t[0]
+    samples = playback.frame_samples(traj.t, 50, times)
+    assert manifest["frame_graph"] == traj.graph_index[samples].tolist()
     assert "0.2 s" in manifest["delays"]
     assert _get(live.web_url + "static/main.min.js") == playback.page._viewer_js()
 
@@ -663,3 +711,180 @@ def test_browser_helpers_name_bad_urls_and_views(tmp_path):
     with pytest.raises(lagcons.InvalidArgumentError, match="orthographic = 1"):
         browser.page_state("http://127.0.0.1:1/", time=0.0, orthographic=1)
     assert not (tmp_path / "x.png").exists()
+
+
+# ---------------------------------------------------------------------------- issue 22: pages
+
+
+@pytest.fixture(scope="module")
+def between_frames_page(tmp_path_factory):
+    """Six horizontal paper arms; the graph switches every 50 ms among the paper's graphs (at
+    odd multiples of 50 ms, e.g. 0.45 s, between the 50 fps frames)."""
+    robots = lagcons.load_paper_fleet(plane="horizontal")
+    switches = [0.05 * k for k in range(1, 20)]
+    topo = lagcons.SwitchingTopology(
+        lagcons.paper_graphs(), switches, [k % 3 for k in range(len(switches) + 1)]
+    )
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    traj = lagcons.simulate(robots, ctrl, topo, Q0, t_final=1.0, dt=0.005, progress=False)
+    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("between") / "p.html")
+    return path, traj, robots
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_a_switch_between_frames_shows_the_new_graph(between_frames_page):
+    """#t=0.45 (a switch between the 50 fps frames 0.44 and 0.46) shows the new graph, its
+    arrows and t = 0.45 s; just before it, the old one. The page opens top-down (planar arms)
+    and lifts the arrows above the arms."""
+    page, traj, robots = between_frames_page
+    state = _check_switches(page, traj, (0.15, 0.45))
+    assert state["view"] == "top" and state["edge_lift"] > 0
+    before = browser.page_state(page, time=0.449, size=SIZE)
+    assert before["graph"] != state["graph"]  # the frame before the switch: the old graph
+    assert {tuple(e) for e in before["edges"]} == active_edges(traj, 0.449)
+
+
+@pytest.fixture(scope="module")
+def thirty_page(tmp_path_factory):
+    """Thirty horizontal paper arms on a ring graph (the default circle layout)."""
+    base = lagcons.load_paper_fleet(plane="horizontal")
+    robots = [base[i % 6] for i in range(30)]
+    ring = _edges(30, [((i + 1) % 30, i) for i in range(30)])
+    ctrl = lagcons.DynamicFeedbackConsensus(alpha=3.0, K=30.0, Gamma=6.0)
+    q0 = np.random.default_rng(0).uniform(-1.5, 1.5, (30, 2))
+    traj = lagcons.simulate(robots, ctrl, ring, q0, t_final=0.2, dt=0.005, progress=False)
+    path = playback.export_html(traj, robots, tmp_path_factory.mktemp("thirty") / "p.html")
+    return path, traj, robots
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+@pytest.mark.parametrize("view", ["iso", "top", "front"])
+def test_labels_of_thirty_robots_do_not_overlap(thirty_page, view):
+    """On a 30-robot fleet every label is on screen and no two labels overlap, in each view."""
+    page, _, robots = thirty_page
+    state = browser.page_state(page, time=0.1, size=(1200, 800), view=view)
+    _check_framing(state, (1200, 800), robots)
+
+
+class _SilentViewer:
+    """A server of a live-mode playback page whose websocket accepts and never sends a scene:
+    the page waits for it (as a live page does before its scene arrives)."""
+
+    def __init__(self, html: str) -> None:
+        import asyncio
+        import threading
+
+        import tornado.web
+        import tornado.websocket
+
+        page, viewer_js = html, playback.page._viewer_js()
+
+        class Page(tornado.web.RequestHandler):
+            def get(self) -> None:
+                self.write(page)
+
+        class Script(tornado.web.RequestHandler):
+            def get(self) -> None:
+                self.set_header("Content-Type", "application/javascript")
+                self.write(viewer_js)
+
+        class Silent(tornado.websocket.WebSocketHandler):
+            def on_message(self, message: object) -> None:  # pragma: no cover - none come
+                pass
+
+        self.ready = threading.Event()
+
+        def serve() -> None:
+            async def main() -> None:
+                app = tornado.web.Application(
+                    [(r"/", Silent), (r"/page.html", Page), (r"/static/main.min.js", Script)]
+                )
+                server = app.listen(0, address="127.0.0.1")
+                self.port = next(iter(server._sockets.values())).getsockname()[1]
+                self.stop = asyncio.Event()
+                self.loop = asyncio.get_running_loop()
+                self.ready.set()
+                await self.stop.wait()
+                server.stop()
+
+            asyncio.run(main())
+
+        self.thread = threading.Thread(target=serve, daemon=True)
+        self.thread.start()
+        self.ready.wait(10)
+
+    def close(self) -> None:
+        self.loop.call_soon_threadsafe(self.stop.set)
+        self.thread.join(10)
+
+
+@pytest.mark.browser
+def test_a_page_says_it_is_loading_before_its_scene(tmp_path, fleet, paper_run):
+    """Until its scene has arrived the page says "loading" and its control bar is inert (a live
+    page whose websocket stays silent); an offline page, once loaded, says nothing."""
+    scene = _scene(paper_run, fleet)
+    options = playback.page._page_options(False, True, "auto", False)
+    server = _SilentViewer(playback.page._page(scene, "waiting", options=options, live=True))
+    try:
+        url = f"http://127.0.0.1:{server.port}/page.html"
+        dom = browser._run(["--dump-dom", url], SIZE, 3000, 120)
+        png = browser.render_screenshot(url, tmp_path / "loading.png", size=SIZE, budget_ms=3000)
+    finally:
+        server.close()
+    status = re.search(r'<div id="lagcons-status"([^>]*)>(.*?)</div>', dom, re.S)
+    assert status is not None and "hidden" not in status.group(1)
+    assert "loading the scene" in status.group(2)
+    assert re.search(r'<body class="lagcons-loading"', dom)
+    css = re.search(r"body\.lagcons-loading #lagcons-bar \{([^}]*)\}", dom).group(1)
+    assert "pointer-events: none" in css
+    import matplotlib.image as mpimg
+
+    rgb = mpimg.imread(png)[..., :3]
+    h, w = rgb.shape[:2]
+    middle = rgb[int(0.3 * h) : int(0.55 * h), int(0.25 * w) : int(0.75 * w)]
+    assert (middle.min(axis=-1) > 0.85).mean() > 0.15  # the message's light box ...
+    assert (middle.max(axis=-1) < 0.3).sum() > 50  # ... and its dark text
+    assert browser.page_state(_page_file(tmp_path, scene), time=0.0, size=SIZE)["status"] == ""
+
+
+def _page_file(tmp_path, scene):
+    """The offline page of ``scene``, written to tmp_path/offline.html."""
+    options = playback.page._page_options(False, True, "auto", False)
+    path = tmp_path / "offline.html"
+    path.write_text(playback.page._page(scene, "offline", options=options))
+    return path
+
+
+@pytest.mark.browser
+def test_a_damaged_page_shows_its_error(two_link_page, tmp_path):
+    """A page whose embedded scene cannot be decoded says so on screen (in red), not an empty
+    grid; page_state reports the failure."""
+    text = two_link_page[0].read_text()
+    start = text.index('id="lagcons-data">') + len('id="lagcons-data">')
+    damaged = tmp_path / "damaged.html"
+    damaged.write_text(text[: start + 200] + "!!!!" + text[start + 204 :])  # not base64
+    url = browser._url(damaged, None, SIZE)
+    dom = browser._run(["--dump-dom", url], SIZE, 15000, 120)
+    status = re.search(r'<div id="lagcons-status"([^>]*)>(.*?)</div>', dom, re.S)
+    assert "lagcons-error" in status.group(1) and "hidden" not in status.group(1)
+    assert "The scene could not be shown" in status.group(2)
+    with pytest.raises(lagcons.PlaybackError, match="the page failed"):
+        browser.page_state(damaged, time=0.0, size=SIZE)
+    png = browser.render_screenshot(damaged, tmp_path / "damaged.png", size=SIZE)
+    import matplotlib.image as mpimg
+
+    rgb = mpimg.imread(png)[..., :3]
+    red = (rgb[..., 0] > 0.55) & (rgb[..., 1] < 0.25) & (rgb[..., 2] < 0.25)
+    assert red.sum() > 100  # the message's red text and border
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_meshcat_controls_only_when_asked(tmp_path, fleet, paper_run):
+    """MeshCat's axes and panel are hidden by default; controls=True (or #controls=1) shows them."""
+    page = playback.export_html(paper_run, fleet, tmp_path / "c.html", controls=True)
+    state = browser.page_state(page, time=1.0, size=(800, 500))
+    assert state["panel_shown"] and state["axes_shown"]
+    _check_framing(state, (800, 500), fleet)

@@ -128,6 +128,7 @@ def _parser() -> argparse.ArgumentParser:
     _debug_option(demo)
     _page_options(demo)
     _kernel_options(demo)
+    _check_step_option(demo)
     demo.add_argument("--quiet", action="store_true", help="no progress bar, no tables")
     demo.add_argument(
         "--t-final",
@@ -227,7 +228,7 @@ def _force_option(p: argparse.ArgumentParser) -> None:
 
 # the page's preset views: lagcons.viz.playback.page._VIEWS (not imported: `lagcons --help`
 # stays light; tests/test_cli.py holds the two equal)
-_PAGE_VIEWS = ("iso", "front", "side", "top")
+_PAGE_VIEWS = ("auto", "iso", "front", "side", "top")
 
 
 def _page_options(p: argparse.ArgumentParser) -> None:
@@ -241,8 +242,9 @@ def _page_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--view",
         choices=_PAGE_VIEWS,
-        default="iso",
-        help="the playback page's first camera view (default iso)",
+        default="auto",
+        help="the playback page's first camera view (default auto: top for arms moving in "
+        "horizontal planes, else iso)",
     )
     p.add_argument(
         "--ortho",

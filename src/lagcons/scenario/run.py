@@ -41,7 +41,7 @@ def run_scenario(
     force: bool = False,
     loop: bool = False,
     autoplay: bool = True,
-    view: str = "iso",
+    view: str = "auto",
     orthographic: bool = False,
     backend: str = "auto",
     threads: int | None = None,

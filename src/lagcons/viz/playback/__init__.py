@@ -33,6 +33,13 @@ from .page import export_html
 from .scene import _build_scene as _build_scene
 from .scene import _geometry_parts as _geometry_parts
 from .scene import _visible_track as _visible_track
-from .scene import frame_samples
+from .scene import frame_samples, frame_times
 
-__all__ = ["export_html", "play", "LiveViewer", "default_base_placements", "frame_samples"]
+__all__ = [
+    "export_html",
+    "play",
+    "LiveViewer",
+    "default_base_placements",
+    "frame_samples",
+    "frame_times",
+]

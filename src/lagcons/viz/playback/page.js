@@ -1,11 +1,17 @@
 (async function () {
   const manifest = JSON.parse(document.getElementById("lagcons-manifest").textContent);
+  const status = document.getElementById("lagcons-status");
   const pane = document.getElementById("meshcat-pane");
   // everything drawn over the canvas (MeshCat's panel too: it goes into the pane's parent)
   // is positioned in this stage, the size of the canvas
   const stage = document.getElementById("lagcons-stage");
   const viewer = new MeshCat.Viewer(pane);
   window.viewer = viewer;
+  // MeshCat's own axes and control panel: hidden unless asked (page option or #controls=1)
+  const controls = !!manifest.controls ||
+    new URLSearchParams(location.hash.slice(1)).get("controls") === "1";
+  viewer.set_property(["Axes"], "visible", controls);
+  viewer.gui.domElement.style.display = controls ? "" : "none";
   let meshes = {};
   let deferred = null;  // the live scene's set_animation, applied once the scene is complete
   const handle = viewer.handle_command.bind(viewer);
@@ -70,13 +76,22 @@
   }
   const THREE = MeshCat.THREE;
   const animator = viewer.animator;
-  const duration = (manifest.frames - 1) / manifest.fps;
+  // frame k is at page time frame_times[k] [s]: the fps grid and every switch instant
+  const times = manifest.frame_times;
+  const duration = times[times.length - 1];
   const overlay = document.getElementById("lagcons-overlay");
   const slider = document.getElementById("lagcons-time");
   const clock = document.getElementById("lagcons-clock");
   const playButton = document.getElementById("lagcons-play");
-  const frameAt = (t) =>
-    Math.max(0, Math.min(manifest.frames - 1, Math.floor(t * manifest.fps + 1e-6)));
+  const frameAt = (t) => {
+    // the last frame at or before t (binary search; 1e-6 s: a seek to a frame's time lands on it)
+    let lo = 0, hi = times.length - 1;
+    while (lo < hi) {
+      const mid = (lo + hi + 1) >> 1;
+      if (times[mid] <= t + 1e-6) lo = mid; else hi = mid - 1;
+    }
+    return lo;
+  };
   const now = () => animator.actions.reduce((m, a) => Math.max(m, a.time), 0);
   const robotNodes = manifest.robots.map(r =>
     viewer.scene_tree.find(["lagcons", "robots", r.id]).object);
@@ -98,9 +113,12 @@
   });
   function canvasRect() { return viewer.renderer.domElement.getBoundingClientRect(); }
   function placeLabels() {
+    // above each robot on screen (centred on its projected box, at the box's top edge); a
+    // label that would overlap one placed before it moves up (then down) by its height, so
+    // that labels of a large fleet stay apart
     const rect = canvasRect();
-    robotNodes.forEach((node, i) => {
-      // above the robot on screen: centred on its projected box, at the box's top edge
+    const placed = [];
+    const wanted = robotNodes.map((node, i) => {
       const box = new THREE.Box3().setFromObject(node);
       let x0 = Infinity, x1 = -Infinity, y0 = Infinity;
       for (const cx of [box.min.x, box.max.x]) for (const cy of [box.min.y, box.max.y])
@@ -108,11 +126,35 @@
           const v = new THREE.Vector3(cx, cy, cz).project(viewer.camera);
           x0 = Math.min(x0, v.x); x1 = Math.max(x1, v.x); y0 = Math.min(y0, -v.y);
         }
-      const x = ((x0 + x1) / 2 + 1) / 2 * rect.width;
-      const y = (1 + y0) / 2 * rect.height - 2;
-      labels[i].style.left = x + "px";
-      labels[i].style.top = y + "px";
+      return {i: i, x: ((x0 + x1) / 2 + 1) / 2 * rect.width, y: (1 + y0) / 2 * rect.height - 2};
     });
+    // top of the screen first: a label pushed up meets only those above it
+    wanted.sort((a, b) => a.y - b.y || a.i - b.i);
+    const overlaps = (a, b) => a.x0 < b.x1 && b.x0 < a.x1 && a.y0 < b.y1 && b.y0 < a.y1;
+    for (const w of wanted) {
+      const el = labels[w.i];
+      const lw = el.offsetWidth || 40, lh = el.offsetHeight || 16;
+      // candidates nearest first: straight up or down by whole label heights, then sideways
+      let best = null;
+      for (let k = 0; k <= 8 && best === null; k++) {
+        for (const dy of k === 0 ? [0] : [-k, k]) {
+          for (const dx of [0, -0.55, 0.55]) {
+            const x = w.x + dx * lw, y = w.y + dy * (lh + 2);
+            const box = {x0: x - lw / 2, x1: x + lw / 2, y0: y - lh, y1: y};
+            const inside = box.y0 >= 0 && box.y1 <= rect.height && box.x0 >= 0 &&
+                           box.x1 <= rect.width;
+            if (inside && !placed.some(p => overlaps(p, box))) { best = {x: x, y: y, box: box}; break; }
+          }
+          if (best !== null) break;
+        }
+      }
+      if (best === null) {
+        best = {x: w.x, y: w.y, box: {x0: w.x - lw / 2, x1: w.x + lw / 2, y0: w.y - lh, y1: w.y}};
+      }
+      placed.push(best.box);
+      el.style.left = best.x + "px";
+      el.style.top = best.y + "px";
+    }
   }
 
   // ---- the arrows, the overlay and the slider follow one frame number
@@ -120,7 +162,9 @@
   function sync() {
     const t = now(), f = frameAt(t), g = manifest.frame_graph[f];
     manifest.edges.forEach(([i, j], k) => { edgeNodes[k].visible = graphSets[g].has(i + "_" + j); });
-    const shown = (manifest.t0 + f / manifest.fps).toFixed(2);
+    // the time shown is the animation's (poses interpolate between frames); the graph is the
+    // one active at that time (every switch is a frame)
+    const shown = (manifest.t0 + Math.min(Math.max(t, 0), duration)).toFixed(2);
     overlay.innerHTML = `${escape(manifest.title)} &nbsp; <i>t</i> = ${shown} s &nbsp; ` +
       `graph <b>G<sub>${g + 1}</sub></b>` +
       (manifest.delays ? ` &nbsp; delays ${manifest.delays}` : "");
@@ -139,7 +183,9 @@
   // ---- camera: fitted to the fleet's box over the run, the window's shape, the page's bars
   const VIEWS = {iso: [0.45, -1.0, 0.75], front: [0.0, -1.0, 0.12], side: [1.0, 0.0, 0.12],
                  top: [0.0, -0.02, 1.0]};
-  let currentView = manifest.view in VIEWS ? manifest.view : "iso";
+  // "auto": the scene's choice (top for a fleet moving in horizontal planes, else iso)
+  const opening = manifest.view === "auto" ? manifest.auto_view : manifest.view;
+  let currentView = opening in VIEWS ? opening : "iso";
   let ortho = !!manifest.orthographic;
   // the two cameras, swapped into MeshCat's camera node (/Cameras/default/rotated/<object>)
   const perspective = viewer.camera;
@@ -181,9 +227,19 @@
     return {top: Math.max(legend.bottom - rect.top, 30) + 24,
             bottom: rect.bottom - Math.min(bar.top, over.top || bar.top - 20) + 6};
   }
+  function liftEdges() {
+    // the arrows fly above the whole fleet (its box over the run, from the meshes), so that
+    // no arm hides a head; manifest.edge_z is the arrows' height as built [m]
+    if (!manifest.edge_lift) return;
+    const dz = Math.max(0, box.max.z + manifest.edge_margin - manifest.edge_z);
+    handle({type: "set_transform", path: "/lagcons/edges",
+            matrix: [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, dz, 1]});
+    edgeLift = dz;
+  }
+  let edgeLift = 0;
   function fit(name) {
     currentView = name;
-    box = box || fleetBox();
+    if (box === null) { box = fleetBox(); liftEdges(); }
     const cam = useCamera(ortho);
     const size = viewer.renderer.getSize(new THREE.Vector2());
     const W = size.x, H = size.y, keep = reserved();
@@ -330,7 +386,11 @@
             camera: viewer.camera.type, source: manifest.source,
             panel: [panel.left - rect.left, panel.top - rect.top, panel.right - rect.left,
                     panel.bottom - rect.top].map(Math.round),
-            panel_open: !viewer.gui.closed, fit: lastFit};
+            panel_open: !viewer.gui.closed,
+            panel_shown: getComputedStyle(viewer.gui.domElement).display !== "none",
+            axes_shown: viewer.scene_tree.find(["Axes"]).object.visible,
+            edge_lift: edgeLift, status: status.hidden ? "" : status.textContent,
+            fit: lastFit};
   }
   function seekFromHash() {
     const args = new URLSearchParams(location.hash.slice(1));
@@ -348,7 +408,8 @@
     }
     const wanted = args.get("view"), flat = args.get("ortho");
     if (flat === "1" || flat === "0") ortho = flat === "1";
-    fit(wanted in VIEWS ? wanted : currentView);
+    const auto = manifest.auto_view in VIEWS ? manifest.auto_view : "iso";
+    fit(wanted === "auto" ? auto : wanted in VIEWS ? wanted : currentView);
     const t = parseFloat(args.get("t"));
     if (!isFinite(t)) return false;
     animator.pause();
@@ -361,6 +422,8 @@
   }
   window.lagconsState = state;
   window.lagconsFit = fit;
+  status.hidden = true;  // the scene is there: no more "loading", and the bar works
+  document.body.classList.remove("lagcons-loading");
   if (!seekFromHash()) {
     if (!manifest.autoplay) animator.pause();
     sync();
@@ -369,6 +432,13 @@
   }
   window.addEventListener("hashchange", seekFromHash);
 })().catch(e => {
+  // said on the page, not only in the console: an empty grid would look like a scene
+  const status = document.getElementById("lagcons-status");
+  status.hidden = false;
+  status.classList.add("lagcons-error");
+  status.textContent = "The scene could not be shown: " +
+    String(e && e.message || e).replace(/\.+$/, "") +
+    ". The page may be cut short or damaged: export it again (lagcons.export_html).";
   document.getElementById("lagcons-state").textContent = JSON.stringify({error: String(e)});
   document.body.dataset.lagconsReady = "error";
 });

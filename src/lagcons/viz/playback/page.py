@@ -15,8 +15,18 @@ time, pauses it, and writes the page state as JSON into the hidden element
 ``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
 Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
 those groups (for comparing a screenshot with an empty scene), ``&view=top``
-picks a preset view, ``&ortho=1`` (``0``) an orthographic (perspective)
-camera. The state::
+picks a preset view (``auto``: top for a fleet moving in horizontal planes),
+``&ortho=1`` (``0``) an orthographic (perspective) camera, ``&controls=1``
+shows MeshCat's own axes and control panel (hidden otherwise).
+
+Until the scene is unpacked (offline) or has arrived (live) the page says
+"loading the scene" and its bar is inert; if it cannot be decoded the page says
+so in red (and the state is ``{"error": ...}``). The frames are the fps grid and
+every switch instant (:func:`~lagcons.viz.playback.scene.frame_times`), so the
+arrows and the overlay at a switch show the new graph; the overlay's time is the
+animation's. Labels that would overlap move up or down (then sideways) by their
+height. Arrows between bases are lifted above the fleet's box over the run and
+drawn with a dark outline. The state::
 
     {"time": 3.2, "frame": 160, "graph": 1, "graph_name": "G2",
      "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
@@ -27,6 +37,8 @@ camera. The state::
      "camera": "PerspectiveCamera",                        # or "OrthographicCamera"
      "source": "embedded",                                 # "websocket": the live page
      "panel": [x0, y0, x1, y1], "panel_open": false,      # MeshCat's control panel
+     "panel_shown": false, "axes_shown": false,           # hidden unless asked
+     "edge_lift": 0.45, "status": "",                     # arrows lifted by [m]; message
      "fit": {"view": "iso", "camera": "PerspectiveCamera", "size": [w, h],
              "reserved": {"top": px, "bottom": px},
              "distance": m, "calls": 1}}                 # the last camera fit
@@ -117,7 +129,8 @@ def _encode_payload(scene: _Scene) -> tuple[bytes, int, int]:
     return gzip.compress(raw, compresslevel=6, mtime=0), len(table), refs
 
 
-_VIEWS = ("iso", "front", "side", "top")
+_VIEWS = ("auto", "iso", "front", "side", "top")
+"""Preset views; "auto" is "top" for a fleet moving in horizontal planes, else "iso"."""
 
 _CSS = """
 body { margin: 0; overflow: hidden; font: 12px sans-serif; }
@@ -138,6 +151,12 @@ body { margin: 0; overflow: hidden; font: 12px sans-serif; }
 #lagcons-bar input[type=checkbox] { margin: 0 2px 0 4px; }
 #lagcons-time { flex: 1 1 auto; min-width: 40px; margin: 0 2px; }
 #lagcons-clock { font-variant-numeric: tabular-nums; }
+#lagcons-status { position: absolute; left: 50%; top: 42%; transform: translate(-50%, -50%);
+  padding: 10px 16px; background: rgba(255,255,255,0.92); border: 1px solid #888;
+  border-radius: 6px; font: 15px sans-serif; color: #222; max-width: 70%; text-align: center; }
+#lagcons-status.lagcons-error { color: #a00; border: 2px solid #c00; font-weight: bold; }
+body.lagcons-loading #lagcons-bar { opacity: 0.4; pointer-events: none; }
+body.lagcons-loading #lagcons-legend { visibility: hidden; }
 .lagcons-label { position: absolute; transform: translate(-50%, -100%); padding: 0 4px;
   background: rgba(255,255,255,0.88); border: 2px solid #444; border-radius: 8px;
   font: 11px sans-serif; white-space: nowrap; pointer-events: none; }
@@ -150,7 +169,7 @@ def _controls_html(fps: float) -> str:
         f'<option value="{v}"{" selected" if v == 1 else ""}>{v:g}x</option>'
         for v in (0.25, 0.5, 1, 2, 4)
     )
-    views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS)
+    views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS if v != "auto")
     return f"""<div id="lagcons-legend">arrow <b>j &rarr; i</b>: robot i receives from robot j,
 in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
 <div id="lagcons-bar"><button id="lagcons-play" title="play / pause">&#9654;</button>
@@ -180,8 +199,10 @@ def _delays_text(trajectory: Any) -> str | None:
     return f"<i>T<sub>ij</sub></i> from {positive.min():g} to {positive.max():g} s"
 
 
-def _page_options(loop: object, autoplay: object, view: object, orthographic: object) -> dict:
-    """The page's opening options, checked: loop, autoplay, view, orthographic."""
+def _page_options(
+    loop: object, autoplay: object, view: object, orthographic: object, controls: object = False
+) -> dict:
+    """The page's opening options, checked: loop, autoplay, view, orthographic, controls."""
     if view not in _VIEWS:
         raise InvalidArgumentError(
             f"view = {view!r} is not a preset view", value=view, valid=_VIEWS
@@ -191,6 +212,7 @@ def _page_options(loop: object, autoplay: object, view: object, orthographic: ob
         "autoplay": _flag(autoplay, "autoplay"),
         "view": view,
         "orthographic": _flag(orthographic, "orthographic"),
+        "controls": _flag(controls, "controls"),
     }
 
 
@@ -235,9 +257,10 @@ def _page(
 <html>
 <head><meta charset="utf-8"><title>{esc_title}</title>
 <style>{_CSS}</style></head>
-<body>
+<body class="lagcons-loading">
 <div id="lagcons-stage"><div id="meshcat-pane"></div>
 <div id="lagcons-overlay"></div>
+<div id="lagcons-status" role="status">loading the scene &hellip;</div>
 {_controls_html(float(scene.manifest["fps"]))}</div>
 <pre id="lagcons-state" hidden></pre>
 <script type="application/json" id="lagcons-manifest">{manifest_json}</script>
@@ -279,8 +302,9 @@ def export_html(
     edge_height: float | None = None,
     loop: bool = False,
     autoplay: bool = True,
-    view: str = "iso",
+    view: str = "auto",
     orthographic: bool = False,
+    controls: bool = False,
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
 
@@ -289,7 +313,9 @@ def export_html(
     A bar along the bottom has play/pause, a time slider spanning the page,
     preset speeds, a loop switch and preset views (iso, front, side, top; the
     camera is fitted to the fleet's box over the run and to the window, clear
-    of the bars; MeshCat's own panel starts collapsed). Each robot carries a
+    of the bars; MeshCat's own axes and panel are hidden unless ``controls``).
+    Every switch instant is a frame of its own; the arrows fly above the arms,
+    outlined; labels of a large fleet move apart instead of overlapping. Each robot carries a
     label "i name"; a legend explains the arrows; the overlay shows the time,
     the active graph G_k (graph index k - 1) and the delays. The page honours
     ``page.html#t=<seconds>`` (see the module docstring).
@@ -328,10 +354,15 @@ def export_html(
     autoplay:
         Start playing when the page opens (else paused at the start).
     view:
-        The first camera view: ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
+        The first camera view: ``"auto"`` (``"top"`` when every joint turns about
+        the vertical, i.e. the fleet moves in horizontal planes, else ``"iso"``),
+        ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
     orthographic:
         Open with an orthographic camera (no perspective: equal robots look the
         same size wherever they stand; a switch on the page too).
+    controls:
+        Show MeshCat's own axes and control panel (hidden by default; the URL
+        fragment ``#controls=1`` shows them too).
 
     Returns
     -------
@@ -340,7 +371,7 @@ def export_html(
     from ..._io import atomic_write_text, check_file_target
 
     check_file_target(path)  # before the scene is built: a bad path fails fast
-    options = _page_options(loop, autoplay, view, orthographic)
+    options = _page_options(loop, autoplay, view, orthographic, controls)
     scene = _build_scene(
         trajectory,
         robots,

@@ -16,9 +16,12 @@ ramp beyond; robot i has the colour of its curve in the figures) and each arrow
 in its sender's colour. ``colors="materials"`` keeps the robots' own
 materials instead (URDF colours, and per-material colours of DAE meshes).
 
-Time: frame k of the animation is at page time k / fps [s] and shows the
-trajectory at time t[0] + k / fps, using the last sample at or before it
-(:func:`frame_samples`).
+Time: the animation's frames are the instants t[0] + k / fps [s] *and* every
+switch instant of the run (:func:`frame_times`: event-aligned, so the frame at a
+switch shows the new graph however the switches fall between the fps grid); each
+frame shows the last sample at or before its instant (:func:`frame_samples`).
+The animation's keys are at page time (frame time - t[0]) [s] (in MeshCat's frame
+units, page time x fps), so between frames three.js interpolates the poses.
 """
 
 from __future__ import annotations
@@ -51,7 +54,7 @@ Colour = str | int | Sequence[float]
 Colours = str | Sequence[Colour] | None
 
 
-__all__ = ["frame_samples"]
+__all__ = ["frame_samples", "frame_times"]
 
 _EDGE_ANCHORS = ("base", "end_effector")
 
@@ -114,16 +117,39 @@ def _check_inputs(
     return t, q, gi.astype(int), adj
 
 
-def frame_samples(t: np.ndarray, fps: float) -> np.ndarray:
-    """Sample index shown at each animation frame.
+def frame_times(t: np.ndarray, fps: float, events: npt.ArrayLike | None = None) -> np.ndarray:
+    """The animation's frame instants [s]: t[0] + k / fps, and every instant of ``events``.
 
-    Frame k is at time t[0] + k / fps [s] and shows the last sample at or
-    before it. Returns an int array of shape (F,), F = floor((t[-1] - t[0]) fps) + 1.
+    ``t`` (N,) the recorded times [s]; ``events`` instants [s] within [t[0], t[-1]]
+    that must be frames of their own (the switch instants); instants closer than 1e-9
+    s to a grid frame are that frame. Sorted, shape (F,).
     """
     t = np.asarray(t, dtype=float)
     span = float(t[-1] - t[0])
     n_frames = int(np.floor(span * fps + 1e-9)) + 1
-    ft = t[0] + np.arange(n_frames) / fps
+    grid = t[0] + np.arange(n_frames) / fps
+    if events is None:
+        return grid
+    ev = np.asarray(events, dtype=float).reshape(-1)
+    ev = ev[(ev >= t[0]) & (ev <= t[-1])]
+    tol = 1e-9 * max(1.0, abs(float(t[-1])))
+    near = np.clip(np.searchsorted(grid, ev), 1, grid.size - 1) if grid.size > 1 else None
+    if near is not None:
+        close = np.minimum(np.abs(grid[near] - ev), np.abs(grid[near - 1] - ev)) <= tol
+        ev = ev[~close]
+    else:
+        ev = ev[np.abs(ev - grid[0]) > tol]
+    return np.unique(np.concatenate([grid, ev]))
+
+
+def frame_samples(t: np.ndarray, fps: float, times: npt.ArrayLike | None = None) -> np.ndarray:
+    """Sample index shown at each animation frame: the last sample at or before its instant.
+
+    ``times`` are the frame instants [s] (default the grid t[0] + k / fps of
+    :func:`frame_times`). Returns an int array of shape (F,).
+    """
+    t = np.asarray(t, dtype=float)
+    ft = frame_times(t, fps) if times is None else np.asarray(times, dtype=float)
     tol = 1e-9 * max(1.0, abs(float(t[-1])))
     return np.clip(np.searchsorted(t, ft + tol, side="right") - 1, 0, t.size - 1)
 
@@ -373,15 +399,21 @@ def _set_property(path: str, prop: str, value: Any) -> dict:
     return {"type": "set_property", "path": path, "property": prop, "value": value}
 
 
-def _material(colour: int, opacity: float = 1.0, basic: bool = False) -> dict:
+def _material(colour: int, opacity: float = 1.0, basic: bool = False, side: int = 2) -> dict:
+    """A three.js material; ``side`` 2 draws both faces, 1 only the back ones (an outline)."""
     return {
         "type": "MeshBasicMaterial" if basic else "MeshPhongMaterial",
         "color": int(colour),
-        "side": 2,
+        "side": int(side),
         "transparent": bool(opacity < 1.0),
         "opacity": float(opacity),
         "reflectivity": 0.5,
     }
+
+
+#: the arrows' outline: a dark shell drawn behind each shaft and head, this much wider
+_OUTLINE = 1.45
+_OUTLINE_COLOUR = 0x111111
 
 
 def _f32(a: np.ndarray) -> Any:
@@ -391,11 +423,11 @@ def _f32(a: np.ndarray) -> Any:
     return umsgpack.Ext(0x17, np.ascontiguousarray(a, dtype="<f4").tobytes())
 
 
-def _pose_tracks(poses: np.ndarray) -> list[dict]:
-    """position + quaternion tracks for poses (F, 4, 4); times in frame units."""
+def _pose_tracks(poses: np.ndarray, keys: np.ndarray) -> list[dict]:
+    """position + quaternion tracks for poses (F, 4, 4) at ``keys`` (F,) (frame units)."""
     from scipy.spatial.transform import Rotation
 
-    frames = np.arange(poses.shape[0], dtype=float)
+    frames = keys
     quat = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # x, y, z, w (three.js order)
     return [
         {
@@ -408,17 +440,21 @@ def _pose_tracks(poses: np.ndarray) -> list[dict]:
     ]
 
 
-def _visible_track(on: np.ndarray) -> dict:
-    """A boolean ``visible`` track keyed only where visibility changes (and at both ends)."""
+def _visible_track(on: np.ndarray, keys: np.ndarray | None = None) -> dict:
+    """A boolean ``visible`` track keyed only where visibility changes (and at both ends).
+
+    ``keys`` (F,): each frame's key time in frame units (default 0, 1, ..., F - 1).
+    """
     on = np.asarray(on, dtype=bool)
-    keys = [0, *(np.flatnonzero(on[1:] != on[:-1]) + 1).tolist()]
-    if keys[-1] != on.size - 1:
-        keys.append(on.size - 1)
+    at = np.arange(on.size, dtype=float) if keys is None else np.asarray(keys, dtype=float)
+    picks = [0, *(np.flatnonzero(on[1:] != on[:-1]) + 1).tolist()]
+    if picks[-1] != on.size - 1:
+        picks.append(on.size - 1)
     return {
         "name": ".visible",
         "type": "boolean",
-        "times": [float(k) for k in keys],
-        "values": [bool(on[k]) for k in keys],
+        "times": [float(at[k]) for k in picks],
+        "values": [bool(on[k]) for k in picks],
     }
 
 
@@ -455,7 +491,10 @@ def _build_scene(
     reach = max(kinematic_reach(r.model) for r in robots)
     if edge_height is None:
         edge_height = 0.1 * reach if edge_anchor == "base" else 0.0
-    samples = frame_samples(t, fps)
+    g_steps = np.flatnonzero(gi[1:] != gi[:-1]) + 1
+    times = frame_times(t, fps, t[g_steps])  # every recorded switch is a frame of its own
+    samples = frame_samples(t, fps, times)
+    keys = (times - t[0]) * fps  # key times in MeshCat's frame units
     n_frames = samples.size
     centre = np.zeros(3)
     centre[:2] = bases[:, :2, 3].mean(axis=0)
@@ -493,7 +532,7 @@ def _build_scene(
             jpath = f"{root}/j{k}"
             if np.ptp(poses[:, k], axis=0).max() > 0:
                 commands.append(_set_transform(jpath, poses[0, k]))
-                animations.append((jpath, _pose_tracks(poses[:, k])))
+                animations.append((jpath, _pose_tracks(poses[:, k], keys)))
             else:
                 commands.append(_set_transform(jpath, poses[0, k]))
         for p_index, part in enumerate(parts):
@@ -514,7 +553,7 @@ def _build_scene(
     # fleet of small ones does not make the arrows dwarf the others
     typical = float(np.median([kinematic_reach(r.model) for r in robots]))
     edges, edge_commands, edge_animations = _edge_scene(
-        adj, gi[samples], anchors, palette, reach, edge_height, size=typical
+        adj, gi[samples], anchors, palette, reach, edge_height, keys, size=typical
     )
     commands.extend(edge_commands)
     animations = [a for c in commands if "__animations__" in c for a in c["__animations__"]]
@@ -547,8 +586,38 @@ def _build_scene(
             for a in adj
         ],
         "frame_graph": gi[samples].tolist(),
+        # each frame's page time [s] (t - t[0]): the fps grid and every switch instant
+        "frame_times": [float(x) for x in times - t[0]],
+        # the view "auto" opens: top for a fleet that moves in horizontal planes
+        "auto_view": "top" if _moves_horizontally(robots, bases, q[0]) else "iso",
+        # arrows between bases are lifted by the page above the fleet's box: their height
+        # as built and the clearance [m]
+        "edge_lift": edge_anchor == "base",
+        "edge_z": float(np.max(anchors[:, :, 2])) + float(edge_height),
+        "edge_margin": 0.08 * reach,
     }
     return _Scene(commands, manifest)
+
+
+def _moves_horizontally(robots: Sequence[Robot], bases: np.ndarray, q0: np.ndarray) -> bool:
+    """Whether every joint of every robot turns about the vertical (or slides horizontally):
+    the fleet then moves in horizontal planes, and a top view shows all of its motion."""
+    import pinocchio as pin
+
+    up = np.array([0.0, 0.0, 1.0])
+    for i, robot in enumerate(robots):
+        model = robot.model
+        data = model.createData()
+        jac = pin.computeJointJacobians(model, data, robot.to_pinocchio_q(q0[i]))
+        rot = bases[i][:3, :3]
+        for k in range(jac.shape[1]):
+            linear, angular = rot @ jac[:3, k], rot @ jac[3:, k]
+            if np.linalg.norm(angular) > 1e-9:  # revolute: the axis must be vertical
+                if np.linalg.norm(np.cross(angular, up)) > 1e-6 * np.linalg.norm(angular):
+                    return False
+            elif abs(float(linear @ up)) > 1e-6 * max(float(np.linalg.norm(linear)), 1e-12):
+                return False  # prismatic out of the plane
+    return True
 
 
 def _translation(p: npt.ArrayLike) -> np.ndarray:
@@ -564,6 +633,7 @@ def _edge_scene(
     palette: list[int],
     reach: float,
     lift: float,
+    keys: np.ndarray,
     *,
     size: float | None = None,
 ) -> tuple[list[tuple[int, int]], list[dict], list[tuple[str, list[dict]]]]:
@@ -605,14 +675,14 @@ def _edge_scene(
         pose[:, :3, 3] = end
         path = f"/lagcons/edges/{i}_{j}"
         material = _material(palette[j], basic=True)
-        shaft_geom = {
+        shaft_geom: dict[str, Any] = {
             "type": "CylinderGeometry",
             "radiusTop": shaft_r,
             "radiusBottom": shaft_r,
             "height": 1.0,
             "radialSegments": 12,
         }
-        head_geom = {
+        head_geom: dict[str, Any] = {
             "type": "CylinderGeometry",
             "radiusTop": 0.0,
             "radiusBottom": head_r,
@@ -620,21 +690,26 @@ def _edge_scene(
             "radialSegments": 16,
         }
         on = present[frame_graph, i, j]
-        tracks = [_visible_track(on)]
+        tracks = [_visible_track(on, keys)]
         static = np.ptp(pose.reshape(pose.shape[0], -1), axis=0).max() < 1e-12
         commands.append(_set_transform(path, pose[0]))
         # shaft spans y in [-1, 0] before scaling; head tip at y = 0
         commands.append(_set_transform(f"{path}/shaft", _scaled_y(shaft[0], -head[0])))
-        commands.append(
-            _set_object(f"{path}/shaft", shaft_geom, material, _translation([0, -0.5, 0]))
-        )
         commands.append(_set_transform(f"{path}/head", _scaled_y(head[0], 0.0)))
-        commands.append(
-            _set_object(f"{path}/head", head_geom, material, _translation([0, -0.5, 0]))
-        )
+        outline = _material(_OUTLINE_COLOUR, basic=True, side=1)
+        for part, geom in (("shaft", shaft_geom), ("head", head_geom)):
+            centre = _translation([0, -0.5, 0])
+            commands.append(_set_object(f"{path}/{part}", geom, material, centre))
+            # a wider back-face shell around it, in dark grey: an outline on any background
+            wide = {
+                **geom,
+                **{k: _OUTLINE * float(geom[k]) for k in ("radiusTop", "radiusBottom")},
+            }
+            shell = _translation([0, -0.5, 0]) @ np.diag([1.0, 1.02, 1.0, 1.0])
+            commands.append(_set_object(f"{path}/{part}/outline", wide, outline, shell))
         if not static:
-            tracks.extend(_pose_tracks(pose))
-            frames = _f32(np.arange(length.size, dtype=float))
+            tracks.extend(_pose_tracks(pose, keys))
+            frames = _f32(keys)
             for part, ln, off in (("shaft", shaft, -head), ("head", head, np.zeros_like(head))):
                 scale = np.stack([np.ones_like(ln), ln, np.ones_like(ln)], axis=1)
                 pos = np.stack([np.zeros_like(off), off, np.zeros_like(off)], axis=1)
