@@ -12,6 +12,12 @@ Kd = K = 30 and Kp = alpha K = 90 (the static design's s-loop -K (v + alpha e_q)
 its adaptive feed-forward), compensating gravity with the NOMINAL arms (exact in (a)-(c),
 30 % off in (d)).
 
+Every number comes from a converged step: each run starts at its file's dt (1 ms), is run
+again at dt/2 and compared (lagcons.sim.step_check.compare_runs: max |q(dt) - q(dt/2)| over the
+run); while the difference exceeds ``--step-tolerance`` (1e-4 rad) the step is halved (the
+dt/2 run becomes the run to check), at most ``--halvings`` times. The table gives the dt each
+run's numbers come from and its estimate; a run that diverges is halved as well.
+
 Writes into ``--out`` (default ``controller-comparison/``, a new folder): the figure
 ``controller_comparison.png``, the table ``controller_comparison.md`` (also printed) and
 ``controller_comparison.csv``.
@@ -33,6 +39,7 @@ import numpy as np
 
 import lagcons
 from lagcons._io import OutputFolder
+from lagcons.sim.step_check import STEP_TOLERANCE, compare_runs
 
 HERE = Path(__file__).resolve().parent
 SCENARIOS = HERE / "comparison"  # <setting>_<controller>.toml
@@ -102,9 +109,11 @@ class Row:
     v_max: float | None  # max over robots and time of V_i (the scale of the rises)
     torque_step_switch: float | None  # [N m] largest |tau(t_k) - tau(t_k - dt)| at a switch
     t_final: float  # [s] the horizon asked for
-    dt: float  # [s]
-    wall: float  # [s]
+    dt: float  # [s] the step the numbers come from
+    wall: float  # [s] every run of the step search included
     diverged: float | None = None  # [s] when RK4 diverged (lagcons.SimulationDiverged)
+    step_dq: float | None = None  # [rad] max |q(dt) - q(dt/2)| over the run at that dt
+    steps_tried: str = ""  # each dt tried [s] and its max |q(dt) - q(dt/2)| (or divergence)
 
 
 def switch_steps(traj: lagcons.Trajectory) -> np.ndarray:
@@ -124,19 +133,56 @@ def lyapunov_rises(traj: lagcons.Trajectory) -> tuple[float | None, float | None
     return at, between
 
 
+def _simulate(built: lagcons.BuiltScenario, dt: float) -> lagcons.Trajectory:
+    kwargs = {**built.simulate_kwargs, "dt": dt, "record_every": 1}
+    return lagcons.simulate(
+        built.robots, built.controller, built.topology, progress=False, **kwargs
+    )
+
+
+def converged_run(
+    scenario: lagcons.Scenario, tolerance: float, halvings: int
+) -> tuple[lagcons.Trajectory | None, float, float | None, str, float | None]:
+    """The run at the largest step, from the file's dt down by halvings, whose step-doubling
+    estimate max |q(dt) - q(dt/2)| is within ``tolerance`` [rad]; the last one tried when
+    none is. Returns (trajectory or None, dt [s], estimate [rad], the steps tried, the time
+    [s] of a divergence when every step diverged)."""
+    built = scenario.build()
+    dt, tried = float(scenario.dt), []
+    coarse: lagcons.Trajectory | None = None
+    diverged = None
+    for _ in range(halvings + 1):
+        try:
+            if coarse is None:
+                coarse = _simulate(built, dt)
+            fine = _simulate(built, dt / 2)
+        except lagcons.SimulationDiverged as exc:  # too coarse a step: halve it
+            tried.append(f"{dt * 1e3:g} ms: diverged at {exc.time:.3g} s")
+            coarse, diverged, dt = None, exc.time, dt / 2
+            continue
+        check = compare_runs(
+            coarse, fine, dt=dt, window=scenario.t_final, whole_run=True, tolerance=tolerance
+        )
+        tried.append(f"{dt * 1e3:g} ms: {check.max_q_difference:.2g}")
+        if check.ok:
+            return coarse, dt, check.max_q_difference, "; ".join(tried), None
+        coarse, dt = fine, dt / 2  # the dt/2 run, recorded at every step, is the next to check
+    if coarse is None:
+        return None, dt, None, "; ".join(tried), diverged
+    return coarse, dt, None, "; ".join(tried) + " (not converged)", None
+
+
 def run_one(
-    setting: str, controller: str, scenario: lagcons.Scenario
+    setting: str, controller: str, scenario: lagcons.Scenario, tolerance: float, halvings: int
 ) -> tuple[Row, lagcons.Trajectory | None]:
-    """Simulate one scenario file and measure the table's quantities."""
+    """Simulate one scenario file at a converged step and measure the table's quantities."""
     built = scenario.build()
     k = int(built.controller.signal_size(built.robots[0]))
     common = {"setting": setting, "controller": controller, "k": k, "t_final": scenario.t_final}
     wall0 = time.perf_counter()
-    try:
-        traj = lagcons.simulate(
-            built.robots, built.controller, built.topology, progress=False, **built.simulate_kwargs
-        )
-    except lagcons.SimulationDiverged as exc:
+    traj, dt, dq, tried, diverged = converged_run(scenario, tolerance, halvings)
+    wall = time.perf_counter() - wall0
+    if traj is None:
         nothing = dict.fromkeys(
             ("final_error", "time_to_tol", "peak_torque", "consensus_value", "final_speed"),
         )
@@ -147,12 +193,12 @@ def run_one(
             v_rise_between=None,
             v_max=None,
             torque_step_switch=None,
-            dt=scenario.dt,
-            wall=time.perf_counter() - wall0,
-            diverged=exc.time,
+            dt=dt,
+            wall=wall,
+            diverged=diverged,
+            steps_tried=tried,
         )
         return row, None
-    wall = time.perf_counter() - wall0
     sw = switch_steps(traj)
     dtau = np.abs(np.diff(traj.tau, axis=0)).max(axis=(1, 2))
     at, between = lyapunov_rises(traj)
@@ -167,14 +213,21 @@ def run_one(
         v_rise_between=between,
         v_max=float(np.abs(traj.lyapunov()).max()) if traj.has_lyapunov else None,
         torque_step_switch=float(dtau[sw].max()) if sw.any() else None,
-        dt=scenario.dt,
+        dt=dt,
         wall=wall,
+        step_dq=dq,
+        steps_tried=tried,
     )
     return row, traj
 
 
-def run_all(t_final: float | None, dt: float | None) -> tuple[list[Row], Runs]:
-    """Every setting under every controller; one line printed per run."""
+def run_all(
+    t_final: float | None,
+    dt: float | None,
+    tolerance: float = STEP_TOLERANCE,
+    halvings: int = 4,
+) -> tuple[list[Row], Runs]:
+    """Every setting under every controller, each at a converged step; one line per run."""
     rows: list[Row] = []
     trajs: Runs = {}
     for setting in SETTINGS:
@@ -183,15 +236,15 @@ def run_all(t_final: float | None, dt: float | None) -> tuple[list[Row], Runs]:
                 scenario = scenario.with_t_final(t_final)
             if dt is not None:
                 scenario = dataclasses.replace(scenario, dt=dt)
-            row, traj = run_one(setting, controller, scenario)
+            row, traj = run_one(setting, controller, scenario, tolerance, halvings)
             result = (
                 f"diverged at t = {row.diverged:.4g} s"
                 if traj is None
                 else f"final error {row.final_error:.2e} rad"
             )
             print(
-                f"{scenario.name:18s} {scenario.t_final:g} s at dt = {scenario.dt:g} s, "
-                f"{row.wall:5.1f} s wall: {result}",
+                f"{scenario.name:18s} {scenario.t_final:g} s at dt = {row.dt:g} s "
+                f"(max |q(dt) - q(dt/2)|: {row.steps_tried}), {row.wall:5.1f} s wall: {result}",
                 flush=True,
             )
             rows.append(row)
@@ -213,6 +266,8 @@ HEADER = (
     "largest V_i rise at a switch",
     "largest V_i rise between switches",
     "largest torque step at a switch [N m]",
+    "dt [ms]",
+    "max abs(q(dt) - q(dt/2)) [rad]",
     "wall [s]",
 )
 
@@ -231,7 +286,8 @@ def _rise(rise: float | None, v_max: float | None) -> str:
 def table_cells(row: Row) -> list[str]:
     """One row as the table's text cells."""
     head = [SETTINGS[row.setting], CONTROLLERS[row.controller], str(row.k)]
-    tail = [f"{row.wall:.1f}"]
+    step = _number(row.step_dq, ".1e", "not converged" if row.diverged is None else "-")
+    tail = [f"{row.dt * 1e3:g}", step, f"{row.wall:.1f}"]
     if row.diverged is not None:
         gap = ["-"] * (len(HEADER) - len(head) - len(tail) - 1)
         return [*head, f"diverged at t = {row.diverged:.4g} s", *gap, *tail]
@@ -292,7 +348,11 @@ def notes_for(rows: list[Row]) -> list[str]:
     dts = sorted({r.dt for r in rows})
     offsets = parameter_offsets("perturbed")
     notes = [
-        f"RK4 step dt = {', '.join(f'{d:g}' for d in dts)} s. error = max over robots i, j "
+        f"RK4 step dt = {', '.join(f'{d * 1e3:g}' for d in dts)} ms: each run's numbers come "
+        "from the largest step, from the file's 1 ms down by halvings, whose step-doubling "
+        "estimate max |q(dt) - q(dt/2)| over the whole run is within the tolerance "
+        "(lagcons.sim.step_check; the column gives it: the dt run's error is about 16/15 of it). "
+        "error = max over robots i, j "
         f"and joints of |q_i - q_j| at t_final; 'below' = the first time after which it stays "
         f"below {TOL:g} rad; peak torque = max over robots, joints and time of |tau|; "
         "consensus value = the mean q at t_final (a value only when the final speed, max_i "
@@ -314,11 +374,13 @@ def notes_for(rows: list[Row]) -> list[str]:
         where = f"{SETTINGS[r.setting]}, {CONTROLLERS[r.controller]}"
         if r.diverged is not None:
             notes.append(
-                f"{where}: RK4 diverged at t = {r.diverged:.4g} s with dt = {r.dt:g} s "
-                "(lagcons.SimulationDiverged); the step check passed: "
+                f"{where}: RK4 diverged at every step tried ({r.steps_tried}) "
+                "(lagcons.SimulationDiverged); the stability check passed: "
                 "lagcons.stability_step_limit accounts for K, not for this law's stiffness."
             )
             continue
+        if r.step_dq is None or "diverged" in r.steps_tried or "; " in r.steps_tried:
+            notes.append(f"{where}: steps tried, max |q(dt) - q(dt/2)|: {r.steps_tried}.")
         if r.v_rise_between is not None and r.v_max is not None:
             if r.v_rise_between > 1e-6 * r.v_max:
                 notes.append(
@@ -481,7 +543,18 @@ def main() -> None:
         help="horizon of every run [s] (default the files': 20 s, 40 s with delays); "
         "0.5 is the quick mode of the tests",
     )
-    parser.add_argument("--dt", type=_positive, default=None, help="RK4 step [s] (files: 0.001)")
+    parser.add_argument(
+        "--dt", type=_positive, default=None, help="first RK4 step tried [s] (files: 0.001)"
+    )
+    parser.add_argument(
+        "--step-tolerance",
+        type=_positive,
+        default=STEP_TOLERANCE,
+        help="max |q(dt) - q(dt/2)| [rad] a step must meet (default %(default)g)",
+    )
+    parser.add_argument(
+        "--halvings", type=int, default=4, help="at most this many halvings of dt (default 4)"
+    )
     parser.add_argument(
         "--out",
         type=Path,
@@ -496,7 +569,7 @@ def main() -> None:
             args.out, force=args.force, hint="another --out", force_hint="--force"
         )
         wall0 = time.perf_counter()
-        rows, trajs = run_all(args.t_final, args.dt)
+        rows, trajs = run_all(args.t_final, args.dt, args.step_tolerance, args.halvings)
         text = markdown(rows, notes_for(rows))
         print()
         print(text)
