@@ -888,3 +888,36 @@ def test_meshcat_controls_only_when_asked(tmp_path, fleet, paper_run):
     state = browser.page_state(page, time=1.0, size=(800, 500))
     assert state["panel_shown"] and state["axes_shown"]
     _check_framing(state, (800, 500), fleet)
+
+
+def test_inline_page_embeds_the_page_in_an_iframe(two_link_page, tmp_path):
+    """inline(page) shows the page in a notebook cell: an iframe whose srcdoc is the page."""
+    import html
+
+    shown = playback.inline(two_link_page[0], height=300)._repr_html_()
+    doc = re.match(r'<iframe srcdoc="(.*?)" style="width: 100%; height: 300px', shown, re.S)
+    assert doc is not None and html.unescape(doc.group(1)) == two_link_page[0].read_text()
+    (tmp_path / "other.html").write_text("<html></html>")
+    with pytest.raises(lagcons.InvalidArgumentError, match="not a lagcons playback page"):
+        playback.inline(tmp_path / "other.html")
+    with pytest.raises(lagcons.InvalidArgumentError, match="cannot read the page"):
+        playback.inline(tmp_path / "missing.html")
+    with pytest.raises(lagcons.InvalidArgumentError, match="height = 5"):
+        playback.inline(two_link_page[0], height=5)
+
+
+@pytest.mark.browser
+def test_inline_page_draws_in_its_iframe(two_link_page, tmp_path):
+    """The iframe of inline(page), in a page of its own (as in a notebook), draws the robots."""
+    import matplotlib.image as mpimg
+
+    cell = tmp_path / "cell.html"
+    cell.write_text(
+        "<html><body style='margin:0'>"
+        + playback.inline(two_link_page[0], height=400)._repr_html_()
+        + "</body></html>"
+    )
+    png = browser.render_screenshot(cell, tmp_path / "cell.png", size=(800, 440))
+    rgb = (mpimg.imread(png)[..., :3] * 255).round()
+    blue = np.all(np.abs(rgb - [0x00, 0x72, 0xB2]) < 40, axis=-1)  # robot 0's colour
+    assert blue.sum() > 30

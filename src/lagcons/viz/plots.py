@@ -2,7 +2,9 @@
 
 Every function takes a :class:`~lagcons.Trajectory` (only its recorded arrays
 are read), draws one figure with matplotlib's Agg backend (no display needed)
-and returns the ``Figure``; :func:`save_run_figures` writes them all as PNG.
+and returns the ``Figure``; :func:`save_run_figures` writes them all as PNG. In
+a Jupyter kernel the kernel's own backend is kept, so ``fig = plot_torques(traj)``
+shows the figure in the cell.
 
 Robots are numbered from 0 in every figure, as everywhere in lagcons (the
 paper's robot k is robot k - 1 here); graphs are named G_1 ... G_K as in the
@@ -25,13 +27,15 @@ robot where it stands, seen from above (the 3D page's top view: x right, y up).
 from __future__ import annotations
 
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
-matplotlib.use("Agg")
+if "ipykernel" not in sys.modules:  # a notebook keeps its inline backend: figures show there
+    matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402

@@ -28,8 +28,8 @@ from ...models.placement import default_base_placements
 from .live import LiveViewer, play
 from .meshes import _indexed_geometry as _indexed_geometry
 from .meshes import _MeshCache as _MeshCache
+from .page import InlinePage, export_html, inline
 from .page import _encode_payload as _encode_payload
-from .page import export_html
 from .scene import _build_scene as _build_scene
 from .scene import _geometry_parts as _geometry_parts
 from .scene import _visible_track as _visible_track
@@ -37,6 +37,8 @@ from .scene import frame_samples, frame_times
 
 __all__ = [
     "export_html",
+    "inline",
+    "InlinePage",
     "play",
     "LiveViewer",
     "default_base_placements",

@@ -64,7 +64,8 @@
   } else {
     const b64 = document.getElementById("lagcons-data").textContent.trim();
     const bin = Uint8Array.from(atob(b64), c => c.charCodeAt(0));
-    const stream = new Blob([bin]).stream().pipeThrough(new DecompressionStream("gzip"));
+    // a Response, not a Blob: Blob streams never finish in a sandboxed iframe (inline())
+    const stream = new Response(bin).body.pipeThrough(new DecompressionStream("gzip"));
     const raw = new Uint8Array(await new Response(stream).arrayBuffer());
     const view = new DataView(raw.buffer);
     for (let at = 0; at < raw.length;) {

@@ -74,7 +74,7 @@ if TYPE_CHECKING:
     from ...models.robot import Robot
     from ...sim.trajectory import Trajectory
 
-__all__ = ["export_html"]
+__all__ = ["export_html", "inline", "InlinePage"]
 
 _MESH_REF = "lagcons-mesh:"
 
@@ -383,3 +383,58 @@ def export_html(
     )
     html = _page(scene, _title(title, robots), options=options, delays=_delays_text(trajectory))
     return atomic_write_text(path, html)
+
+
+class InlinePage:
+    """A playback page shown in a notebook cell (Jupyter calls :meth:`_repr_html_`).
+
+    The page is embedded whole in an ``<iframe srcdoc=...>`` (no server, no file
+    access from the notebook's front end); ``height`` in pixels, the width fills
+    the cell. Make one with :func:`inline`.
+    """
+
+    def __init__(self, html: str, *, height: int = 480) -> None:
+        if not isinstance(height, int) or isinstance(height, bool) or not 120 <= height <= 4000:
+            raise InvalidArgumentError(
+                f"height = {height!r} is not a height in pixels",
+                value=height,
+                valid="an int from 120 to 4000 [px]",
+            )
+        self.html = html
+        self.height = height
+
+    def _repr_html_(self) -> str:
+        import html
+
+        doc = html.escape(self.html, quote=True)
+        return (
+            f'<iframe srcdoc="{doc}" style="width: 100%; height: {self.height}px; border: 0" '
+            'sandbox="allow-scripts" title="lagcons playback"></iframe>'
+        )
+
+
+def inline(page: str | os.PathLike[str], *, height: int = 480) -> InlinePage:
+    """Show a playback page written by :func:`export_html` in a notebook cell.
+
+    ``page``: the page's path. Returns an :class:`InlinePage`; as the last value
+    of a cell (or passed to ``IPython.display.display``) it shows the page, its bar
+    and its labels, in an iframe ``height`` pixels high. Raises
+    :class:`~lagcons.errors.InvalidArgumentError` for a file that is not a
+    lagcons page.
+    """
+    path = Path(page)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidArgumentError(
+            f"cannot read the page {str(path)!r}: {exc}",
+            value=str(path),
+            valid="an HTML file written by lagcons.export_html",
+        ) from None
+    if 'id="lagcons-manifest"' not in text:
+        raise InvalidArgumentError(
+            f"{str(path)!r} is not a lagcons playback page",
+            value=str(path),
+            valid="an HTML file written by lagcons.export_html",
+        )
+    return InlinePage(text, height=height)
