@@ -1,10 +1,12 @@
 """The paper's six planar two-link arms, shipped as package data, in two forms.
 
 ``plane="horizontal"`` is the paper's form: the arms move in a horizontal
-plane (no gravity torque) with each link's centre of mass on its axis, the
-classical 3-parameter model (the paper's Gamma_i = 6 I_3); the centre-of-mass
+plane (no gravity torque) with each link's centre of mass on its axis, 3
+identifiable parameters (the paper's Gamma_i = 6 I_3); the centre-of-mass
 offsets across the axes are declared structural zeros
-(:data:`HORIZONTAL_STRUCTURAL_ZEROS`). ``plane="vertical"`` is the gravity
+(:data:`HORIZONTAL_STRUCTURAL_ZEROS`). Their textbook Slotine-Li basis (in which
+Gamma = 6 I_3 is another law than in lagcons's structural one) is
+:func:`lagcons.models.basis.slotine_li_basis`. ``plane="vertical"`` is the gravity
 variant: gravity in the plane of motion, link 2's centre of mass off its axis,
 6 base parameters.
 
