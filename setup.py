@@ -1,7 +1,8 @@
 """Builds lagcons's optional compiled kernel ``lagcons._kernel`` (C++ sources in src/kernel/:
 fleet.cpp, the one translation unit that includes Pinocchio; loop.cpp; bindings.cpp, the
-pybind11 glue); the rest of the package is pure Python (pyproject.toml). A failed build leaves lagcons on its numpy kernel:
-``Extension(optional=True)`` lets the install succeed, and lagcons warns once at run time.
+pybind11 glue); the rest of the package is pure Python (pyproject.toml). A failed build
+leaves lagcons on its numpy kernel: ``Extension(optional=True)`` lets the install succeed,
+and lagcons warns once at run time.
 ``LAGCONS_BUILD_KERNEL=0`` skips the build."""
 
 from __future__ import annotations

@@ -368,7 +368,8 @@ def section_delay(quick: bool) -> None:
         assert base is not None and late is not None
         print(
             f"  {spec['n']} {spec['kind']} {spec['backend']:>8}: undelayed {base['wall']:.3f} s, "
-            f"delayed {late['wall']:.3f} s: overhead {100 * (late['wall'] / base['wall'] - 1):.1f} %"
+            f"delayed {late['wall']:.3f} s: "
+            f"overhead {100 * (late['wall'] / base['wall'] - 1):.1f} %"
         )
 
 

@@ -64,7 +64,7 @@ def test_the_law_in_a_basis_equals_its_definition(horizontal):
     top = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
     q0 = lagcons.paper_initial_positions()
     common = {"t_final": 1.5, "dt": 0.005, "progress": False}
-    ref = lagcons.simulate(robots, InBasis(), top, q0, batched=False, **common)
+    ref = lagcons.simulate(robots, InBasis(), top, q0, backend="per_robot", **common)
     ctrl = lagcons.DynamicFeedbackConsensus(alpha, K, gains_in_base(robots, G))
     fast = lagcons.simulate(robots, ctrl, top, q0, backend="numpy", **common)
     assert np.max(np.abs(fast.q - ref.q)) < 1e-12

@@ -43,6 +43,10 @@ def test_notebook_executes(tmp_path, monkeypatch):
     assert len(pngs) >= 3  # torques, convergence, the comparison figure
     html = [o["data"]["text/html"] for o in outputs if "text/html" in o.get("data", {})]
     assert any(h.startswith("<iframe srcdoc=") and "lagcons-manifest" in h for h in html)
+    # Simulation 1's progress: a bar in the cell, drawn to its end (no text on stderr)
+    bars = [h for h in html if h.startswith('<div class="lagcons-progress"')]
+    assert bars and 'value="1.0000"' in bars[-1]
+    assert not any(o.get("name") == "stderr" for o in outputs)
     tables = [o["data"]["text/markdown"] for o in outputs if "text/markdown" in o.get("data", {})]
     assert sum(line.startswith("| (") for line in tables[0].splitlines()) == 12
     assert (tmp_path / "paper_switching.html").is_file()

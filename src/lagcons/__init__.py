@@ -113,9 +113,13 @@ from .scenario import (  # noqa: E402
     scenarios_dir,
     shipped_scenario,
 )
+from .sim.step_check import StepCheck, StepErrorWarning, check_step  # noqa: E402
 from .sim.summary import format_summary, summarize  # noqa: E402
 
 __all__ += [
+    "check_step",
+    "StepCheck",
+    "StepErrorWarning",
     "Scenario",
     "BuiltScenario",
     "RunResult",

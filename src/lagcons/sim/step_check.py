@@ -38,6 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot
     from ..network.graph import Digraph
     from ..network.topology import Topology
+    from .simulate import Backend
     from .trajectory import Trajectory
 
 __all__ = ["StepCheck", "StepErrorWarning", "check_step", "STEP_TOLERANCE", "RK4_ORDER"]
@@ -258,7 +259,7 @@ def check_step(
     theta_hat0: str | Sequence[npt.ArrayLike] | None = None,
     initial_history: Callable[[float], np.ndarray] | None = None,
     step_check: Literal["error", "warn", "off"] = "error",
-    backend: Literal["auto", "compiled", "numpy"] = "auto",
+    backend: Backend = "auto",
     threads: int | None = None,
     progress: Any = False,
 ) -> StepCheck:
