@@ -554,6 +554,31 @@ def test_figures_of_one_and_two_keys(tmp_path):
     assert _axis_label("topology.seed") == "topology.seed"  # no unit
 
 
+def test_figures_of_failed_runs_only(tmp_path):
+    """A table whose runs all failed still gets its figures (no time, no torque: empty cells)."""
+    from lagcons.study.figures import save_study_figures
+
+    nan = float("nan")
+    rows = [
+        {
+            "index": k,
+            "delays": d,
+            "controller.alpha": 1.0,
+            "topology.seed": 0,
+            "status": "failed",
+            "diverged": True,
+            "time_to_consensus": nan,
+            "final_consensus_error": nan,
+            "horizon": nan,
+            "peak_torque_max": nan,
+        }
+        for k, d in enumerate([0.0, 0.5])
+    ]
+    assert len(save_study_figures(_table(rows, ["delays"]), tmp_path / "one")) == 3
+    two = save_study_figures(_table(rows, ["delays", "controller.alpha"]), tmp_path / "two")
+    assert [p.name for p in two] == ["stability_map.png"]
+
+
 def test_scenario_by_path_and_nested_tables(tmp_path, scenario_file):
     """A scenario path relative to the study file, and [grid.controller] tables, are read."""
     scenario_file()  # tmp_path/short.toml, three arms

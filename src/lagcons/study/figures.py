@@ -76,6 +76,15 @@ def _levels(df: Any, key: str) -> list[Any]:
     return list(dict.fromkeys(df.sort_values("index")[key].tolist()))
 
 
+def _top(*candidates: Any) -> float:
+    """The largest finite value of the first candidate that has one (1.0 when none does)."""
+    for values in candidates:
+        v = np.asarray(values, dtype=float)
+        if np.isfinite(v).any():
+            return float(np.nanmax(v))
+    return 1.0
+
+
 def _cells(df: Any, keys: list[str]) -> Any:
     from .table import cell_statistics
 
@@ -120,7 +129,8 @@ def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Pa
             ms=8,
             label="median >= this (not reached by half the runs)",
         )
-    horizon = float(np.nanmax(cells["horizon"].to_numpy(float)))
+    horizons = cells["horizon"].to_numpy(float)
+    horizon = _top(horizons) if np.isfinite(horizons).any() else math.nan
     if math.isfinite(horizon):
         ax.axhline(horizon, color="0.4", lw=0.8, ls="--", label=f"horizon {horizon:g} s")
     for xv, row in zip(x, cells.itertuples(index=False)):
@@ -136,7 +146,7 @@ def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Pa
                 fontsize=7,
                 color="tab:red",
             )
-    ax.set_ylim(0.0, (horizon if math.isfinite(horizon) else np.nanmax(med)) * 1.08)
+    ax.set_ylim(0.0, _top(horizons, med) * 1.08)
     _label_1d(ax, cells, x, levels, numeric, key)
     ax.set_ylabel("time to consensus (1e-3 rad) [s]")
     ax.set_title(
@@ -163,7 +173,7 @@ def _figures_1d(df: Any, key: str, folder: Path, name: str, plt: Any) -> list[Pa
             ax.set_yscale("log")
             decade_ticks(ax)
         else:
-            ax.set_ylim(0.0, np.nanmax(q[:, 2]) * 1.08 if np.isfinite(q).any() else 1.0)
+            ax.set_ylim(0.0, _top(q[:, 2]) * 1.08)
         _label_1d(ax, cells, x, levels, numeric, key)
         ax.set_ylabel(label)
         ax.set_title(f"{name}: {metric} vs {key}", fontsize=10)
@@ -199,7 +209,7 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
     for row in cells.itertuples(index=False):
         a, b = ys.index(row[0]), xs.index(row[1])
         med[a, b], peak[a, b] = row.median_time, row.peak_torque_median
-        bound[a, b] = not row.median_known
+        bound[a, b] = not row.median_known and row.runs > row.failed
         failed[a, b] = row.failed
         ok = row.runs - row.failed
         runs = f"{row.runs} runs" + (
@@ -218,10 +228,10 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
             what = f"{row.failed}/{row.runs} failed" if row.failed < row.runs else "all failed"
             t_text[a][b] = (t_text[a][b] + "\n" if t_text[a][b] else "") + what
             p_text[a][b] = (p_text[a][b] + "\n" if p_text[a][b] else "") + what
-    horizon = float(np.nanmax(cells["horizon"].to_numpy(float)))
-    if not math.isfinite(horizon):
-        horizon = float(np.nanmax(med)) if np.isfinite(med).any() else 1.0
-    width = 1.7 * len(xs) + 2.4
+    known = np.isfinite(cells["horizon"].to_numpy(float)).any()
+    horizon = _top(cells["horizon"].to_numpy(float), med)
+    scale = f"0 to the horizon {horizon:g} s" if known else "none: no run finished"
+    width = max(1.7 * len(xs) + 2.4, 5.5)
     fig, axes = plt.subplots(1, 2, figsize=(2 * width, 1.15 * len(ys) + 2.4))
     panels = (
         (
@@ -230,7 +240,7 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
             t_text,
             "viridis",
             horizon,
-            f"median time to 1e-3 rad [s] (Kaplan-Meier); scale 0 to the horizon {horizon:g} s",
+            f"median time to 1e-3 rad [s] (Kaplan-Meier)\nscale: {scale}",
             "median time to consensus (1e-3 rad) [quartiles], runs",
         ),
         (
@@ -238,8 +248,8 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
             peak,
             p_text,
             "magma",
-            float(np.nanmax(peak)) if np.isfinite(peak).any() else 1.0,
-            "median peak torque [N m] (max over robots); scale from 0",
+            _top(peak),
+            "median peak torque [N m] (max over robots)\nscale: from 0",
             "median peak torque [quartiles]",
         ),
     )
@@ -289,8 +299,8 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, label=bar_label, fraction=0.05, pad=0.02)
     fig.suptitle(
-        f"{name}: runs that did not reach 1e-3 rad by the horizon count as longer "
-        "(white hatch: the median is only a lower bound); red hatch: a run failed or diverged",
+        f"{name}: runs that did not reach 1e-3 rad by the horizon count as longer\n"
+        "white hatch: the median is only a lower bound; red hatch: a run failed or diverged",
         fontsize=9,
     )
     fig.tight_layout()
