@@ -26,10 +26,12 @@ Writes into ``--out`` (default ``controller-comparison/``, a new folder): the fi
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import csv
 import dataclasses
 import io
 import math
+import os
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -221,35 +223,57 @@ def run_one(
     return row, traj
 
 
+def _run_task(
+    task: tuple[str, str, lagcons.Scenario, float, int],
+) -> tuple[str, str, Row, lagcons.Trajectory | None]:
+    setting, controller, scenario, tolerance, halvings = task
+    row, traj = run_one(setting, controller, scenario, tolerance, halvings)
+    return setting, controller, row, traj
+
+
 def run_all(
     t_final: float | None,
     dt: float | None,
     tolerance: float = STEP_TOLERANCE,
     halvings: int = 4,
+    workers: int | None = None,
 ) -> tuple[list[Row], Runs]:
-    """Every setting under every controller, each at a converged step; one line per run."""
-    rows: list[Row] = []
-    trajs: Runs = {}
+    """Every setting under every controller, each at a converged step, on ``workers``
+    processes (default: the cores; the static design's runs, which need the smallest
+    steps, first); one line per run as it ends, the rows in table order."""
+    tasks = []
     for setting in SETTINGS:
         for controller, scenario in load_setting(setting).items():
             if t_final is not None:
                 scenario = scenario.with_t_final(t_final)
             if dt is not None:
                 scenario = dataclasses.replace(scenario, dt=dt)
-            row, traj = run_one(setting, controller, scenario, tolerance, halvings)
+            tasks.append((setting, controller, scenario, tolerance, halvings))
+    order = sorted(range(len(tasks)), key=lambda k: tasks[k][1] != "static")
+    done: dict[tuple[str, str], tuple[Row, lagcons.Trajectory | None]] = {}
+    workers = workers or os.cpu_count() or 1
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        futures = [pool.submit(_run_task, tasks[k]) for k in order]
+        for future in concurrent.futures.as_completed(futures):
+            setting, controller, row, traj = future.result()
+            done[(setting, controller)] = (row, traj)
             result = (
                 f"diverged at t = {row.diverged:.4g} s"
                 if traj is None
                 else f"final error {row.final_error:.2e} rad"
             )
             print(
-                f"{scenario.name:18s} {scenario.t_final:g} s at dt = {row.dt:g} s "
+                f"{setting}_{controller:9s} {row.t_final:g} s at dt = {row.dt:g} s "
                 f"(max |q(dt) - q(dt/2)|: {row.steps_tried}), {row.wall:5.1f} s wall: {result}",
                 flush=True,
             )
-            rows.append(row)
-            if traj is not None:
-                trajs[(setting, controller)] = traj
+    rows: list[Row] = []
+    trajs: Runs = {}
+    for setting, controller, *_ in tasks:
+        row, traj = done[(setting, controller)]
+        rows.append(row)
+        if traj is not None:
+            trajs[(setting, controller)] = traj
     return rows, trajs
 
 
@@ -562,6 +586,13 @@ def main() -> None:
         help="output folder: new, empty or an earlier lagcons output (default %(default)s)",
     )
     parser.add_argument("--force", action="store_true", help="write into a non-lagcons folder")
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="runs at once, one process each (default: the cores)",
+    )
     args = parser.parse_args()
     try:
         # refuse a folder in the way before the runs, not after them
@@ -569,7 +600,9 @@ def main() -> None:
             args.out, force=args.force, hint="another --out", force_hint="--force"
         )
         wall0 = time.perf_counter()
-        rows, trajs = run_all(args.t_final, args.dt, args.step_tolerance, args.halvings)
+        rows, trajs = run_all(
+            args.t_final, args.dt, args.step_tolerance, args.halvings, args.workers
+        )
         text = markdown(rows, notes_for(rows))
         print()
         print(text)

@@ -96,8 +96,9 @@ def main() -> None:
     for name, traj in run.items():
         ttc = traj.time_to_consensus(1e-3)
         reached = "not reached" if ttc is None else f"{ttc:.2f} s"
+        err = traj.consensus_error()[-1]
         print(
-            f"  {name:28s} {traj.settings['backend']:>9s}: final error {traj.consensus_error()[-1]:.2e} rad, "
+            f"  {name:28s} {traj.settings['backend']:>9s}: final error {err:.2e} rad, "
             f"below 1e-3 from {reached}, consensus value {np.round(traj.consensus_value(), 4)}"
         )
     print(f"your controller vs lagcons.PDConsensus: max |q difference| = {same:.1e} rad")

@@ -49,13 +49,13 @@ __all__ += [
     "robots_dir",
 ]
 # --- graph layer (issue 3) ---
-from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
 from .network.communication import (  # noqa: E402
     BernoulliLoss,
     Communication,
     GilbertElliott,
     Transmission,
 )
+from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
 from .network.delay_models import (  # noqa: E402
     ConstantDelay,
     DelayModel,
