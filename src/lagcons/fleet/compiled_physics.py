@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from ..models.robot import LAYOUT_INDEX_FIELDS
+from ..models.regressor_layout import LAYOUT_INDEX_FIELDS
 from .numpy_physics import pinocchio_leaves_out_armature
 
 if TYPE_CHECKING:  # pragma: no cover

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
-from ..models.robot import JointTermColumns
+from ..models.regressor_layout import JointTermColumns
 
 if TYPE_CHECKING:  # pragma: no cover
     from . import Fleet

@@ -37,24 +37,29 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 
-from .._validation import blame, is_integer, plural, positive_number, real_array
+from .._validation import blame, is_integer, positive_number, real_array
 from ..errors import (
     InertiaError,
     InvalidArgumentError,
-    JointNotFoundError,
     RobotModelError,
     UnsupportedJointError,
-    URDFParseError,
 )
 from .base_parameters import BaseParameters, find_base_parameters
 from .basis import BoundBasis, ParameterBasis
 from .example_robots import example_robot
-from .urdf import UrdfJoint, UrdfSource, read_urdf
+from .loading import load_reduced_model
+from .regressor_layout import (
+    LAYOUT_INDEX_FIELDS,
+    JointTermColumns,
+    RegressorLayout,
+    TermIndices,
+)
+from .urdf import UrdfJoint
 
 __all__ = ["Robot", "RegressorLayout", "JointTermColumns", "BODY_PARAMETER_NAMES"]
 
@@ -85,148 +90,6 @@ def _finite_vector(
     return real_array(
         value, name, shape=(size,), broadcast_scalar=True, unit=unit, hint=hint
     ).copy()
-
-
-#: The index arrays of a :class:`RegressorLayout` (what the compiled kernel copies too).
-LAYOUT_INDEX_FIELDS = (
-    "columns",
-    "damping_rows",
-    "damping_flat",
-    "coulomb_rows",
-    "coulomb_flat",
-    "armature_rows",
-    "armature_flat",
-    "plain_q",
-    "plain_v",
-    "cos_q",
-    "sin_q",
-    "cont_v",
-)
-
-
-@dataclasses.dataclass(frozen=True)
-class RegressorLayout:
-    """How a robot's regressor is assembled: what a batched simulator needs to build it.
-
-    The full regressor (m, p_full) is ``R(q, (v + zeta)/2, zeta_dot)`` on
-    :attr:`model` minus ``R(q, (v - zeta)/2, 0)`` on :attr:`model0` (gravity
-    off) in its first ``n_body`` columns (10 per body, Pinocchio's order),
-    followed by the joint-term columns: entry ``flat`` of the row-major
-    (m, p_full) array is ``v[rows]`` (damping), ``tanh(v[rows] / v_f)``
-    (Coulomb) or ``zeta_dot[rows]`` (armature). The robot's own
-    parameterisation keeps the full columns ``columns``.
-
-    Pinocchio configuration: ``q_pin[plain_q] = q[plain_v]``;
-    ``q_pin[cos_q], q_pin[sin_q] = cos(q[cont_v]), sin(q[cont_v])`` for the
-    continuous joints. All index arrays are read-only ``intp``.
-    """
-
-    model: pin.Model
-    data: pin.Data
-    model0: pin.Model
-    data0: pin.Data
-    n_body: int
-    p_full: int
-    columns: np.ndarray
-    damping_rows: np.ndarray
-    damping_flat: np.ndarray
-    coulomb_rows: np.ndarray
-    coulomb_flat: np.ndarray
-    armature_rows: np.ndarray
-    armature_flat: np.ndarray
-    friction_velocity: float
-    plain_q: np.ndarray
-    plain_v: np.ndarray
-    cos_q: np.ndarray
-    sin_q: np.ndarray
-    cont_v: np.ndarray
-
-    @property
-    def has_continuous(self) -> bool:
-        """Whether some joint is continuous (stored as cos, sin by Pinocchio)."""
-        return bool(self.cos_q.size)
-
-    def group_key(self) -> tuple[object, ...]:
-        """Robots with equal keys have regressors of one shape and one coordinate layout."""
-        return (
-            self.p_full,
-            self.n_body,
-            int(self.model.nq),
-            tuple(self.plain_q.tolist()),
-            tuple(self.cos_q.tolist()),
-        )
-
-
-class _TermIndices(NamedTuple):
-    """Where one robot's joint terms go in its (m, p_full) regressor (see RegressorLayout)."""
-
-    damping_rows: np.ndarray
-    damping_flat: np.ndarray
-    coulomb_rows: np.ndarray
-    coulomb_flat: np.ndarray
-    armature_rows: np.ndarray
-    armature_flat: np.ndarray
-    friction_velocity: float
-
-
-@dataclasses.dataclass(frozen=True)
-class JointTermColumns:
-    """The joint-term columns of regressors held in one flat row-major buffer.
-
-    Entry ``damping_pos[k]`` of the buffer is ``v[damping_src[k]]``, entry
-    ``coulomb_pos[k]`` is ``tanh(v[coulomb_src[k]] * coulomb_inv_vf[k])`` and entry
-    ``armature_pos[k]`` is ``zeta_dot[armature_src[k]]`` (v and zeta_dot flat too).
-    One robot's (used by :meth:`Robot.regressor`) and a stack of robots'
-    (:meth:`stacked`, used by the batched simulator) are filled by the same
-    :meth:`fill`: the columns are assembled in one place.
-    """
-
-    damping_pos: np.ndarray
-    damping_src: np.ndarray
-    coulomb_pos: np.ndarray
-    coulomb_src: np.ndarray
-    coulomb_inv_vf: np.ndarray
-    armature_pos: np.ndarray
-    armature_src: np.ndarray
-
-    @classmethod
-    def stacked(
-        cls, members: Sequence[tuple[RegressorLayout | _TermIndices, int, int]]
-    ) -> JointTermColumns:
-        """Columns of several regressors stacked in one buffer: for each member, its layout,
-        the offset of its (m, p_full) block in the buffer and the offset of its joints in
-        the flat v and zeta_dot."""
-        parts: dict[str, list[np.ndarray]] = {
-            k: [] for k in ("dp", "ds", "cp", "cs", "cv", "ap", "as")
-        }
-        for lay, block, joints in members:
-            parts["dp"].append(block + lay.damping_flat)
-            parts["ds"].append(joints + lay.damping_rows)
-            parts["cp"].append(block + lay.coulomb_flat)
-            parts["cs"].append(joints + lay.coulomb_rows)
-            parts["cv"].append(np.full(lay.coulomb_rows.size, 1.0 / lay.friction_velocity))
-            parts["ap"].append(block + lay.armature_flat)
-            parts["as"].append(joints + lay.armature_rows)
-        cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
-        idx = {k: _read_only(cat[k].astype(np.intp)) for k in ("dp", "ds", "cp", "cs", "ap", "as")}
-        return cls(
-            damping_pos=idx["dp"],
-            damping_src=idx["ds"],
-            coulomb_pos=idx["cp"],
-            coulomb_src=idx["cs"],
-            coulomb_inv_vf=_read_only(cat["cv"].astype(float)),
-            armature_pos=idx["ap"],
-            armature_src=idx["as"],
-        )
-
-    def fill(self, flat: np.ndarray, v: np.ndarray, zeta_dot: np.ndarray) -> None:
-        """Write v (damping), tanh(v / v_f) (Coulomb) and zeta_dot (armature) into ``flat``."""
-        if self.damping_pos.size:
-            flat[self.damping_pos] = v[self.damping_src]
-        if self.coulomb_pos.size:
-            flat[self.coulomb_pos] = np.tanh(v[self.coulomb_src] * self.coulomb_inv_vf)
-        if self.armature_pos.size:
-            flat[self.armature_pos] = zeta_dot[self.armature_src]
 
 
 class Robot:
@@ -392,7 +255,7 @@ class Robot:
         self._joint_terms = JointTermColumns.stacked(
             [
                 (
-                    _TermIndices(
+                    TermIndices(
                         self._damping_rows,
                         self._damping_flat,
                         self._coulomb_rows,
@@ -606,90 +469,16 @@ class Robot:
             friction_velocity = positive_number(
                 friction_velocity, "friction_velocity", unit="rad/s or m/s"
             )
-        source = read_urdf(path_or_xml)
-        where = str(source.path) if source.path is not None else "the URDF string"
-        if not any(joint.type != "fixed" for joint in source.joints.values()):
-            raise RobotModelError(
-                f"{where} has no movable joint "
-                f"({plural(len(source.joints), 'joint')}, all fixed); lagcons needs a "
-                "fixed-base arm with at least one revolute/prismatic/continuous joint",
-                value=where,
-                valid="a URDF with at least one revolute, prismatic or continuous joint",
-            )
-        try:
-            if source.path is not None:
-                full_model = pin.buildModelFromUrdf(str(source.path))
-            else:
-                full_model = pin.buildModelFromXML(source.xml)
-        except Exception as exc:  # pinocchio raises bare RuntimeError/ValueError
-            raise URDFParseError(
-                f"Pinocchio cannot build a model from {where}: {exc}",
-                value=str(exc),
-                valid="a valid URDF",
-            ) from None
-        if package_dirs is None:
-            dirs = [] if source.path is None else [str(p) for p in source.path.parents[:3]]
-        else:
-            dirs = [str(Path(p).expanduser()) for p in package_dirs]
-        names = list(full_model.names[1:])
-        with blame("locked_joints"):
-            locked = cls._locked_positions(full_model, locked_joints, names)
-            if locked and len(locked) == len(names):
-                raise InvalidArgumentError(
-                    f"locked_joints locks every joint of {where} ({', '.join(names)}); leave at "
-                    "least one free",
-                    value=sorted(locked),
-                    valid=f"a proper subset of {names}",
-                )
-        for joint_name in names:
-            if source.joints[joint_name].mimic and joint_name not in locked:
-                raise UnsupportedJointError(
-                    f"joint '{joint_name}' in {where} is a mimic joint; lagcons needs every joint "
-                    "independently actuated: lock it with locked_joints (or remove its <mimic>)",
-                    value=joint_name,
-                    valid="joints without <mimic>, or mimic joints listed in locked_joints",
-                )
-        visual, collision = None, None
-        if load_geometry:
-            visual, collision = cls._load_geometry(full_model, source, dirs, where)
-        if locked:
-            reference = pin.neutral(full_model)
-            for joint_name, position in locked.items():
-                joint = full_model.joints[full_model.getJointId(joint_name)]
-                if joint.nq == 2:
-                    reference[joint.idx_q : joint.idx_q + 2] = (
-                        math.cos(position),
-                        math.sin(position),
-                    )
-                else:
-                    reference[joint.idx_q] = position
-            ids = [full_model.getJointId(n) for n in locked]
-            if visual is not None and collision is not None:
-                model, (visual, collision) = pin.buildReducedModel(
-                    full_model, [visual, collision], ids, reference
-                )
-            else:
-                model = pin.buildReducedModel(full_model, ids, reference)
-        else:
-            model = full_model
-        model.gravity.linear = gravity_vector
-        joints = [source.joints[n] for n in model.names[1:]]
-        if armature is not None:
-            with blame("armature"):
-                rotor = _finite_vector(
-                    armature,
-                    "armature",
-                    model.nv,
-                    "kg m^2",
-                    f": one rotor inertia per joint ({', '.join(model.names[1:])}), or a scalar",
-                )
-                if np.any(rotor < 0):
-                    raise InvalidArgumentError(
-                        f"armature={rotor.tolist()} has negative entries",
-                        value=rotor,
-                        valid=">= 0 [kg m^2]",
-                    )
-            model.armature = rotor
+        loaded = load_reduced_model(
+            path_or_xml,
+            package_dirs=package_dirs,
+            locked_joints=locked_joints,
+            gravity=gravity_vector,
+            armature=armature,
+            geometry=load_geometry,
+        )
+        model, visual, collision = loaded.model, loaded.visual, loaded.collision
+        joints, dirs, source = loaded.joints, loaded.package_dirs, loaded.source
         return cls(
             model=model,
             visual_model=visual,
@@ -745,69 +534,6 @@ class Robot:
             structural_zeros=structural_zeros,
             basis=basis,
         )
-
-    @staticmethod
-    def _load_geometry(
-        model: pin.Model, source: UrdfSource, dirs: list[str], where: str
-    ) -> tuple[pin.GeometryModel | None, pin.GeometryModel | None]:
-        models = []
-        try:
-            for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
-                if source.path is not None:
-                    models.append(
-                        pin.buildGeomFromUrdf(model, str(source.path), kind, package_dirs=dirs)
-                    )
-                else:
-                    models.append(
-                        pin.buildGeomFromUrdfString(model, source.xml, kind, package_dirs=dirs)
-                    )
-        except Exception as exc:  # a missing mesh: dynamics stay usable
-            warnings.warn(
-                f"{where}: geometry not loaded ({exc}); visual_model and collision_model are "
-                f"None. Pass package_dirs (searched: {dirs}) to draw the robot.",
-                UserWarning,
-                stacklevel=4,
-            )
-            return None, None
-        return models[0], models[1]
-
-    @staticmethod
-    def _locked_positions(
-        model: pin.Model, locked_joints: Sequence[str] | Mapping[str, float], names: list[str]
-    ) -> dict[str, float]:
-        if isinstance(locked_joints, str):
-            locked_joints = (locked_joints,)
-        if isinstance(locked_joints, Mapping):
-            items = list(locked_joints.items())
-        else:
-            items = [(n, 0.0) for n in locked_joints]
-        locked: dict[str, float] = {}
-        for joint_name, position in items:
-            if joint_name not in names:
-                raise JointNotFoundError(
-                    f"locked joint '{joint_name}' is not a joint of the model; its joints: "
-                    f"{', '.join(names)}",
-                    value=joint_name,
-                    valid=names,
-                )
-            try:
-                if isinstance(position, (bool, str, bytes)):
-                    raise TypeError(position)
-                value = float(position)
-            except (TypeError, ValueError):
-                raise InvalidArgumentError(
-                    f"locked joint '{joint_name}': position {position!r} is not a number",
-                    value=position,
-                    valid="a position in rad or m",
-                ) from None
-            if not math.isfinite(value):
-                raise InvalidArgumentError(
-                    f"locked joint '{joint_name}': position {value} is not finite",
-                    value=value,
-                    valid="a finite position in rad or m",
-                )
-            locked[joint_name] = value
-        return locked
 
     def with_parameters_scaled(
         self,
