@@ -287,20 +287,23 @@ def _group_members(pgid: int) -> list[int]:
 
 def _server_scene(live) -> list[dict]:
     """The commands the MeshCat server replays to a new browser (its ``get_scene`` answer)."""
-    live._socket.send_multipart([b"get_scene"])
+    live._socket.send_multipart([live._key, b"get_scene"])
     html = live._socket.recv().decode()
     blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([^"]*)"', html)
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 
 def test_live_viewer_is_loopback_only_and_closes_cleanly(fleet, paper_run):
-    """play() of a real run serves it on 127.0.0.1 only; close() leaves no process behind."""
+    """play() of a real run serves HTTP on 127.0.0.1 only and takes commands on a Unix socket
+    in a private folder; close() leaves no process and no folder behind."""
     expected = _scene(paper_run, fleet)
     with playback.play(paper_run, fleet) as live:
         port = int(live.web_url.rsplit(":", 1)[1].split("/")[0])
         assert _listening_addresses(port) == {"0100007F"}
-        zport = int(live.zmq_url.rsplit(":", 1)[1])
-        assert _listening_addresses(zport) == {"0100007F"}
+        socket_file = Path(live.zmq_url.removeprefix("ipc://"))
+        assert live.zmq_url.startswith("ipc://") and socket_file.exists()
+        private = socket_file.parent.stat()
+        assert private.st_uid == os.getuid() and private.st_mode & 0o077 == 0
         with urllib.request.urlopen(live.web_url, timeout=10) as resp:
             assert b"MeshCat.Viewer" in resp.read()
         held = _server_scene(live)
@@ -313,6 +316,7 @@ def test_live_viewer_is_loopback_only_and_closes_cleanly(fleet, paper_run):
     assert not live.running
     assert _group_members(pid) == []
     assert _listening_addresses(port) == set()
+    assert not socket_file.parent.exists()
 
 
 # ---------------------------------------------------------------------------- in Chromium
@@ -517,12 +521,18 @@ def _get(url: str) -> str:
         return resp.read().decode()
 
 
+def _keyed(live, path: str = "", scheme: str = "http") -> str:
+    """The viewer's ``path`` with the session key (what a page's cookie carries)."""
+    base, key = live.web_url.split("?key=")
+    return f"{base.replace('http', scheme, 1)}{path}?key={key}"
+
+
 def test_live_viewer_serves_the_playback_page(live_delayed):
     """web_url serves the playback page (websocket mode, bar, legend, the run's manifest)."""
     import json
 
     live, traj, robots = live_delayed
-    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/", live.web_url), live.web_url
+    assert re.fullmatch(r"http://127\.0\.0\.1:\d+/\?key=[\w-]{40,}", live.web_url), live.web_url
     text = _get(live.web_url)
     assert 'id="lagcons-time"' in text and 'id="lagcons-legend"' in text
     assert 'src="/static/main.min.js"' in text and "<title>live: 3 arms</title>" in text
@@ -532,7 +542,7 @@ def test_live_viewer_serves_the_playback_page(live_delayed):
     assert [r["name"] for r in manifest["robots"]] == [r.name for r in robots]
     assert manifest["frame_graph"] == traj.graph_index[playback.frame_samples(traj.t, 50)].tolist()
     assert "0.2 s" in manifest["delays"]
-    assert _get(live.web_url + "static/main.min.js") == playback.page._viewer_js()
+    assert _get(_keyed(live, "static/main.min.js")) == playback.page._viewer_js()
 
 
 def _websocket_frames(url: str, seconds: float = 1.5) -> list:
@@ -564,9 +574,9 @@ def test_live_viewer_text_messages_go_to_lagcons_pages_only(live_delayed):
     """The stock MeshCat viewer (websocket at /) gets binary scene messages only; a lagcons
     page (/?lagcons=1) gets the same, then the text message that the scene is complete."""
     live = live_delayed[0]
-    ws = live.web_url.replace("http://", "ws://")
+    ws = _keyed(live, scheme="ws")
     stock = _websocket_frames(ws)
-    page = _websocket_frames(ws + "?lagcons=1")
+    page = _websocket_frames(ws + "&lagcons=1")
     assert stock and all(isinstance(f, bytes) for f in stock)
     assert [f for f in page if isinstance(f, bytes)] == stock
     assert page[-1] == '{"type": "lagcons_scene_end"}'

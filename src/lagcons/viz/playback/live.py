@@ -2,7 +2,12 @@
 
 The server runs the code of :mod:`lagcons.viz.playback._server` in a child
 Python process of its own process group; that code imports only meshcat (not
-lagcons), binds HTTP and ZeroMQ to loopback only, and exits when its parent dies.
+lagcons), serves HTTP on loopback only, takes commands over a Unix socket in a
+private folder, and exits when its parent dies. Every door is keyed: a random
+session key, handed to the child on its stdin, must open each ZeroMQ message
+and each HTTP request (``web_url`` carries it; the page then holds it as a
+cookie); requests with a foreign ``Host``, and websockets from a foreign
+``Origin``, are refused.
 Its ``web_url`` serves the same page as :func:`~lagcons.viz.playback.export_html`
 (labels, legend, overlay, control bar, fitted camera, the ``#t=`` state), with
 the scene sent over MeshCat's websocket instead of embedded.
@@ -11,6 +16,7 @@ the scene sent over MeshCat's websocket instead of embedded.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -46,23 +52,34 @@ class LiveViewer:
     and it exits by itself within a second when the process that started it
     dies (it watches its parent), so no listener outlives its owner.
 
-    Attributes: ``web_url`` (open it in a browser), ``zmq_url``, ``pid``.
+    Attributes: ``web_url`` (open it in a browser; it carries the session key, so
+    share it only with whoever may watch), ``zmq_url``, ``pid``.
     """
 
     def __init__(self, *, startup_timeout: float = 20.0) -> None:
+        import secrets
+
         import zmq
 
+        self._key = secrets.token_urlsafe(32).encode()
         env = dict(os.environ)
         self._proc = subprocess.Popen(
             [sys.executable, "-u", "-c", _server_code(), str(os.getpid())],
             stdout=subprocess.PIPE,
             stderr=subprocess.DEVNULL,
-            stdin=subprocess.DEVNULL,
+            stdin=subprocess.PIPE,
             env=env,
             start_new_session=True,
         )
         self.pid: int = self._proc.pid
-        self._finalizer = weakref.finalize(self, _terminate, self._proc)
+        self._private: list[str] = []  # the server's private folder, once known
+        self._finalizer = weakref.finalize(self, _terminate, self._proc, self._private)
+        assert self._proc.stdin is not None
+        try:  # the key goes on stdin: not in the command line other users can read
+            self._proc.stdin.write(self._key + b"\n")
+            self._proc.stdin.close()
+        except OSError:  # the child is gone: said below
+            pass
         urls: dict[str, str] = {}
         deadline = _time.monotonic() + startup_timeout
         assert self._proc.stdout is not None
@@ -80,6 +97,8 @@ class LiveViewer:
                 )
         self.zmq_url: str = urls["zmq_url"]
         self.web_url: str = urls["web_url"]
+        if self.zmq_url.startswith("ipc://"):
+            self._private.append(os.path.dirname(self.zmq_url.removeprefix("ipc://")))
         self._socket: zmq.Socket[bytes] | None = zmq.Context.instance().socket(zmq.REQ)
         self._socket.setsockopt(zmq.LINGER, 0)
         self._socket.connect(self.zmq_url)
@@ -100,7 +119,7 @@ class LiveViewer:
             raise PlaybackError(
                 "the viewer is closed", value="closed", valid="a LiveViewer before close()"
             )
-        sock.send_multipart(frames)
+        sock.send_multipart([self._key, *frames])
         answer = sock.recv()
         if answer != b"ok":
             raise PlaybackError(
@@ -135,7 +154,7 @@ class LiveViewer:
         self.close()
 
 
-def _terminate(proc: subprocess.Popen) -> None:
+def _terminate(proc: subprocess.Popen, private: list[str]) -> None:
     if proc.poll() is None:
         try:
             os.killpg(proc.pid, signal.SIGTERM)
@@ -148,6 +167,8 @@ def _terminate(proc: subprocess.Popen) -> None:
             proc.wait()
     if proc.stdout is not None:
         proc.stdout.close()
+    for folder in private:  # the server removes it; not when it had to be killed
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def play(
