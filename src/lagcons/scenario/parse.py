@@ -18,6 +18,7 @@ import numpy as np
 
 from .._validation import plural
 from ..errors import LagconsError, ScenarioError
+from . import _toml
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.protocol import Controller
@@ -39,6 +40,9 @@ __all__ = [
     "read_scenario_document",
     "scenarios_dir",
     "shipped_scenario",
+    "name_problem",
+    "name_message",
+    "NAME_RULE",
 ]
 
 _TOP_KEYS = (
@@ -84,6 +88,67 @@ _TOPOLOGY_KEYS = ("kind", "paper", "graphs", "period", "dwell", "seed", "switch_
 _GRAPH_KEYS = ("edges", "weights", "adjacency")
 _PUSH_KEYS = ("robot", "start", "stop", "torque")
 _KINDS = ("fixed", "schedule", "random")
+
+
+#: The longest name [bytes of UTF-8]: a folder's name, its staging folder's
+#: (".NAME.XXXXXXXX.lagcons-tmp") within the usual 255-byte limit.
+MAX_NAME_BYTES = 200
+_RESERVED_NAMES = frozenset(
+    [
+        "CON",
+        "PRN",
+        "AUX",
+        "NUL",
+        *(f"COM{k}" for k in range(1, 10)),
+        *(f"LPT{k}" for k in range(1, 10)),
+    ]
+)
+#: what a scenario's or study's name may be (it becomes a folder's name)
+NAME_RULE = (
+    "a single folder name: not empty, no '/' or '\\', no control characters, not starting "
+    f"with '.' or a space, not a reserved device name (CON, NUL, COM1, ...), at most "
+    f"{MAX_NAME_BYTES} bytes"
+)
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a scenario's or study's name (a folder's name), or None.
+
+    A name is one path component: not empty, no separator, no control or
+    bidirectional-format character, no leading '.' (hidden, and lagcons's own
+    staging folders) or leading/trailing space, not a reserved device name, at most
+    :data:`MAX_NAME_BYTES` bytes.
+    """
+    import unicodedata
+
+    if not name.strip():
+        return "is empty"
+    if name in (".", ".."):
+        return "is a path step, not a name"
+    if "/" in name or "\\" in name:
+        return "contains a path separator"
+    bad = next((c for c in name if unicodedata.category(c) in ("Cc", "Cf", "Cs", "Zl", "Zp")), None)
+    if bad is not None:
+        return f"contains the control or format character U+{ord(bad):04X}"
+    if name.startswith("."):
+        return "starts with '.'"
+    if name != name.strip():
+        return "starts or ends with a space"
+    if name.split(".")[0].upper().rstrip() in _RESERVED_NAMES:
+        return "is a reserved device name"
+    if len(name.encode("utf-8")) > MAX_NAME_BYTES:
+        return f"is {len(name.encode('utf-8'))} bytes long"
+    return None
+
+
+def name_message(name: str, *, given: bool) -> str | None:
+    """The error text for a bad name (:func:`name_problem`), or None for a good one;
+    ``given``: the file sets ``name`` (else it is the file's stem)."""
+    problem = name_problem(name)
+    if problem is None:
+        return None
+    stem = "" if given else " (the file's name without .toml; give a name = key)"
+    return f"{name!r} {problem}{stem}; a name is {NAME_RULE}"
 
 
 def scenarios_dir() -> Path:
@@ -188,6 +253,8 @@ class Scenario:
     topology_options: Mapping[str, Any] = field(default_factory=dict)
     pushes: tuple[Push, ...] = ()
     text: str = ""
+    #: values set after the file was read (``{"t_final": 0.5}`` from ``--t-final``)
+    overrides: Mapping[str, Any] = field(default_factory=dict)
 
     @property
     def n_robots(self) -> int:
@@ -195,9 +262,49 @@ class Scenario:
         return len(self.robots)
 
     def with_t_final(self, t_final: float) -> Scenario:
-        """The same scenario with another horizon [s] (> 0)."""
+        """The same scenario with another horizon [s] (> 0), recorded in :attr:`overrides`."""
         t = _positive_number(t_final, str(self.path), "t_final")
-        return dataclasses.replace(self, t_final=t)
+        if self.dt > t:
+            raise self._error(
+                f"t_final = {t:g} s is shorter than dt = {self.dt:g} s",
+                "t_final",
+                t,
+                f">= {self.dt:g}",
+            )
+        return dataclasses.replace(self, t_final=t, overrides={**self.overrides, "t_final": t})
+
+    def record_text(self) -> str:
+        """The TOML text of the scenario as it runs, for the record beside a run.
+
+        The file's text, with the :attr:`overrides` applied and relative ``urdf``
+        paths made absolute (so that the record, read from anywhere, loads the same
+        robots); a comment on top says what changed. Comments and layout are kept
+        where the values can be edited in place. Reading it gives this scenario.
+        """
+        document = tomllib.loads(self.text)
+        changes: dict[tuple[str | int, ...], Any] = {
+            (key,): value for key, value in self.overrides.items()
+        }
+        resolved = {spec.key: spec.source[1] for spec in self.robots if spec.source[0] == "urdf"}
+        for k, raw in enumerate(document["robots"]):
+            urdf = raw.get("urdf")
+            if isinstance(urdf, str) and not Path(urdf).is_absolute():
+                changes[("robots", k, "urdf")] = str(resolved[f"robots[{k}]"])
+        if not changes:
+            return self.text
+        text, kept = _toml.edited(self.text, changes)
+        notes = [
+            f"# lagcons: the scenario {self.name!r} as it ran, from {str(self.path)!r}",
+            *(
+                f"#   {key} = {_toml.literal(value)} (from the command line)"
+                for key, value in self.overrides.items()
+            ),
+        ]
+        if any(path[0] == "robots" for path in changes):
+            notes.append("#   relative urdf paths made absolute")
+        if not kept:
+            notes.append("#   (rewritten: the file's comments and layout are not kept)")
+        return "\n".join(notes) + "\n" + text
 
     def _error(self, message: str, key: str | None, value: Any, valid: Any) -> ScenarioError:
         return ScenarioError(message, file=str(self.path), key=key, value=value, valid=valid)
@@ -651,10 +758,11 @@ def parse_scenario_document(
     ``urdf`` paths are resolved against ``base_dir`` (default: ``path``'s folder).
     """
     p = Path(path)
-    return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, "")
+    return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, None)
 
 
-def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenario:
+def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str | None) -> Scenario:
+    """Validate ``doc`` (read from ``path``; its TOML ``text``, or None: written from it)."""
     r = _Reader(str(path))
     r.table(doc, "", _TOP_KEYS)
     for key in ("t_final", "dt", "controller", "robots", "topology"):
@@ -672,6 +780,9 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
     for key, v in (("name", name), ("description", description)):
         if not isinstance(v, str):
             r.error(f"{v!r} is not a string", key, v, "a string")
+    bad_name = name_message(name, given="name" in doc)
+    if bad_name is not None:
+        r.error(bad_name, "name", name, NAME_RULE)
 
     controller = _parse_controller(r, doc["controller"])
 
@@ -733,7 +844,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         graphs=graphs,
         topology_options=options,
         pushes=tuple(pushes),
-        text=text,
+        text=text if text is not None else _toml.dumps(doc),
     )
 
 

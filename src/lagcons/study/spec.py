@@ -251,6 +251,8 @@ def read_study(path: str | os.PathLike[str]) -> Study:
     """
     from ..scenario.parse import (
         _TOP_KEYS,
+        NAME_RULE,
+        name_message,
         parse_scenario_document,
         read_scenario_document,
         shipped_scenario,
@@ -316,6 +318,9 @@ def read_study(path: str | os.PathLike[str]) -> Study:
     name = doc.get("name", p.stem)
     if not isinstance(name, str):
         r.error(f"{name!r} is not a string", "name", name, "a string")
+    bad_name = name_message(name, given="name" in doc)
+    if bad_name is not None:
+        r.error(bad_name, "name", name, NAME_RULE)
     keep_every = doc.get("trajectories", 0)
     if not is_integer(keep_every, 0):
         r.error(
