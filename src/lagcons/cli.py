@@ -4,14 +4,18 @@
 an error (one line on stderr, no traceback: a bad file or value, a refused
 output folder, a failed ``check``, a diverged run); 2 on a command-line error
 (argparse); 128 + the signal's number when stopped by SIGINT (130), SIGTERM
-(143) or SIGHUP (129): outputs are then complete or untouched, and no
-temporary file is left. ``lagcons play`` exits 0 when stopped with Ctrl-C,
-its documented way to stop. ``--debug`` shows the traceback of an error.
+(143) or SIGHUP (129), whenever the signal comes: the line says which output
+folders are complete (the new output, moved in whole) and that the others are
+untouched; no temporary file is left. ``lagcons play`` exits 0 when stopped
+with Ctrl-C, its documented way to stop. ``--debug`` shows the traceback of an
+error. Everything printed goes through :func:`printable`: names and values
+never reach the terminal as escape sequences.
 """
 
 from __future__ import annotations
 
 import argparse
+import re
 import signal
 import sys
 import time
@@ -20,11 +24,12 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
+from typing import Any, TextIO
 
 from . import __version__
 from .errors import LagconsError
 
-__all__ = ["main", "DEMO_SCENARIOS", "EXIT_CODES"]
+__all__ = ["main", "printable", "DEMO_SCENARIOS", "EXIT_CODES"]
 
 EXIT_CODES = {
     0: "success",
@@ -55,12 +60,15 @@ examples:
 
 output folders: --out must name a new folder, an empty one, or one lagcons
 wrote (it keeps a manifest, .lagcons-manifest.json, of its files); only the
-files lagcons wrote are replaced, nothing else in the folder is touched. Any
-other folder is refused unless --force (adds the outputs beside what is there).
+unchanged files lagcons wrote are replaced, your other files and folders are
+kept, and a run that would replace one of yours is refused before it starts.
+The new output replaces the old one at once (one rename). Any other folder is
+refused unless --force (adds the outputs beside what is there).
 
 exit codes: 0 success; 1 error (one line on stderr; --debug for the
 traceback); 2 bad command line; 130/143/129 stopped by SIGINT/SIGTERM/SIGHUP
-(outputs complete or untouched, no temporary files left).
+(the line says which outputs are complete; the others are untouched; no
+temporary files left).
 """
 
 
@@ -86,12 +94,13 @@ def _parser() -> argparse.ArgumentParser:
         description=(
             "Print the joint-connectivity check, simulate with a progress bar, and write "
             "into the output folder: trajectory.npz, summary.json, summary.txt, "
-            "scenario.toml (a copy), graphs.png, positions.png, torques.png, "
+            "scenario.toml (the scenario as it ran), graphs.png, positions.png, torques.png, "
             "convergence.png and, with --html, playback.html. Outputs are written into a "
-            "temporary folder and moved into place only when complete. An existing output "
-            "folder must be an earlier lagcons output (only its lagcons files are replaced) "
-            "unless --force. When the topology fails the joint-connectivity condition a "
-            "warning goes to stderr (even with --quiet) and the run proceeds. Exit codes: "
+            "temporary folder and swapped into place at once, when complete. An existing "
+            "output folder must be an earlier lagcons output (only its unchanged lagcons files "
+            "are replaced; yours are kept) unless --force. When the topology fails the "
+            "joint-connectivity condition a warning goes to stderr (even with --quiet) and the "
+            "run proceeds. Exit codes: "
             "0 done, 1 error, 2 usage, 130/143/129 stopped by SIGINT/SIGTERM/SIGHUP."
         ),
     )
@@ -409,8 +418,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
             while deadline is None or time.monotonic() < deadline:
                 time.sleep(0.2)
         except KeyboardInterrupt:
-            # Ctrl-C is the documented way to stop the viewer: not an error
-            print("lagcons play: stopped; the viewer is closed", file=sys.stderr, flush=True)
+            pass  # Ctrl-C is the documented way to stop the viewer (main says so): not an error
     return 0
 
 
@@ -460,6 +468,48 @@ _COMMANDS = {
 }
 
 
+#: characters a terminal acts on: C0 controls but newline and tab, DEL, C1 controls, and
+#: the bidirectional overrides and isolates that reorder what is shown
+_UNPRINTABLE = re.compile(
+    "[\x00-\x08\x0b-\x1f\x7f-\x9f\u061c\u200e\u200f\u202a-\u202e\u2066-\u2069]"
+)
+
+
+def printable(text: str) -> str:
+    """``text`` with every character a terminal would act on (escape sequences, carriage
+    returns, backspaces, bidirectional overrides) written as ``\\xNN`` / ``\\uNNNN``."""
+    return _UNPRINTABLE.sub(
+        lambda m: f"\\x{ord(m[0]):02x}" if ord(m[0]) < 0x100 else f"\\u{ord(m[0]):04x}", text
+    )
+
+
+class _TerminalText:
+    """A text stream that shows names and values as text: :func:`printable` on every
+    write, except a carriage return that starts one (lagcons's progress lines)."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        head = "\r" if text.startswith("\r") else ""
+        self._stream.write(head + printable(text[len(head) :]))
+        return len(text)
+
+    def __getattr__(self, name: str) -> Any:  # flush, isatty, fileno, encoding, ...
+        return getattr(self._stream, name)
+
+
+@contextmanager
+def _terminal_text() -> Iterator[None]:
+    """sys.stdout and sys.stderr as :class:`_TerminalText` for the block (then restored)."""
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _TerminalText(out), _TerminalText(err)  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        sys.stdout, sys.stderr = out, err
+
+
 class _Stopped(BaseException):
     """SIGTERM or SIGHUP, raised in the main thread so that cleanup code runs."""
 
@@ -468,38 +518,112 @@ class _Stopped(BaseException):
         self.signum = signum
 
 
-def _raise_stopped(signum: int, frame: FrameType | None) -> None:
-    raise _Stopped(signum)
+class _Interrupted(KeyboardInterrupt):
+    """SIGINT: a KeyboardInterrupt (code that stops on Ctrl-C keeps working)."""
+
+    signum = signal.SIGINT
 
 
-@contextmanager
-def _stop_on_signals() -> Iterator[None]:
-    """Turn SIGTERM and SIGHUP into :class:`_Stopped` for the block (then restore)."""
-    old = {}
-    for sig in (signal.SIGTERM, signal.SIGHUP):
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class _Signals:
+    """The stop signals of one command: each is recorded; the first is raised in the main
+    thread (:class:`_Interrupted`, :class:`_Stopped`) so that clean-up code runs, and
+    raised again only if that one was swallowed (an exception raised inside a finalizer
+    or an import is lost or turned into another). Whatever the command then does, its
+    exit code and line are the signal's: :meth:`received` is checked at the end."""
+
+    def __init__(self) -> None:
+        self.seen: list[int] = []
+        self.raising = False
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        self.seen.append(signum)
+        if self.raising:
+            return  # the clean-up of the first one is under way
+        self.raising = True
+        raise _Interrupted() if signum == signal.SIGINT else _Stopped(signum)
+
+    def unraisable(self, hook: Any) -> Any:
+        """A sys.unraisablehook that drops (and re-arms for) a swallowed stop."""
+
+        def unraisable(info: Any) -> None:
+            if isinstance(info.exc_value, (_Stopped, _Interrupted)):
+                self.raising = False  # lost in a finalizer: the next signal raises again
+                return
+            hook(info)
+
+        return unraisable
+
+    @contextmanager
+    def installed(self, keep_blocked: bool) -> Iterator[None]:
+        """Our handlers for the block; then the signals are blocked, those pending are
+        collected, and the old handlers come back (with ``keep_blocked``, the signals stay
+        blocked: the process is about to exit, and no late signal may kill it silently)."""
+        old: dict[signal.Signals, Any] = {}
+        for stop in _STOP_SIGNALS:
+            try:
+                old[stop] = signal.signal(stop, self.handler)
+            except (ValueError, OSError):  # not the main thread, or no such signal
+                pass
+        hook = sys.unraisablehook
+        sys.unraisablehook = self.unraisable(hook)
         try:
-            old[sig] = signal.signal(sig, _raise_stopped)
-        except (ValueError, OSError):  # not the main thread, or no such signal
-            pass
-    try:
-        yield
-    finally:
-        for sig, handler in old.items():
-            signal.signal(sig, handler)
+            yield
+        finally:
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+            while (info := signal.sigtimedwait(_STOP_SIGNALS, 0)) is not None:
+                self.seen.append(info.si_signo)
+            for stop, handler in old.items():
+                signal.signal(stop, handler)
+            sys.unraisablehook = hook
+            if not keep_blocked:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+    def received(self) -> int | None:
+        """The first stop signal of the command, or None."""
+        return self.seen[0] if self.seen else None
+
+
+def _after_stop(command: str) -> str:
+    """What a stopped command leaves, for its line: which outputs are complete."""
+    from . import _phase
+
+    if command == "play":
+        return "the viewer is closed"
+    if command == "sweep":
+        return "the finished runs' rows are kept: rerun the command to continue"
+    done = _phase.written()
+    if not done:
+        return "no output folder was changed (no partial output was kept)"
+    where = ", ".join(repr(str(p)) for p in done)
+    rest = (
+        "; the other is untouched" if command == "demo" and len(done) < len(DEMO_SCENARIOS) else ""
+    )
+    return f"the new output is complete in {where}{rest}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``lagcons`` console script; returns the exit code (:data:`EXIT_CODES`)."""
+    """Entry point of the ``lagcons`` console script; returns the exit code (:data:`EXIT_CODES`).
+
+    Called without ``argv`` (the console script, ``python -m lagcons.cli``), the stop
+    signals stay blocked after the command: the process exits with the command's code,
+    and a signal that arrives once the command is done is reported in its line, never
+    a silent kill.
+    """
+    with _terminal_text():
+        return _main(argv, keep_blocked=argv is None)
+
+
+def _main(argv: Sequence[str] | None, *, keep_blocked: bool) -> int:
+    from . import _phase
+
     args = _parser().parse_args(argv)
     debug = bool(getattr(args, "debug", False))
     name = f"lagcons {args.command}"
-    after = (
-        "the viewer is closed"
-        if args.command == "play"
-        else "the finished runs' rows are kept: rerun the command to continue"
-        if args.command == "sweep"
-        else "outputs are complete or untouched; no partial output was kept"
-    )
+    signals = _Signals()
+    _phase.start()
 
     def fail(text: str) -> int:
         if debug:
@@ -508,17 +632,20 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
     try:
-        with _stop_on_signals():
-            return _COMMANDS[args.command](args)
+        with signals.installed(keep_blocked):
+            try:
+                code = _COMMANDS[args.command](args)
+            except (_Stopped, _Interrupted):
+                code = None
+            except BaseException as exc:  # caused by a stop signal inside an import, ...
+                if not signals.seen and not isinstance(exc, KeyboardInterrupt):
+                    raise
+                code = None
     except LagconsError as exc:
         return fail(" ".join(str(exc).split()))
-    except KeyboardInterrupt:
-        print(f"{name}: interrupted (SIGINT); {after}", file=sys.stderr)
-        return 128 + signal.SIGINT
-    except _Stopped as exc:
-        sig = signal.Signals(exc.signum).name
-        print(f"{name}: stopped by {sig}; {after}", file=sys.stderr)
-        return 128 + exc.signum
+    except KeyboardInterrupt:  # a SIGINT raised outside our handler
+        signals.seen.append(signal.SIGINT)
+        code = None
     except MemoryError:
         return fail(
             "out of memory; record fewer samples (record_every), shorten t_final or run "
@@ -532,6 +659,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             f"internal error {type(exc).__name__}: {exc} (a bug in lagcons; rerun with "
             "--debug for the traceback)"
         )
+    sig = signals.received()
+    if sig is None:
+        assert code is not None
+        return code
+    if args.command == "play" and sig == signal.SIGINT:  # its documented way to stop
+        print("lagcons play: stopped; the viewer is closed", file=sys.stderr, flush=True)
+        return 0
+    what = (
+        "interrupted (SIGINT)" if sig == signal.SIGINT else f"stopped by {signal.Signals(sig).name}"
+    )
+    print(f"{name}: {what}; {_after_stop(args.command)}", file=sys.stderr, flush=True)
+    return 128 + sig
 
 
 if __name__ == "__main__":  # pragma: no cover
