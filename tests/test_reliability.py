@@ -6,8 +6,11 @@ the real command in a subprocess.
 
 from __future__ import annotations
 
+import errno
+import hashlib
 import json
 import os
+import shutil
 import signal
 import socket
 import stat
@@ -22,8 +25,11 @@ import pytest
 
 import lagcons
 from conftest import SHORT_SCENARIO
+from lagcons import _io
 from lagcons._io import MANIFEST, OutputFolder, atomic_write_text
 from lagcons.cli import main
+from lagcons.scenario import load_scenario, run_scenario
+from lagcons.scenario.run import run_outputs
 
 SRC = Path(lagcons.__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(SRC)}
@@ -229,27 +235,28 @@ def test_a_killed_runs_staging_folder_is_removed_by_the_next_run(tmp_path):
     folder removes it, since its owner is gone, and keeps anything not provably stale."""
     scenario = write_scenario(tmp_path)
     proc = cli("run", str(scenario), "--out", str(tmp_path / "o"), "--t-final", "600", "--quiet")
-    # killed once its owner record is written (a kill between the folder's creation and
-    # that record leaves an unmarked folder, which is then never removed: not provably ours)
-    wait_for(lambda: any(tmp_path.glob(".o.*/.lagcons-staging-owner")), what="the owner record")
+    # killed once its owner record (beside it) is written (a kill between the folder's
+    # creation and that record leaves an unmarked folder, which is then never removed)
+    wait_for(lambda: any(tmp_path.glob(".o.*.lagcons-tmp.owner")), what="the owner record")
     proc.kill()
     proc.wait(timeout=30)
     (left,) = tmp_path.glob(".o.*.lagcons-tmp")
     # beside it: a look-alike the user made (no owner record) and a live process's
-    mine = tmp_path / ".o.user.lagcons-tmp"
+    mine = tmp_path / ".o.userdata.lagcons-tmp"
     mine.mkdir()
     (mine / "notes.txt").write_text("keep")
-    live = tmp_path / ".o.live.lagcons-tmp"
+    live = tmp_path / ".o.liveproc.lagcons-tmp"
     live.mkdir()
-    owner = json.loads((left / ".lagcons-staging-owner").read_text())
-    (live / ".lagcons-staging-owner").write_text(json.dumps({**owner, "pid": os.getpid()}))
+    owner = json.loads(Path(f"{left}.owner").read_text())
+    Path(f"{live}.owner").write_text(json.dumps({**owner, "pid": os.getpid()}))
     assert (
         main(["run", str(scenario), "--out", str(tmp_path / "o"), "--quiet", "--t-final", "0.1"])
         == 0
     )
-    assert not left.exists()
+    assert not left.exists() and not Path(f"{left}.owner").exists()
     assert (mine / "notes.txt").read_text() == "keep" and live.is_dir()
-    assert ".lagcons-staging-owner" not in os.listdir(tmp_path / "o")
+    names = sorted(os.listdir(tmp_path))
+    assert names == sorted([mine.name, live.name, f"{live.name}.owner", "my.toml", "o"])
 
 
 # -- the live viewer -----------------------------------------------------------------------
@@ -320,6 +327,92 @@ def test_play_servers_die_with_their_parent(finished_run):
     wait_for(lambda: not server_pids(proc.pid) and not listening(url), 10, "the orphan to exit")
 
 
+def http_get(url: str, host: str | None = None) -> tuple[int, bytes]:
+    """(status, body) of a GET of ``url``, with another ``Host`` header when given."""
+    import http.client
+    from urllib.parse import urlsplit
+
+    parts = urlsplit(url)
+    conn = http.client.HTTPConnection(parts.hostname, parts.port, timeout=10)
+    path = parts.path + (f"?{parts.query}" if parts.query else "")
+    conn.request("GET", path, headers={"Host": host or parts.netloc})
+    resp = conn.getresponse()
+    return resp.status, resp.read()
+
+
+def websocket_status(url: str, origin: str | None, host: str | None = None) -> str:
+    """'accepted' or the refusal of a websocket to ``url`` (ws://...) with that Origin/Host."""
+    import asyncio
+
+    from tornado.httpclient import HTTPRequest
+    from tornado.websocket import websocket_connect
+
+    headers = {**({"Origin": origin} if origin else {}), **({"Host": host} if host else {})}
+
+    async def connect() -> str:
+        try:
+            conn = await asyncio.wait_for(websocket_connect(HTTPRequest(url, headers=headers)), 10)
+        except Exception as exc:
+            return f"refused: {exc}"
+        conn.close()
+        return "accepted"
+
+    return asyncio.run(connect())
+
+
+def test_play_doors_are_locked(finished_run):
+    """`lagcons play`'s viewer: a ZeroMQ sender without the session key is refused (the page
+    stays the run's), another user cannot reach its socket at all, HTTP answers only
+    127.0.0.1/localhost as Host and only with the key of the printed URL, and a websocket only
+    from the page's own origin."""
+    import zmq
+
+    proc, url = start_play(finished_run)
+    try:
+        port = int(url.split(":")[2].split("/")[0])
+        base, key = url.split("?key=")
+        wait_for(lambda: b"lagcons-manifest" in http_get(url)[1], 30, "the scene")
+        (pid,) = server_pids(proc.pid)
+        sockets = [
+            line.split()[4]
+            for line in subprocess.run(
+                ["ss", "-xlpH"], capture_output=True, text=True
+            ).stdout.splitlines()
+            if f"pid={pid}," in line
+        ]
+        (path,) = [p for p in sockets if p.startswith("/")]
+        sock = zmq.Context.instance().socket(zmq.REQ)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.setsockopt(zmq.RCVTIMEO, 5000)
+        sock.connect(f"ipc://{path}")
+        sock.send_multipart([b"lagcons_page", b"", b"<h1>injected</h1>"])
+        assert sock.recv().startswith(b"error: refused")
+        sock.close()
+        assert b"injected" not in http_get(url)[1] and b"lagcons-manifest" in http_get(url)[1]
+        if os.geteuid() == 0:  # another user: the socket's folder is private (0700)
+            probe = "import socket, sys; socket.socket(socket.AF_UNIX).connect(sys.argv[1])"
+            other = subprocess.run(
+                ["/usr/bin/python3", "-c", probe, path], user=65534, capture_output=True, text=True
+            )
+            assert other.returncode != 0 and "Permission denied" in other.stderr
+        assert http_get(url, f"localhost:{port}")[0] == 200
+        for host in ("evil.example", f"evil.example:{port}", f"127.0.0.1.evil.example:{port}"):
+            status, body = http_get(url, host)
+            assert status == 403 and b"wrong Host" in body, host
+        assert http_get(base)[0] == 403 and http_get(f"{base}?key=wrong")[0] == 403
+        assert http_get(f"{base}static/main.min.js")[0] == 403
+        ws = url.replace("http://", "ws://")
+        own = f"http://127.0.0.1:{port}"
+        assert websocket_status(ws, own) == "accepted"
+        assert websocket_status(ws, None) == "accepted"  # not a browser: the key decides
+        assert "403" in websocket_status(ws, "http://evil.example")
+        assert "403" in websocket_status(ws, "http://evil.example", host="evil.example")
+        assert "403" in websocket_status(ws.split("?")[0], own)  # no key
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+
+
 # -- exit codes and one-line errors ---------------------------------------------------------
 
 
@@ -363,3 +456,420 @@ def test_help_documents_exit_codes_and_force(capsys):
         main(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
     assert "130/143/129" in text and "--force" in text and "--debug" in text
+
+
+# -- issue 18: an output folder changes all at once, names are names, the viewer's doors ----
+
+OUTPUTS = (*run_outputs(html=True), MANIFEST)
+
+
+def state(folder: Path) -> dict[str, object]:
+    """Every entry under ``folder``: files by content and inode, links by target, folders."""
+    out: dict[str, object] = {}
+    for p in sorted(folder.rglob("*")):
+        key = str(p.relative_to(folder))
+        if p.is_symlink():
+            out[key] = ("link", os.readlink(p))
+        elif p.is_dir():
+            out[key] = ("dir", p.stat().st_ino)
+        elif p.is_file():
+            out[key] = ("file", p.read_bytes(), p.stat().st_ino)
+        else:
+            out[key] = ("other", p.lstat().st_ino)
+    return out
+
+
+def lagcons_leftovers(parent: Path) -> list[str]:
+    """Staging folders, their records and lock files in ``parent``."""
+    return sorted(n for n in os.listdir(parent) if ".lagcons-" in n)
+
+
+@pytest.fixture(scope="module")
+def template_run(tmp_path_factory):
+    """An earlier `lagcons run` output (t_final 0.1, with the page) and the user's own entries
+    beside it: a file, a link and two folders (one nested)."""
+    folder = tmp_path_factory.mktemp("template")
+    scenario = write_scenario(folder)
+    out = folder / "R"
+    argv = ["run", str(scenario), "--out", str(out), "--quiet", "--html", "--t-final", "0.1"]
+    assert main(argv) == 0
+    (out / "notes.txt").write_text("the user's notes")
+    (out / "link").symlink_to("notes.txt")
+    (out / "analysis" / "deep").mkdir(parents=True)
+    (out / "analysis" / "deep" / "fit.csv").write_text("1,2,3")
+    (out / "plots").mkdir()
+    return out
+
+
+@pytest.fixture
+def earlier_run(tmp_path, template_run):
+    """A copy of :func:`template_run` in tmp_path, with a FIFO of the user's too."""
+    scenario = write_scenario(tmp_path)
+    out = tmp_path / "R"
+    shutil.copytree(template_run, out, symlinks=True)
+    os.mkfifo(out / "fifo")
+    return scenario, out
+
+
+def rerun(scenario: Path, out: Path, *extra: str) -> int:
+    """`lagcons run` into ``out`` again (t_final 0.05), in this process."""
+    return main(["run", str(scenario), "--out", str(out), "--quiet", "--t-final", "0.05", *extra])
+
+
+def rerun_quick(scenario: Path, out: Path, t_final: float = 0.05) -> None:
+    """What `lagcons run` does, without the figures (the same commit, seconds faster)."""
+    run_scenario(load_scenario(scenario).with_t_final(t_final), out, quiet=True, figures=False)
+
+
+def t_final_of(out: Path) -> float:
+    return json.loads((out / "summary.json").read_text())["t_final"]
+
+
+def user_entries(snapshot: dict[str, object]) -> dict[str, object]:
+    """The entries of a :func:`state` that are not lagcons's."""
+    return {k: v for k, v in snapshot.items() if k.split("/")[0] not in OUTPUTS}
+
+
+@pytest.mark.parametrize("name", OUTPUTS[:-1])
+def test_a_users_file_of_an_output_name_is_never_replaced_without_force(earlier_run, capsys, name):
+    """A file the manifest does not list, of any output name, makes the run refuse before it
+    starts (one line naming it and --force); nothing changes."""
+    scenario, out = earlier_run
+    manifest = json.loads((out / MANIFEST).read_text())
+    manifest["files"].pop(name)
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    (out / name).write_bytes(b"<h1>mine</h1>")
+    before = state(out)
+    assert rerun(scenario, out, "--html") == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and name in err and "did not write" in err and "--force" in err
+    assert state(out) == before and lagcons_leftovers(out.parent) == []
+
+
+def test_force_replaces_a_users_file_of_an_output_name_and_keeps_the_rest(earlier_run):
+    """--force replaces a user's file of an output name (its documented meaning) and keeps
+    every other entry of the user's."""
+    scenario, out = earlier_run
+    (out / MANIFEST).write_text(json.dumps({"format": "lagcons-output", "files": {}}))
+    (out / "playback.html").write_text("<h1>mine</h1>")
+    user = user_entries(state(out))
+    assert rerun(scenario, out, "--html", "--force") == 0
+    assert "<h1>mine</h1>" not in (out / "playback.html").read_text()
+    assert user_entries(state(out)) == user and lagcons_leftovers(out.parent) == []
+
+
+def test_user_entries_are_carried_into_the_new_output(earlier_run):
+    """A rerun replaces lagcons's files at once and carries the user's: the same files (same
+    inodes), link, FIFO and folders; nothing is left beside the folder."""
+    scenario, out = earlier_run
+    user = user_entries(state(out))
+    old_inode = out.stat().st_ino
+    assert rerun(scenario, out, "--html") == 0
+    after = state(out)
+    assert user_entries(after) == user and set(after) - set(user) == set(OUTPUTS)
+    assert t_final_of(out) == 0.05
+    assert out.stat().st_ino != old_inode  # a new folder, swapped in by one rename
+    assert lagcons_leftovers(out.parent) == []
+
+
+@pytest.mark.parametrize("how", ["folder", "immutable"])
+def test_each_output_made_a_folder_or_immutable_is_refused(earlier_run, tmp_path, capsys, how):
+    """Each lagcons file in turn (the manifest too) made a folder, or immutable: the rerun is
+    refused before it starts (also with --force), naming it; the folder is untouched."""
+    scenario, out = earlier_run
+    keep = tmp_path / "keep"
+    for name in OUTPUTS:
+        target = out / name
+        shutil.copy(target, keep)
+        if how == "folder":
+            target.unlink()
+            target.mkdir()
+            (target / "inside.txt").write_text("the user's")
+        elif subprocess.run(["chattr", "+i", str(target)], capture_output=True).returncode:
+            pytest.skip("chattr +i is not available on this file system")
+        before = state(out)
+        try:
+            for extra in ([], ["--force"]):
+                assert rerun(scenario, out, "--html", *extra) == 1
+                err = capsys.readouterr().err
+                assert err.count("\n") == 1 and name in err, err
+                assert ("is a folder" if how == "folder" else "immutable (chattr +i)") in err
+                assert state(out) == before and lagcons_leftovers(out.parent) == []
+        finally:
+            if how == "folder":
+                shutil.rmtree(target)
+                shutil.copy(keep, target)
+            else:
+                subprocess.run(["chattr", "-i", str(target)], check=True)
+
+
+def test_outputs_made_unwritable_are_still_lagcons_files(earlier_run):
+    """lagcons files made unwritable (mode 0) are still lagcons's: the rerun replaces them."""
+    scenario, out = earlier_run
+    for name in OUTPUTS:
+        (out / name).chmod(0)
+    rerun_quick(scenario, out)
+    mode = 0o666 & ~_io._umask()
+    written = run_outputs(html=False, figures=False)
+    assert all((out / n).stat().st_mode & 0o777 == mode for n in written)
+    assert t_final_of(out) == 0.05 and lagcons_leftovers(out.parent) == []
+
+
+COMMIT_STEPS = [
+    "commit.hash",
+    "commit.check",
+    "commit.carry",
+    "commit.carry:3",
+    "commit.manifest",
+    "commit.swap",
+    "commit.move",
+    "commit.move:2",
+    "commit.clean",
+]
+
+
+@pytest.mark.parametrize("step", COMMIT_STEPS)
+def test_a_commit_failing_at_any_step_leaves_the_old_output_or_the_new(
+    earlier_run, monkeypatch, step
+):
+    """A commit that fails at any step (test hook) before the swap leaves the folder as it was
+    (file contents, inodes, links, folders); after the swap the new output is complete with
+    the user's entries; nothing is left beside the folder either way."""
+    scenario, out = earlier_run
+    before = state(out)
+    monkeypatch.setenv("LAGCONS_TEST_HOOK", f"fail:{step}")
+    if step == "commit.clean":
+        rerun_quick(scenario, out)
+        assert t_final_of(out) == 0.05 and user_entries(state(out)) == user_entries(before)
+    else:
+        with pytest.raises(lagcons.OutputError, match="the folder is untouched"):
+            rerun_quick(scenario, out)
+        assert state(out) == before
+    assert lagcons_leftovers(out.parent) == []
+
+
+@pytest.mark.parametrize("step", ["commit.carry:3", "commit.move:2"])
+def test_a_failed_commit_through_the_command(earlier_run, monkeypatch, capsys, step):
+    """`lagcons run` whose commit fails (before the swap, and after it while moving the user's
+    folders, which swaps back): exit 1, one line saying the folder is untouched; its files,
+    links and folders are as they were."""
+    scenario, out = earlier_run
+    before = state(out)
+    monkeypatch.setenv("LAGCONS_TEST_HOOK", f"fail:{step}")
+    assert rerun(scenario, out) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "the folder is untouched" in err and step[:11] in err
+    assert state(out) == before and lagcons_leftovers(out.parent) == []
+
+
+def test_a_swap_without_rename_exchange(earlier_run, monkeypatch):
+    """Where the file system cannot exchange two folders, three journalled renames do the
+    same: the new output with the user's entries, nothing left."""
+    scenario, out = earlier_run
+
+    def no_exchange(a, b):
+        raise OSError(errno.EINVAL, "not supported")
+
+    monkeypatch.setattr(_io, "_exchange", no_exchange)
+    user = user_entries(state(out))
+    rerun_quick(scenario, out)
+    assert t_final_of(out) == 0.05 and user_entries(state(out)) == user
+    assert lagcons_leftovers(out.parent) == []
+
+
+@pytest.mark.parametrize("moment", ["before the first rename", "between", "after the second"])
+def test_a_swap_of_renames_killed_midway_is_completed_or_undone(earlier_run, moment):
+    """A process killed among the renames of a swap without RENAME_EXCHANGE: the next writer
+    puts the previous output back (killed between the two) or clears it (after), from the
+    journal in the staging folder's record; the user's entries are all there."""
+    scenario, out = earlier_run
+    user = user_entries(state(out))
+    folder = OutputFolder(out, names=["trajectory.npz"], known=OUTPUTS)
+    staging = folder.staging()
+    (staging / "trajectory.npz").write_bytes(b"new")
+    entry = {"size": 3, "sha256": hashlib.sha256(b"new").hexdigest()}
+    doc = {"format": "lagcons-output", "version": 1, "files": {"trajectory.npz": entry}}
+    (staging / MANIFEST).write_text(json.dumps(doc))
+    survey = folder._survey(folder.known)
+    plan = folder._plan(survey, frozenset(["trajectory.npz"]), True)
+    folder._link(staging, survey, plan, ["trajectory.npz"])
+    old = out.parent / f".{out.name}.deadbeef{_io._STAGING_SUFFIX}"
+    # the journal as _swap writes it, left by a process that no longer exists
+    _io._write_record(staging, {**folder._record, "old": old.name, "pid": 2**22 + 1})
+    folder._lock.release()
+    os.mkdir(old)
+    if moment != "before the first rename":
+        os.rename(out, old)
+    if moment == "after the second":
+        os.rename(staging, out)
+    rerun_quick(scenario, out, 0.2)
+    assert t_final_of(out) == 0.2 and user_entries(state(out)) == user
+    assert lagcons_leftovers(out.parent) == []
+
+
+@pytest.mark.parametrize("phase", ["commit.carry", "commit.swap", "commit.move", "commit.clean"])
+def test_a_run_killed_mid_commit_is_cleaned_up_by_the_next(earlier_run, phase):
+    """SIGKILL at a step of the commit (paused there by the test hook): the folder holds the
+    old output or the new one, never a mix; the next run returns every user entry to the
+    folder, removes what the killed run left, and leaves nothing beside the folder."""
+    scenario, out = earlier_run
+    user = user_entries(state(out))
+    flag = out.parent / "paused"
+    env = {**ENV, "LAGCONS_TEST_HOOK": f"pause:{phase}:{flag}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lagcons.cli", "run", str(scenario), "--out", str(out)]
+        + ["--quiet", "--t-final", "0.05"],
+        env=env,
+        stderr=subprocess.PIPE,
+    )
+    wait_for(lambda: flag.exists() or proc.poll() is not None, what=phase)
+    proc.kill()
+    proc.wait(timeout=30)
+    flag.unlink()
+    manifest = json.loads((out / MANIFEST).read_text())  # a consistent folder at every step
+    for name, info in manifest["files"].items():
+        assert _io._digest(out / name) == info["sha256"], name
+    rerun_quick(scenario, out, 0.2)
+    assert t_final_of(out) == 0.2 and user_entries(state(out)) == user
+    assert lagcons_leftovers(out.parent) == []
+
+
+def test_a_full_disk_leaves_the_old_output(tmp_path, capsys):
+    """On a full file system (a 1 MB tmpfs) a run whose outputs do not fit fails with one
+    line and leaves the earlier output as it was; nothing is left beside it."""
+    disk = tmp_path / "disk"
+    disk.mkdir()
+    mount = ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(disk)]
+    if subprocess.run(mount, capture_output=True).returncode:
+        pytest.skip("cannot mount a tmpfs here (needs root)")
+    try:
+        scenario = write_scenario(tmp_path)
+        out = disk / "R"
+        rerun_quick(scenario, out, 0.1)
+        (out / "notes.txt").write_text("mine")
+        before = state(out)
+        assert rerun(scenario, out, "--html") == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "No space left on device" in err
+        assert "the folder is untouched" in err
+        assert state(out) == before and lagcons_leftovers(disk) == []
+    finally:
+        subprocess.run(["umount", str(disk)], check=True)
+
+
+def test_an_edited_manifest_cannot_make_lagcons_delete_a_users_file(earlier_run):
+    """A manifest edited to list the user's data.csv with its true hash does not make it
+    lagcons's (not a name lagcons writes): the rerun keeps it. One edited to list a file of an
+    output name with its true hash does (the documented rule): it is replaced."""
+    scenario, out = earlier_run
+    (out / "data.csv").write_text("my data")
+    (out / "playback.html").write_text("my page")
+    manifest = json.loads((out / MANIFEST).read_text())
+    for name in ("data.csv", "playback.html"):
+        data = (out / name).read_bytes()
+        manifest["files"][name] = {"size": len(data), "sha256": hashlib.sha256(data).hexdigest()}
+    (out / MANIFEST).write_text(json.dumps(manifest))
+    rerun_quick(scenario, out)
+    assert (out / "data.csv").read_text() == "my data"
+    assert not (out / "playback.html").exists()
+    assert "data.csv" not in json.loads((out / MANIFEST).read_text())["files"]
+
+
+HOSTILE_NAMES = [
+    "../../escaped",
+    "/tmp/absolute",
+    "",
+    " ",
+    ".",
+    "..",
+    "a/b",
+    "a\\\\b",
+    ".hidden",
+    "CON",
+    "nul.txt",
+    " padded",
+    "\\u001b[2Jclear",
+    "bidi\\u202eevil",
+    "x" * 250,
+]
+
+
+@pytest.mark.parametrize("name", HOSTILE_NAMES)
+def test_a_name_is_one_folder_name(tmp_path, monkeypatch, capsys, name):
+    """A scenario's or a study's name that is not a single folder name (separators, '..',
+    empty, control characters, reserved, too long) is refused with one line naming the key
+    and the rule; nothing is written anywhere."""
+    monkeypatch.chdir(tmp_path)
+    scenario = write_scenario(tmp_path, SHORT.replace('name = "short"', f'name = "{name}"'))
+    assert main(["run", str(scenario), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "key 'name'" in err and "a single folder name" in err
+    assert "\x1b" not in err and "\u202e" not in err
+    (tmp_path / "good.toml").write_text(textwrap.dedent(SHORT))
+    study = tmp_path / "study.toml"
+    study.write_text(f'scenario = "good.toml"\nname = "{name}"\n[grid]\n"controller.K" = [20.0]\n')
+    assert main(["sweep", str(study), "--out", "S", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert str(study) in err and "key 'name'" in err and "a single folder name" in err
+    assert sorted(os.listdir(tmp_path)) == ["good.toml", "my.toml", "study.toml"]
+    assert not Path("/tmp/absolute").exists() and not (tmp_path.parent / "escaped").exists()
+
+
+def test_an_unusual_but_good_name_makes_its_folder(tmp_path, monkeypatch):
+    """A name with spaces, a colon and non-ASCII letters is a folder name: the run is written
+    under lagcons-runs/ by that name."""
+    monkeypatch.chdir(tmp_path)
+    name = "Sim 1: paper (α)"
+    write_scenario(tmp_path, SHORT.replace('name = "short"', f'name = "{name}"'))
+    assert main(["run", "my.toml", "--quiet", "--t-final", "0.05"]) == 0
+    assert (tmp_path / "lagcons-runs" / name / "summary.json").is_file()
+
+
+def test_the_record_reproduces_the_run(tmp_path):
+    """The scenario.toml beside a run is the scenario that ran: --t-final applied (with a note,
+    the file's comments kept), relative urdf paths made absolute; rerun from elsewhere it gives
+    a bit-identical trajectory."""
+    arm = Path(lagcons.paper_arm_paths("vertical")[2])
+    (tmp_path / "arms").mkdir()
+    shutil.copy(arm, tmp_path / "arms" / "arm.urdf")
+    text = SHORT.replace("paper_arm = 2", 'urdf = "arms/arm.urdf"  # my own arm')
+    scenario = write_scenario(tmp_path, text)
+    out = tmp_path / "R"
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--t-final", "0.3"]) == 0
+    record = (out / "scenario.toml").read_text()
+    assert "t_final = 0.3 (from the command line)" in record and "# my own arm" in record
+    assert f'urdf = "{tmp_path / "arms" / "arm.urdf"}"' in record
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    shutil.copy(out / "scenario.toml", elsewhere / "again.toml")
+    rerun_quick(elsewhere / "again.toml", tmp_path / "R2", 0.3)  # the record's own t_final
+    a = lagcons.Trajectory.load(out / "trajectory.npz")
+    b = lagcons.Trajectory.load(tmp_path / "R2" / "trajectory.npz")
+    for key in ("t", "q", "v", "tau"):
+        assert np.array_equal(getattr(a, key), getattr(b, key)), key
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["overrides"] == {"t_final": 0.3}
+
+
+def test_names_and_values_echoed_to_a_terminal_are_escaped(tmp_path):
+    """Escape sequences, carriage returns and bidirectional overrides in a file's path and a
+    robot's name reach stdout and stderr escaped (\\x1b, \\u202e), never raw."""
+    evil = tmp_path / "evil\x1b]0;pwned\x07.toml"
+    proc = subprocess.run(
+        [sys.executable, "-m", "lagcons.cli", "run", str(evil)], capture_output=True, env=ENV
+    )
+    assert proc.returncode == 1 and b"\x1b" not in proc.stderr and b"\x07" not in proc.stderr
+    assert b"evil\\x1b]0;pwned\\x07.toml" in proc.stderr
+    text = SHORT.replace("paper_arm = 1", 'paper_arm = 1\nname = "arm\\u001b[31m\\r\\u202eevil"')
+    scenario = write_scenario(tmp_path, text)
+    proc = subprocess.run(
+        [sys.executable, "-m", "lagcons.cli", "run", str(scenario), "--out", str(tmp_path / "o")]
+        + ["--t-final", "0.05"],
+        capture_output=True,
+        env=ENV,
+    )
+    assert proc.returncode == 0, proc.stderr
+    for stream in (proc.stdout, proc.stderr):
+        assert not any(c in stream.decode() for c in "\x1b\x07\u202e"), stream
+        assert b"\r" not in stream.replace(b"\r[", b"")  # the progress bar's own
+    assert b"arm\\x1b[31m\\x0d\\u202eevil" in proc.stdout

@@ -13,7 +13,21 @@ from typing import Any
 from ..errors import OutputError
 from .parse import Scenario
 
-__all__ = ["RunResult", "run_scenario"]
+__all__ = ["RunResult", "run_scenario", "run_outputs"]
+
+#: The files every run writes (beside the figures and the page).
+RUN_FILES = ("trajectory.npz", "summary.json", "summary.txt", "scenario.toml")
+PAGE = "playback.html"
+
+
+def run_outputs(*, html: bool, figures: bool = True) -> tuple[str, ...]:
+    """The names of the files :func:`run_scenario` writes into its folder."""
+    names = list(RUN_FILES)
+    if figures:
+        from ..viz.plots import RUN_FIGURES
+
+        names += RUN_FIGURES
+    return (*names, *((PAGE,) if html else ()))
 
 
 @dataclass(frozen=True)
@@ -50,7 +64,8 @@ def run_scenario(
 
     Prints the joint-connectivity check, runs with a progress bar (unless
     ``quiet``), then writes ``trajectory.npz``, ``summary.json``,
-    ``summary.txt``, ``scenario.toml`` (a copy), the PNG figures (unless
+    ``summary.txt``, ``scenario.toml`` (the scenario as it ran:
+    :meth:`~lagcons.Scenario.record_text`), the PNG figures (unless
     ``figures=False``) and, with ``html``, ``playback.html``, plus the folder's
     manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
     ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
@@ -70,6 +85,7 @@ def run_scenario(
     complete: on any error, Ctrl-C or SIGTERM, ``out_dir`` is left as it was
     and no temporary file remains.
     """
+    from .. import _phase
     from .._io import OutputFolder
     from ..network.connectivity import check_joint_connectivity
     from ..sim.simulator import simulate
@@ -79,10 +95,17 @@ def run_scenario(
         from ..viz.playback.page import _page_options
 
         _page_options(loop, autoplay, view, orthographic)  # bad options fail before the run
+    _phase.enter("run.setup")
+    record = scenario.record_text()
     folder = OutputFolder(
-        out_dir, force=force, hint="another folder (--out NEW)", force_hint="--force"
+        out_dir,
+        force=force,
+        names=run_outputs(html=html, figures=figures),
+        known=run_outputs(html=True),
+        hint="another folder (--out NEW)",
+        force_hint="--force",
     )
-    staging = folder.staging()  # proves the location writable before the run
+    staging = folder.staging()  # claims the folder, proves the location writable
     try:
         built = scenario.build()
         report = check_joint_connectivity(built.topology, scenario.t_final)
@@ -99,6 +122,7 @@ def run_scenario(
                 file=sys.stderr,
                 flush=True,
             )
+        _phase.enter("run.integrate")
         wall0 = time.perf_counter()
         traj = simulate(
             built.robots,
@@ -114,46 +138,56 @@ def run_scenario(
         summary["scenario"] = scenario.name
         summary["scenario_dir"] = str(scenario.path.parent.resolve())
         summary["connectivity_ok"] = bool(report.ok)
+        if scenario.overrides:
+            summary["overrides"] = dict(scenario.overrides)
         text = format_summary(summary)
 
-        traj.save(staging / "trajectory.npz")
-        (staging / "summary.json").write_text(
-            json.dumps(summary, indent=2) + "\n", encoding="utf-8"
-        )
-        (staging / "summary.txt").write_text(text + "\n", encoding="utf-8")
-        (staging / "scenario.toml").write_text(scenario.text, encoding="utf-8")
-        if figures:
-            from ..viz.plots import save_run_figures
-
-            _say(quiet, "writing figures ...")
-            save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
-        if html:
-            from ..viz.playback import export_html
-
-            _say(quiet, "writing playback.html ...")
-            export_html(
-                traj,
-                built.robots,
-                staging / "playback.html",
-                base_placements=built.base_placements,
-                title=f"lagcons: {scenario.name}",
-                loop=loop,
-                autoplay=autoplay,
-                view=view,
-                orthographic=orthographic,
+        _phase.enter("run.write")
+        try:
+            traj.save(staging / "trajectory.npz")
+            (staging / "summary.json").write_text(
+                json.dumps(summary, indent=2) + "\n", encoding="utf-8"
             )
+            (staging / "summary.txt").write_text(text + "\n", encoding="utf-8")
+            (staging / "scenario.toml").write_text(record, encoding="utf-8")
+            if figures:
+                from ..viz.plots import save_run_figures
+
+                _say(quiet, "writing figures ...")
+                save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
+            if html:
+                from ..viz.playback import export_html
+
+                _say(quiet, "writing playback.html ...")
+                export_html(
+                    traj,
+                    built.robots,
+                    staging / PAGE,
+                    base_placements=built.base_placements,
+                    title=f"lagcons: {scenario.name}",
+                    loop=loop,
+                    autoplay=autoplay,
+                    view=view,
+                    orthographic=orthographic,
+                )
+        except OutputError as exc:  # a writer's own error for a file of the staging folder
+            if isinstance(exc.__cause__, OSError):
+                raise exc.__cause__ from exc  # (a full disk): said as the outputs' below
+            raise
         files = folder.commit(staging)
     except OSError as exc:
         folder.discard(staging)
         raise OutputError(
             f"cannot write the outputs of {scenario.name!r} beside {str(folder.path)!r}: "
-            f"{exc.strerror or exc}; nothing was written",
+            f"{exc.strerror or exc}; the folder is untouched",
             value=str(folder.path),
             valid="a writable folder with free space",
         ) from exc
     except BaseException:
         folder.discard(staging)
         raise
+    for warning in folder.warnings:
+        print(f"warning: {warning}", file=sys.stderr, flush=True)
     _say(quiet, text)
     _say(quiet, f"wrote {folder.path}")
     return RunResult(folder.path, traj, summary, tuple(files))
