@@ -255,7 +255,7 @@ ZERO_AXIS_URDF = ZERO_AXIS_URDF.replace('<axis xyz="0.0 1.0 0.0" />', '<axis xyz
             "sequence[1] = 4",
         ),
         ('kind = "fixed"', 'kind = "random"\nperiod = 1e-9', "topology.period", "1e-09 s apart"),
-        ("dt = 0.005", "dt = 0.005\ndelays = 0.001", "delays", "shorter than dt = 0.005 s"),
+        ("dt = 0.005", "dt = 0.005\ndelays = 0.001", "delays", "shorter than dt (0.005 s)"),
     ],
 )
 def test_build_errors_name_the_key_at_fault(tmp_path, old, new, key, fragment):

@@ -398,12 +398,16 @@ class EdgeDelays:
 
     def describe(self) -> str:
         """One line: the delay model(s)."""
-        kinds = {m.describe() for m in self.models.values() if m.upper > 0}
-        if not kinds:
+        counts: dict[str, int] = {}
+        for m in self.models.values():
+            if m.upper > 0:
+                counts[m.describe()] = counts.get(m.describe(), 0) + 1
+        if not counts:
             return "none"
-        if len(kinds) == 1:
-            return kinds.pop()
-        return f"{len(kinds)} delay models on {plural(len(self.models), 'edge')}"
+        if len(counts) == 1:
+            return next(iter(counts))
+        ranked = sorted(counts.items(), key=lambda kv: -kv[1])
+        return "; ".join(f"{text} ({plural(k, 'edge')})" for text, k in ranked)
 
     def to_json(self) -> Any:
         """The constant matrix when every delay is constant (as earlier versions recorded),

@@ -19,7 +19,14 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     check_step = false                # true: run again at dt/2 and report the difference
                                       #   (lagcons.sim.step_check); or a window [s]: [0, window]
     gravity = [0.0, 0.0, -9.81]       # [m/s^2], in every robot's base frame
-    delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij
+    delays = 1.0                      # scalar on every edge, or an (n, n) matrix T_ij, or
+                                      #   a table: a delay model on every edge and/or per
+                                      #   edge (lagcons.scenario.network_keys)
+    control_period = 0.005            # sampled-data control: tau held over h [s]
+
+    [communication]                   # sampled, lossy links (lagcons.scenario.network_keys)
+    period = 0.05                     # robot j sends xi_j every period [s] (offset, jitter,
+    loss = { kind = "bernoulli", p = 0.1 }        #   seed; loss: or "gilbert_elliott")
 
     [controller]                      # required
     kind = "dynamic_feedback"         # the paper's law (default), "static_feedback" or "pd"

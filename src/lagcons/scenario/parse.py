@@ -19,10 +19,12 @@ import numpy as np
 from .._validation import plural
 from ..errors import LagconsError, ScenarioError
 from . import _toml
+from .network_keys import NETWORK_KEYS, NetworkSettings, network_arguments, parse_network
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.protocol import Controller
     from ..models.robot import Robot
+    from ..network.communication import Communication
     from ..network.topology import Topology
 
 if sys.version_info >= (3, 11):
@@ -54,7 +56,7 @@ _TOP_KEYS = (
     "step_check",
     "check_step",
     "gravity",
-    "delays",
+    *NETWORK_KEYS,
     "controller",
     "robots",
     "topology",
@@ -236,8 +238,9 @@ class BuiltScenario(NamedTuple):
 class Scenario:
     """A validated scenario file (see the module docstring for the format).
 
-    Times in s; ``gravity`` [m/s^2] shape (3,); ``delays`` None, a scalar or an
-    (n, n) nested list [s]; ``graphs`` the possible graphs (``Digraph``);
+    Times in s; ``gravity`` [m/s^2] shape (3,); ``delays`` None, a scalar, an
+    (n, n) nested list [s], a delay model or ``{(i, j): T or model}``
+    (:mod:`.network_keys`); ``graphs`` the possible graphs (``Digraph``);
     ``controller`` the ``[controller]`` table, validated, with ``kind`` and
     every default filled in (``{"kind": "pd", "Kp": 50.0, "Kd": 20.0, "gravity": "exact"}``).
     """
@@ -261,6 +264,10 @@ class Scenario:
     #: the step-doubling check (:mod:`lagcons.sim.step_check`): False (off), True (the
     #: whole run again at dt/2) or a window [s] (only [0, window] at dt/2)
     check_step: bool | float = False
+    #: sampled, lossy communication (``[communication]``; None: continuous)
+    communication: Communication | None = None
+    #: sampled-data control: tau held over each period [s] (None: continuous)
+    control_period: float | None = None
     #: values set after the file was read (``{"t_final": 0.5}`` from ``--t-final``)
     overrides: Mapping[str, Any] = field(default_factory=dict)
 
@@ -480,7 +487,6 @@ class Scenario:
         ``lagcons.simulate(robots, controller, topology, **simulate_kwargs)`` runs it.
         ``base_placements`` is (n, 4, 4) [m], or None when no robot gives ``base``.
         """
-        from ..network.delays import validate_delays
         from ..sim.budget import check_switching
 
         robots = self.build_robots()
@@ -490,20 +496,12 @@ class Scenario:
             check_switching(topology, self.t_final, self.dt)
         except LagconsError as exc:
             raise self._error(exc.message, self._switching_key(), exc.value, exc.valid) from exc
-        if self.delays is not None:
-            try:
-                delays = validate_delays(self.delays, topology)
-            except LagconsError as exc:
-                raise self._error(exc.message, "delays", exc.value, exc.valid) from exc
-            positive = delays[delays > 0]
-            if positive.size and positive.min() < self.dt * (1 - 1e-9):
-                raise self._error(
-                    f"the smallest positive delay ({positive.min():g} s) is shorter than "
-                    f"dt = {self.dt:g} s: delays must be 0 or >= dt",
-                    "delays",
-                    float(positive.min()),
-                    f"delays of 0 or >= {self.dt:g} s (or dt <= {positive.min():g} s)",
-                )
+        network = network_arguments(
+            _Reader(str(self.path)),
+            NetworkSettings(self.delays, self.communication, self.control_period),
+            topology,
+            self.dt,
+        )
         m = robots[0].dof
         q0 = np.array([s.q0 if s.q0 is not None else np.zeros(m) for s in self.robots], float)
         v0 = np.array([s.v0 if s.v0 is not None else np.zeros(m) for s in self.robots], float)
@@ -512,7 +510,7 @@ class Scenario:
             "v0": v0,
             "t_final": self.t_final,
             "dt": self.dt,
-            "delays": self.delays,
+            **network,
             "record_every": self.record_every,
             "step_check": self.step_check,
             "external_torque": _push_torque(self.pushes, m) if self.pushes else None,
@@ -802,24 +800,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str | None) ->
     n = len(robots)
     kind, graphs, options = _parse_topology(r, doc["topology"], n)
 
-    delays: Any = None
-    if "delays" in doc:
-        d = doc["delays"]
-        if isinstance(d, list):
-            delays = r.matrix(d, "delays")
-            if len(delays) != n or len(delays[0]) != n:
-                r.error(
-                    f"a {len(delays)} x {len(delays[0])} matrix for {plural(n, 'robot')}",
-                    "delays",
-                    d,
-                    f"an {n} x {n} matrix",
-                )
-            if any(x < 0 for row in delays for x in row):
-                r.error("negative delay", "delays", d, "delays >= 0 [s]")
-        else:
-            delays = r.number(d, "delays")
-            if delays < 0:
-                r.error(f"{d!r} is negative", "delays", d, "delays >= 0 [s]")
+    network = parse_network(r, doc, n)
 
     pushes = []
     raw_pushes = doc.get("pushes", [])
@@ -849,7 +830,9 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str | None) ->
         record_every=record_every,
         step_check=step_check,
         gravity=gravity,  # type: ignore[arg-type]
-        delays=delays,
+        delays=network.delays,
+        communication=network.communication,
+        control_period=network.control_period,
         controller=controller,
         robots=tuple(robots),
         kind=kind,

@@ -20,13 +20,16 @@ RUN_FILES = ("trajectory.npz", "summary.json", "summary.txt", "scenario.toml")
 PAGE = "playback.html"
 
 
-def run_outputs(*, html: bool, figures: bool = True) -> tuple[str, ...]:
-    """The names of the files :func:`run_scenario` writes into its folder."""
+def run_outputs(*, html: bool, figures: bool = True, link: bool = False) -> tuple[str, ...]:
+    """The names of the files :func:`run_scenario` writes into its folder (``link``: the
+    link figure of a run with delays or sampled links)."""
     names = list(RUN_FILES)
     if figures:
+        from ..viz.link_plot import LINK_FIGURE
         from ..viz.plots import RUN_FIGURES
 
         names += RUN_FIGURES
+        names += [LINK_FIGURE] if link else []
     return (*names, *((PAGE,) if html else ()))
 
 
@@ -102,11 +105,12 @@ def run_scenario(
         _page_options(loop, autoplay, view, orthographic)  # bad options fail before the run
     _phase.enter("run.setup")
     record = scenario.record_text()
+    has_link = scenario.delays is not None or scenario.communication is not None
     folder = OutputFolder(
         out_dir,
         force=force,
-        names=run_outputs(html=html, figures=figures),
-        known=run_outputs(html=True),
+        names=run_outputs(html=html, figures=figures, link=has_link),
+        known=run_outputs(html=True, link=True),
         hint="another folder (--out NEW)",
         force_hint="--force",
     )
@@ -169,6 +173,7 @@ def run_scenario(
                     title=scenario.name,
                     force=True,
                     base_placements=built.base_placements,
+                    link=has_link,
                 )
             if html:
                 from ..viz.playback import export_html

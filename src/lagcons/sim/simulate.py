@@ -169,9 +169,9 @@ def simulate(
     _check_options(record_every, step_check, threads)
     q0a = fleet.joint_array(q0, "q0", "rad or m")
     v0a = fleet.zeros() if v0 is None else fleet.joint_array(v0, "v0", "rad/s or m/s")
-    edge = _edge_delays(delays, topology, dt, sampled=communication is not None)
+    edge = run_edge_delays(delays, topology, dt, sampled=communication is not None)
     delay_matrix = None if edge is None else np.array(edge.matrix())
-    period = _control_period(control_period, dt)
+    period = run_control_period(control_period, dt)
 
     # sizes first: refuse (with the numbers) what would take days or all the memory
     n_steps = budget.check_step_count(t_final, dt, n)
@@ -355,7 +355,9 @@ def _as_topology(topology: Any, n: int) -> Topology:
     return topology
 
 
-def _edge_delays(delays: Any, topology: Topology, dt: float, *, sampled: bool) -> EdgeDelays | None:
+def run_edge_delays(
+    delays: Any, topology: Topology, dt: float, *, sampled: bool
+) -> EdgeDelays | None:
     """The run's delays edge by edge, checked against the topology and (with continuous
     communication, where y_j(t - T) must be in the history) the step."""
     edge = edge_delays(delays, topology)
@@ -379,7 +381,7 @@ def _edge_delays(delays: Any, topology: Topology, dt: float, *, sampled: bool) -
     return edge
 
 
-def _control_period(control_period: Any, dt: float) -> float | None:
+def run_control_period(control_period: Any, dt: float) -> float | None:
     if control_period is None:
         return None
     h = positive_number(control_period, "control_period", unit="s")

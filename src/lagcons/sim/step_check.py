@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import numpy.typing as npt
@@ -38,7 +38,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot
     from ..network.graph import Digraph
     from ..network.topology import Topology
-    from .simulate import Backend
     from .trajectory import Trajectory
 
 __all__ = ["StepCheck", "StepErrorWarning", "check_step", "STEP_TOLERANCE", "RK4_ORDER"]
@@ -251,25 +250,18 @@ def check_step(
     trajectory: Trajectory | None = None,
     tolerance: float = STEP_TOLERANCE,
     warn: bool = True,
-    v0: npt.ArrayLike | None = None,
-    delays: float | npt.ArrayLike | None = None,
     record_every: int = 1,
-    external_torque: Callable[..., np.ndarray] | None = None,
-    z0: npt.ArrayLike | None = None,
-    theta_hat0: str | Sequence[npt.ArrayLike] | None = None,
-    initial_history: Callable[[float], np.ndarray] | None = None,
-    step_check: Literal["error", "warn", "off"] = "error",
-    backend: Backend = "auto",
-    threads: int | None = None,
     progress: Any = False,
+    **options: Any,
 ) -> StepCheck:
     """Run the same simulation at dt / 2 and compare it with the run at dt.
 
-    The arguments after ``tolerance`` are :func:`lagcons.simulate`'s, as for
-    the run being checked. ``window`` [s] (default: the whole run, ``t_final``)
-    limits both runs to [0, window] (cheaper; the headline numbers are then
-    those of the window). ``trajectory``, when given, is that run at ``dt``
-    (already simulated with these arguments; only the dt/2 run is made); its
+    ``record_every``, ``progress`` and the other keyword ``options`` are
+    :func:`lagcons.simulate`'s (``v0``, ``delays``, ``communication``, ...), as for the
+    run being checked: both runs take them, with only the step changed. ``window`` [s]
+    (default: the whole run, ``t_final``) limits both runs to [0, window] (cheaper; the
+    headline numbers are then those of the window). ``trajectory``, when given, is that
+    run at ``dt`` (already simulated with these arguments; only the dt/2 run is made); its
     first recorded instants up to ``window`` are compared. The dt/2 run records
     one step in ``2 record_every``, so that both record the same instants.
     ``warn`` issues a :class:`StepErrorWarning` when the difference exceeds
@@ -291,19 +283,11 @@ def check_step(
             controller,
             topology,
             q0,
-            v0=v0,
             t_final=span,
             dt=step,
-            delays=delays,
             record_every=every,
-            external_torque=external_torque,
             progress=progress,
-            z0=z0,
-            theta_hat0=theta_hat0,
-            initial_history=initial_history,
-            step_check=step_check,
-            backend=backend,
-            threads=threads,
+            **options,
         )
 
     wall0 = time.perf_counter()

@@ -10,6 +10,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 import numpy as np
 
+from ..network.record import network_record
+
 __all__ = ["summarize", "format_summary", "CONSENSUS_TOLERANCE"]
 
 CONSENSUS_TOLERANCE = 1e-3
@@ -29,8 +31,11 @@ def summarize(
     ``time_to_1e-3`` (first time after which the error stays below 1e-3 [s],
     None if never), ``consensus_value`` (mean position at t_final, (m,) [rad]),
     ``peak_torque`` ((n,) max |tau_i| over time and joints [N m]),
-    ``final_velocity_norm`` [rad/s], ``wall_time`` [s] (the given one, else
-    the simulator's), ``backend`` ("compiled" or "numpy") and ``threads`` (what ran);
+    ``final_velocity_norm`` [rad/s], ``network`` (delays, communication, messages sent
+    and lost in total and per edge, control period, whether the run is the paper's
+    setting: :meth:`lagcons.network.record.NetworkRecord.summary`), ``wall_time`` [s]
+    (the given one, else the simulator's), ``backend`` ("compiled" or "numpy") and
+    ``threads`` (what ran);
     with ``step_check`` (:func:`lagcons.sim.step_check.check_step` of this run),
     ``step_check``: its :meth:`~lagcons.sim.step_check.StepCheck.to_json` (the
     difference to the same run at dt/2 and the headline numbers at both steps).
@@ -49,11 +54,35 @@ def summarize(
         "consensus_value": [float(x) for x in trajectory.consensus_value()],
         "peak_torque": [float(x) for x in tau.max(axis=(0, 2))],
         "final_velocity_norm": float(trajectory.velocity_norm()[-1]),
+        "network": network_record(settings).summary(),
         "wall_time": None if wall is None else float(wall),
         "backend": settings.get("backend"),
         "threads": settings.get("threads"),
         **({} if step_check is None else {"step_check": step_check.to_json()}),
     }
+
+
+def _network_rows(network: dict[str, Any] | None) -> list[tuple[str, str]]:
+    """The summary's rows about the network (none for a summary of an earlier version)."""
+    if not network:
+        return []
+    rows = [("delays", network["delays"]), ("communication", network["communication"])]
+    if network.get("messages_sent") is not None:
+        sent, lost = network["messages_sent"], network["messages_lost"]
+        share = f" ({lost / sent:.1%})" if sent else ""
+        rows.append(("messages sent, lost (all edges)", f"{sent}, {lost}{share}"))
+        worst = max(network["per_edge"], key=lambda e: e["lost"] / max(e["sent"], 1), default=None)
+        if worst is not None and worst["lost"]:
+            i, j = worst["edge"]
+            rows.append(
+                (
+                    "edge losing most (robot i hears j)",
+                    f"({i}, {j}): {worst['lost']} of {worst['sent']} lost",
+                )
+            )
+    if network.get("control_period") is not None:
+        rows.append(("control", f"sampled-data, torque held {network['control_period']:g} s"))
+    return rows
 
 
 def format_summary(summary: dict[str, Any]) -> str:
@@ -77,6 +106,7 @@ def format_summary(summary: dict[str, Any]) -> str:
         ),
         ("final max speed (norm of v_i)", f"{summary['final_velocity_norm']:.3g} rad/s"),
     ]
+    rows += _network_rows(summary.get("network"))
     if summary.get("parameter_basis"):
         bases = sorted(set(summary["parameter_basis"]))
         rows.append(("basis of Gamma (parameters)", ", ".join(bases)))

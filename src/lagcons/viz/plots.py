@@ -43,6 +43,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
 from ..errors import InvalidArgumentError  # noqa: E402
+from ..network.record import network_record  # noqa: E402
 from .palette import robot_colours_hex  # noqa: E402
 
 if TYPE_CHECKING:
@@ -299,22 +300,23 @@ def _per_joint(
     return fig
 
 
+def _wrapped(label: str, width: int) -> str:
+    """`` (label)`` after a title, on a line of its own when longer than ``width``."""
+    return f"\n({label})" if len(label) > width else f" ({label})"
+
+
 def _run_label(trajectory: Trajectory) -> str:
-    delays = trajectory.settings.get("delays")
-    if delays is None:
-        return "no delay"
-    d = np.asarray(delays, dtype=float)
-    positive = d[d > 0]
-    if positive.size == 0:
-        return "no delay"
-    if np.allclose(positive, positive[0]):
-        return f"delays $T_{{ij}}$ = {positive[0]:g} s"
-    return f"delays $T_{{ij}}$ from {positive.min():g} to {positive.max():g} s"
+    return network_record(trajectory.settings).label()
 
 
-def _has_delays(trajectory: Trajectory) -> bool:
-    delays = trajectory.settings.get("delays")
-    return delays is not None and bool(np.any(np.asarray(delays, dtype=float) > 0))
+def _lyapunov_note(trajectory: Trajectory) -> str:
+    """What the V_i panel's title claims: V_i' = -s_i^T K_i s_i <= 0 under continuous
+    control whatever the network; with a held torque no such claim."""
+    if trajectory.controller_kind != "dynamic_feedback":
+        return ""
+    if trajectory.settings.get("control_period") is not None:
+        return " (torque held between samples: not guaranteed non-increasing)"
+    return f" (non-increasing; consensus: {theorem(trajectory)})"
 
 
 def theorem(trajectory: Trajectory) -> str:
@@ -322,10 +324,14 @@ def theorem(trajectory: Trajectory) -> str:
 
     Theorem 1: switching graphs, no delay; Theorem 2: delays on a fixed graph;
     Theorem 3: delays and switching. (A fixed graph without delay is a case of
-    Theorem 1.)
+    Theorem 1.) A run beyond the paper's setting (time-varying delays, sampled or
+    lossy links, sampled-data control) says so: "beyond Theorems 1-3 (...)".
     """
+    record = network_record(trajectory.settings)
+    if not record.within_paper:
+        return f"beyond Theorems 1-3 ({', '.join(record.departures())})"
     switching = np.unique(np.asarray(trajectory.graph_index)).size > 1
-    if not _has_delays(trajectory):
+    if not record.delayed:
         return "Theorem 1"
     return "Theorem 3" if switching else "Theorem 2"
 
@@ -338,7 +344,7 @@ def plot_positions(trajectory: Trajectory) -> Figure:
         trajectory,
         np.asarray(trajectory.q),
         "q",
-        f"Joint positions, one panel per coordinate ({_run_label(trajectory)}{note})",
+        "Joint positions, one panel per coordinate" + _wrapped(_run_label(trajectory) + note, 50),
         "rad",
     )
 
@@ -565,7 +571,8 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     ax.set_xlim(t[0], t[-1])
     last = "$V_i$" if adaptive else "speeds"
     ax.set_title(
-        f"Consensus error, switching signal, {last} ({_run_label(trajectory)})", fontsize=11
+        f"Consensus error, switching signal, {last}{_wrapped(_run_label(trajectory), 40)}",
+        fontsize=11,
     )
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
@@ -589,11 +596,7 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
         ax.set_ylabel("$V_i$")
         ax.set_title(
             "$V_i = s_i^T M_i s_i / 2 + \\tilde\\theta_i^T \\Gamma_i^{-1} \\tilde\\theta_i / 2$"
-            + (
-                f" (non-increasing: {theorem(trajectory)})"
-                if trajectory.controller_kind == "dynamic_feedback"
-                else ""
-            ),
+            + _lyapunov_note(trajectory),
             fontsize=10,
         )
     else:
@@ -634,8 +637,12 @@ def save_run_figures(
     title: str | None = None,
     force: bool = False,
     base_placements: Any = None,
+    link: bool | None = None,
 ) -> list[Path]:
     """Write :data:`RUN_FIGURES` (PNG, 150 dpi) into the folder ``out_dir``; return their paths.
+
+    ``link``: also write ``link.png`` (:func:`lagcons.viz.link_plot.plot_link`, sent and
+    received signal of one edge); None: when the run has delays or sampled links.
 
     ``title``, when given, is added above each figure (the scenario's name);
     ``base_placements`` (as the 3D page takes them; default its circle) places the
@@ -654,7 +661,16 @@ def save_run_figures(
     def graphs(traj: Trajectory) -> Figure:
         return plot_graphs(traj, base_placements=base_placements)
 
-    makers = (graphs, plot_positions, plot_torques, plot_convergence)
+    makers: dict[str, Callable[[Trajectory], Figure]] = dict(
+        zip(RUN_FIGURES, (graphs, plot_positions, plot_torques, plot_convergence))
+    )
+    if link is None:
+        record = network_record(trajectory.settings)
+        link = record.delayed or record.communication is not None
+    if link:
+        from .link_plot import LINK_FIGURE, plot_link
+
+        makers[LINK_FIGURE] = plot_link
 
     def writer(make: Callable[[Trajectory], Figure]) -> Callable[[Path], None]:
         def write(path: Path) -> None:
@@ -668,4 +684,4 @@ def save_run_figures(
 
         return write
 
-    return folder.write_files({name: writer(make) for name, make in zip(RUN_FIGURES, makers)})
+    return folder.write_files({name: writer(make) for name, make in makers.items()})

@@ -168,7 +168,7 @@
     const shown = (manifest.t0 + Math.min(Math.max(t, 0), duration)).toFixed(2);
     overlay.innerHTML = `${escape(manifest.title)} &nbsp; <i>t</i> = ${shown} s &nbsp; ` +
       `graph <b>G<sub>${g + 1}</sub></b>` +
-      (manifest.delays ? ` &nbsp; delays ${manifest.delays}` : "");
+      (manifest.delays ? ` &nbsp; ${manifest.delays}` : "");
     if (!dragging) slider.value = String(t);
     clock.textContent = `${shown} / ${(manifest.t0 + duration).toFixed(2)} s`;
     playButton.textContent = animator.playing ? "\u275a\u275a" : "\u25b6";

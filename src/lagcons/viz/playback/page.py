@@ -183,20 +183,20 @@ in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
 
 
 def _delays_text(trajectory: Any) -> str | None:
-    """The overlay's delay text (HTML), or None without delays."""
-    import numpy as np
+    """The overlay's network text (HTML): the delay model and, beyond the paper's setting,
+    the sampled links and the held torque; None for an ideal network."""
+    from html import escape
+
+    from ...network.record import network_record
 
     settings = getattr(trajectory, "settings", None) or {}
-    delays = settings.get("delays")
-    if delays is None:
-        return None
-    d = np.asarray(delays, dtype=float)
-    positive = d[d > 0]
-    if positive.size == 0:
-        return None
-    if np.allclose(positive, positive[0]):
-        return f"<i>T<sub>ij</sub></i> = {positive[0]:g} s"
-    return f"<i>T<sub>ij</sub></i> from {positive.min():g} to {positive.max():g} s"
+    record = network_record(settings)
+    words = []
+    delay = record.delay_text("html")
+    if delay is not None:
+        words.append("delays " + (delay if not record.varying_delays else escape(delay)))
+    words += [escape(w) for w in record.departures() if w != "time-varying delays"]
+    return ", ".join(words) or None
 
 
 def _page_options(
