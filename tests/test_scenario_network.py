@@ -358,3 +358,27 @@ def test_a_run_with_a_network_writes_the_link_figure_and_a_run_without_drops_it(
     plain = scenario(ideal)
     run_scenario(load_scenario(plain), out, quiet=True, force=True)
     assert not (out / "link.png").exists() and (out / "convergence.png").is_file()
+
+
+def test_a_study_builds_one_delay_model_from_keys_at_the_top_and_in_the_grid(tmp_path):
+    """Keys of one table validate together (alone neither is a model); a bad value still
+    names its study key."""
+    path = scenario(tmp_path, top="delays = 0.1")
+    study = tmp_path / "study.toml"
+    head = f'scenario = "{path}"\n"delays.kind" = "sinusoidal"\n"delays.mean" = 0.1\n'
+    study.write_text(head + '[grid]\n"delays.amplitude" = [0.0, 0.05]\n"delays.period" = [1.0]\n')
+    spec = read_study(study)
+    sc = spec.scenario_of(spec.runs[1])
+    assert isinstance(sc.delays, lagcons.SinusoidalDelay) and sc.delays.amplitude == 0.05
+    study.write_text(head + '[grid]\n"delays.amplitude" = [0.0, 0.5]\n"delays.period" = [1.0]\n')
+    with pytest.raises(ScenarioError, match="amplitude 0.5 s > mean 0.1 s") as info:
+        read_study(study)
+    assert info.value.key == "grid.delays.amplitude"
+    study.write_text(head + '[grid]\n"delays.amplitude" = [0.0, 0.05]\n')
+    with pytest.raises(ScenarioError, match="needs period") as info:
+        read_study(study)
+    assert info.value.key == "delays.kind"
+    study.write_text(head + '"delays.perod" = 1.0\n[grid]\n"delays.amplitude" = [0.0]\n')
+    with pytest.raises(ScenarioError, match="unknown key 'perod'") as info:
+        read_study(study)
+    assert info.value.key == "delays.perod"

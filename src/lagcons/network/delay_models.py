@@ -24,6 +24,7 @@ edge -> number or model) into :class:`EdgeDelays`, one model per edge of the top
 
 from __future__ import annotations
 
+import inspect
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -354,14 +355,23 @@ def delay_model_from_dict(doc: Mapping[str, Any]) -> DelayModel:
             value=kind,
             valid=list(_KINDS),
         )
-    try:
-        return cls(**doc)  # type: ignore[no-any-return]
-    except TypeError as exc:
+    params = inspect.signature(cls).parameters
+    takes = [p for p in params if p != "edge"]
+    unknown = sorted(set(doc) - set(takes))
+    missing = [
+        p for p, v in params.items() if v.default is inspect.Parameter.empty and p not in doc
+    ]
+    if unknown or missing:
+        what = (
+            f"does not take {', '.join(unknown)}" if unknown else f"needs {', '.join(missing)}"
+        )
         raise DelayError(
-            f"a {kind} delay does not take {sorted(doc)} ({exc}); see lagcons.{cls.__name__}",
-            value=sorted(doc),
-            valid=kind,
-        ) from None
+            f"a {kind} delay {what} (its settings: {', '.join(takes)}); see lagcons."
+            f"{cls.__name__}",
+            value=unknown or sorted(doc),
+            valid=takes,
+        )
+    return cls(**doc)  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True)

@@ -24,12 +24,13 @@ from __future__ import annotations
 import math
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-__all__ = ["save_study_figures"]
+__all__ = ["save_study_figures", "map_cells", "draw_map", "MapCells"]
 
 #: the 1-D figures beside the time to consensus: (metric, axis label, log scale)
 _METRICS_1D = (
@@ -196,7 +197,24 @@ def _counts(runs: Any) -> str:
     return str(values[0]) if len(values) == 1 else f"{values[0]}-{values[-1]}"
 
 
-def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: Any) -> Path:
+@dataclass
+class MapCells:
+    """The cells of a two-key study table, as a map draws them (rows: ``ykey``)."""
+
+    ys: list[Any]
+    xs: list[Any]
+    median: np.ndarray  # median time to consensus [s] (Kaplan-Meier; nan: no finished run)
+    peak: np.ndarray  # median peak torque [N m]
+    bound: np.ndarray  # the median is only a lower bound (censored)
+    failed: np.ndarray  # runs that failed or diverged
+    time_text: list[list[str]]
+    peak_text: list[list[str]]
+    horizon: float
+    known: bool  # some run finished (the time scale has a top)
+
+
+def map_cells(df: Any, ykey: str, xkey: str) -> MapCells:
+    """Read a study table's cells over ``ykey`` x ``xkey`` (:func:`cell_statistics`)."""
     cells = _cells(df, [ykey, xkey])
     ys, xs = _levels(df, ykey), _levels(df, xkey)
     shape = (len(ys), len(xs))
@@ -228,76 +246,77 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
             what = f"{row.failed}/{row.runs} failed" if row.failed < row.runs else "all failed"
             t_text[a][b] = (t_text[a][b] + "\n" if t_text[a][b] else "") + what
             p_text[a][b] = (p_text[a][b] + "\n" if p_text[a][b] else "") + what
-    known = np.isfinite(cells["horizon"].to_numpy(float)).any()
+    known = bool(np.isfinite(cells["horizon"].to_numpy(float)).any())
     horizon = _top(cells["horizon"].to_numpy(float), med)
-    scale = f"0 to the horizon {horizon:g} s" if known else "none: no run finished"
-    width = max(1.7 * len(xs) + 2.4, 5.5)
-    fig, axes = plt.subplots(1, 2, figsize=(2 * width, 1.15 * len(ys) + 2.4))
-    panels = (
-        (
-            axes[0],
-            med,
-            t_text,
-            "viridis",
-            horizon,
-            f"median time to 1e-3 rad [s] (Kaplan-Meier)\nscale: {scale}",
-            "median time to consensus (1e-3 rad) [quartiles], runs",
-        ),
-        (
-            axes[1],
-            peak,
-            p_text,
-            "magma",
-            _top(peak),
-            "median peak torque [N m] (max over robots)\nscale: from 0",
-            "median peak torque [quartiles]",
-        ),
+    return MapCells(ys, xs, med, peak, bound, failed, t_text, p_text, horizon, known)
+
+
+def draw_map(
+    fig: Any,
+    ax: Any,
+    m: MapCells,
+    ykey: str,
+    xkey: str,
+    *,
+    torque: bool = False,
+    title: str | None = None,
+    fontsize: float = 7.5,
+) -> None:
+    """One panel of a stability map on ``ax``: the median time to consensus (or, with
+    ``torque``, the median peak torque), each cell labelled; red hatch where a run failed
+    or diverged, white hatch where the median is only a lower bound."""
+    import matplotlib.pyplot as plt
+
+    if torque:
+        values, text, cmap_name, top = m.peak, m.peak_text, "magma", _top(m.peak)
+        bar_label = "median peak torque [N m] (max over robots)\nscale: from 0"
+        title = title or "median peak torque [quartiles]"
+    else:
+        values, text, cmap_name, top = m.median, m.time_text, "viridis", m.horizon
+        scale = f"0 to the horizon {m.horizon:g} s" if m.known else "none: no run finished"
+        bar_label = f"median time to 1e-3 rad [s] (Kaplan-Meier)\nscale: {scale}"
+        title = title or "median time to consensus (1e-3 rad) [quartiles], runs"
+    cmap = plt.get_cmap(cmap_name).with_extremes(bad="lightgray")
+    im = ax.imshow(
+        np.ma.masked_invalid(values), cmap=cmap, aspect="auto", origin="lower", vmin=0.0, vmax=top
     )
-    for ax, values, text, cmap_name, top, bar_label, title in panels:
-        cmap = plt.get_cmap(cmap_name).with_extremes(bad="lightgray")
-        im = ax.imshow(
-            np.ma.masked_invalid(values),
-            cmap=cmap,
-            aspect="auto",
-            origin="lower",
-            vmin=0.0,
-            vmax=top,
-        )
-        for a in range(len(ys)):
-            for b in range(len(xs)):
-                if failed[a, b]:
-                    ax.add_patch(
-                        plt.Rectangle(
-                            (b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0
-                        )
+    for a in range(len(m.ys)):
+        for b in range(len(m.xs)):
+            if m.failed[a, b]:
+                ax.add_patch(
+                    plt.Rectangle(
+                        (b - 0.5, a - 0.5), 1, 1, fill=False, hatch="xx", edgecolor="red", lw=0
                     )
-                if values is med and bound[a, b]:
-                    ax.add_patch(
-                        plt.Rectangle(
-                            (b - 0.5, a - 0.5),
-                            1,
-                            1,
-                            fill=False,
-                            hatch="//",
-                            edgecolor="white",
-                            lw=0,
-                        )
-                    )
-                ax.text(
-                    b,
-                    a,
-                    text[a][b],
-                    ha="center",
-                    va="center",
-                    fontsize=7.5,
-                    bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.8, "lw": 0},
                 )
-        ax.set_xticks(range(len(xs)), [str(v) for v in xs])
-        ax.set_yticks(range(len(ys)), [str(v) for v in ys])
-        ax.set_xlabel(_axis_label(xkey))
-        ax.set_ylabel(_axis_label(ykey))
-        ax.set_title(title, fontsize=9)
-        fig.colorbar(im, ax=ax, label=bar_label, fraction=0.05, pad=0.02)
+            if not torque and m.bound[a, b]:
+                ax.add_patch(
+                    plt.Rectangle(
+                        (b - 0.5, a - 0.5), 1, 1, fill=False, hatch="//", edgecolor="white", lw=0
+                    )
+                )
+            ax.text(
+                b,
+                a,
+                text[a][b],
+                ha="center",
+                va="center",
+                fontsize=fontsize,
+                bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "alpha": 0.8, "lw": 0},
+            )
+    ax.set_xticks(range(len(m.xs)), [str(v) for v in m.xs])
+    ax.set_yticks(range(len(m.ys)), [str(v) for v in m.ys])
+    ax.set_xlabel(_axis_label(xkey))
+    ax.set_ylabel(_axis_label(ykey))
+    ax.set_title(title, fontsize=9)
+    fig.colorbar(im, ax=ax, label=bar_label, fraction=0.05, pad=0.02)
+
+
+def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: Any) -> Path:
+    m = map_cells(df, ykey, xkey)
+    width = max(1.7 * len(m.xs) + 2.4, 5.5)
+    fig, axes = plt.subplots(1, 2, figsize=(2 * width, 1.15 * len(m.ys) + 2.4))
+    draw_map(fig, axes[0], m, ykey, xkey)
+    draw_map(fig, axes[1], m, ykey, xkey, torque=True)
     fig.suptitle(
         f"{name}: runs that did not reach 1e-3 rad by the horizon count as longer\n"
         "white hatch: the median is only a lower bound; red hatch: a run failed or diverged",

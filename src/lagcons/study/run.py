@@ -70,7 +70,8 @@ def run_metrics(
     horizon T). With ``step_check`` (a :class:`~lagcons.sim.step_check.StepCheck`
     of the run): ``step_max_dq`` (max |q(dt) - q(dt/2)| [rad]), ``step_ok``, and the
     dt/2 run's ``time_to_consensus_half`` [s], ``peak_torque_max_half`` [N m] and
-    ``final_consensus_error_half`` [rad].
+    ``final_consensus_error_half`` [rad]. ``messages_sent``, ``messages_lost`` and
+    ``loss_fraction``: over all edges of a run with sampled links (NaN otherwise).
     """
     from ..analysis import (
         fit_decay_bound,
@@ -93,6 +94,7 @@ def run_metrics(
         "consensus_value": summary["consensus_value"],
         **signal_norms(trajectory),
         "decay_rate": measured_decay_rate(trajectory),
+        **_network_metrics(summary["network"]),
     }
     if fit_decay:
         bound = fit_decay_bound(topology, float(trajectory.t[-1]))
@@ -125,7 +127,23 @@ _METRIC_KEYS = (
     "xiE_Linf",
     "consensus_error_L2",
     "decay_rate",
+    "messages_sent",
+    "messages_lost",
+    "loss_fraction",
 )
+
+
+def _network_metrics(network: dict[str, Any]) -> dict[str, Any]:
+    """A row's network columns: messages sent and lost over all edges, the share lost
+    (NaN with continuous links)."""
+    sent = network["messages_sent"]
+    return {
+        "messages_sent": math.nan if sent is None else int(sent),
+        "messages_lost": math.nan if sent is None else int(network["messages_lost"]),
+        "loss_fraction": (
+            math.nan if network["loss_fraction"] is None else float(network["loss_fraction"])
+        ),
+    }
 
 
 def execute_run(

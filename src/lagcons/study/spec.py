@@ -147,8 +147,10 @@ def _split_key(key: str) -> list[str | int]:
 def apply_overrides(document: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """A deep copy of a scenario's TOML ``document`` with dotted-key ``overrides`` set.
 
-    Missing tables are created (the scenario parser then judges the key); a list
-    index past the end raises ValueError naming the key.
+    Missing tables are created (the scenario parser then judges the key), and a
+    key through a value that is not a table replaces that value by a table
+    (``"delays.kind" = "sinusoidal"`` on a scenario of ``delays = 1.0``: the constant
+    becomes a delay model); a list index past the end raises ValueError naming the key.
     """
     doc = copy.deepcopy(dict(document))
     for key, value in overrides.items():
@@ -163,7 +165,9 @@ def apply_overrides(document: Mapping[str, Any], overrides: Mapping[str, Any]) -
                 continue
             if not isinstance(node, dict):
                 raise ValueError(f"{key}: {part!r} is not inside a table")
-            if part not in node:
+            if part not in node or (
+                not isinstance(nxt, int) and not isinstance(node[part], (dict, list))
+            ):
                 node[part] = [] if isinstance(nxt, int) else {}
             node = node[part]
         last = parts[-1]
@@ -238,6 +242,20 @@ class _StudyReader:
                 "a list of values, or { range = N }",
             )
         return tuple(raw)
+
+
+def _blamed(keys: Mapping[str, Any], exc: ScenarioError) -> str:
+    """The study key among ``keys`` (dotted) an error of the scenario parser is about: the
+    key it names; else the first key inside the table it names; else the deepest key
+    whose table holds what it names; else the first."""
+    cause = str(getattr(exc, "key", "") or "")
+    if cause in keys:
+        return cause
+    inside = [k for k in keys if k.startswith(cause + ".")] if cause else []
+    if inside:
+        return inside[0]
+    around = [k for k in keys if cause.startswith(k + ".") or cause.startswith(k + "[")]
+    return max(around, key=len) if around else next(iter(keys))
 
 
 def _relay(
@@ -430,7 +448,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
                 r.error(f"set both in {seen[k]} and in {section}", k, k, "one place per key")
             seen[k] = section
 
-    # each key alone against the scenario: the error names the study key
+    # a run's overrides against the scenario: the error names the study key
     def check(doc_overrides: dict[str, Any], study_key: str, applied: str | None) -> dict[str, Any]:
         try:
             document = apply_overrides(base, doc_overrides)
@@ -447,12 +465,35 @@ def read_study(path: str | os.PathLike[str]) -> Study:
             raise _relay(exc, str(p), study_key, applied) from exc
         return document
 
-    for k, v in overrides.items():
-        check({k: v}, k, k)
+    # every value is checked within a whole run, the baseline (the top-level overrides and
+    # the first value of every grid and repeat key): keys of one table work together
+    # ("delays.kind" at the top, "delays.amplitude" in the grid make one delay model)
+    names = {k: k for k in overrides}
+    baseline = dict(overrides)
     for section, table in (("grid", grid), ("repeat", repeat)):
         for k, values in table.items():
-            for v in values:
-                check({**overrides, k: v}, f"{section}.{k}", k)
+            names[k] = f"{section}.{k}"
+            baseline[k] = values[0]
+    for k, v in baseline.items():  # a key that cannot be set at all, named
+        try:
+            apply_overrides(base, {k: v})
+        except ValueError as exc:
+            r.error(
+                f"cannot set it in the scenario: {exc}",
+                names[k],
+                None,
+                "a key of the scenario file (see lagcons.scenario)",
+            )
+    try:
+        check(baseline, "", None)
+    except ScenarioError as exc:
+        cause = exc.__cause__ if isinstance(exc.__cause__, ScenarioError) else exc
+        blamed = _blamed(names, cause)
+        raise _relay(cause, str(p), names[blamed], blamed) from cause
+    for section, table in (("grid", grid), ("repeat", repeat)):
+        for k, values in table.items():
+            for v in values[1:]:
+                check({**baseline, k: v}, f"{section}.{k}", k)
 
     rng = np.random.default_rng(seed)
     draws: list[dict[str, Any]] = [{}]
