@@ -1,10 +1,11 @@
-"""Simulator performance (issues 7, 13, 19): the paper run, every law on every backend, a
+"""Simulator performance (issues 7, 13, 19, 20): the paper run, every law on every backend, a
 user's law, scaling and the rigid-body floor, memory, delays, the controller comparison
-example and studies on Dask.
+example, studies on Dask and networks as they are (varying delays, sampled and lossy links).
 
 Run: python benchmarks/simulator_performance.py [--quick] [--only SECTIONS] [--before DIR]
 
-Sections (--only, comma-separated): paper, laws, scaling, memory, delay, comparison, sweep.
+Sections (--only, comma-separated): paper, laws, scaling, memory, delay, comparison, sweep,
+network.
 ``--before DIR`` also runs the cases that DIR (a checkout of an earlier lagcons, e.g.
 ``git worktree add /tmp/before <commit>`` with its kernel built) can run, interleaved with
 this tree's, so both columns see the same machine load. Each case runs in its own
@@ -26,7 +27,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 
-SECTIONS = ("paper", "laws", "scaling", "memory", "delay", "comparison", "sweep")
+SECTIONS = ("paper", "laws", "scaling", "memory", "delay", "comparison", "sweep", "network")
 
 
 # -- a case, in its own interpreter --------------------------------------------------------
@@ -49,6 +50,8 @@ def run_case(spec: dict) -> dict:
         progress=False,
         threads=spec.get("threads"),
     )
+    if spec.get("network"):
+        kw.update(_network(spec["network"], lagcons))
     backend = spec["backend"]
     if new_api:
         physics = spec.get("physics", "auto")
@@ -73,6 +76,7 @@ def run_case(spec: dict) -> dict:
         "wall": min(walls),
         "cpu": min(cpus),
         "steps": int(traj.settings["n_steps"]),
+        "rk4_steps": int(traj.settings.get("rk4_steps", traj.settings["n_steps"])),
         "samples": int(traj.t.shape[0]),
         "recorded_mb": sum(
             np.asarray(a).nbytes
@@ -85,6 +89,45 @@ def run_case(spec: dict) -> dict:
     if spec.get("floor"):
         out["floor"] = _floor(fleet, traj, np, spec)
     return out
+
+
+#: the network cases of section 8 (issue 20): name -> what simulate gets beside the fleet
+NETWORK_CASES = (
+    "constant 1 s",
+    "sinusoidal 1 +- 0.5 s",
+    "random 1 +- 0.5 s",
+    "sampled 5 ms",
+    "sampled 5 ms, 20 % loss",
+    "sampled 5 ms + jitter, 20 % loss",
+    "Gilbert-Elliott loss",
+    "sampled-data control 5 ms",
+)
+
+
+def _network(case: str, lagcons) -> dict:  # noqa: ANN001
+    """simulate's network arguments of a NETWORK_CASES case (every case delays by ~1 s)."""
+    tx = lagcons.Transmission(0.005)
+    jittered = lagcons.Transmission(0.005, jitter=0.0023, seed=1)
+    bernoulli = lagcons.BernoulliLoss(0.2, seed=1)
+    return {
+        "constant 1 s": {"delays": 1.0},
+        "sinusoidal 1 +- 0.5 s": {"delays": lagcons.SinusoidalDelay(1.0, 0.5, 4.0)},
+        "random 1 +- 0.5 s": {"delays": lagcons.RandomDelay(1.0, 0.5, 1.0, seed=1)},
+        "sampled 5 ms": {"delays": 1.0, "communication": lagcons.Communication(tx)},
+        "sampled 5 ms, 20 % loss": {
+            "delays": 1.0,
+            "communication": lagcons.Communication(tx, bernoulli),
+        },
+        "sampled 5 ms + jitter, 20 % loss": {
+            "delays": 1.0,
+            "communication": lagcons.Communication(jittered, bernoulli),
+        },
+        "Gilbert-Elliott loss": {
+            "delays": 1.0,
+            "communication": lagcons.Communication(tx, lagcons.GilbertElliott(0.05, 0.3, seed=1)),
+        },
+        "sampled-data control 5 ms": {"delays": 1.0, "control_period": 0.005},
+    }[case]
 
 
 def _ring_with_chords(lagcons, np, n: int, seed: int):  # noqa: ANN001, ANN202
@@ -373,6 +416,28 @@ def section_delay(quick: bool) -> None:
         )
 
 
+def section_network(quick: bool) -> None:
+    print("\n8. networks as they are (issue 20): loop wall time of each network against the")
+    print("   constant 1 s delay on the same fleet and backend (targets, compiled: a varying")
+    print("   delay <= +25 %, sampled links with loss <= +40 %)")
+    t_final = 5.0 if quick else 20.0
+    paper = {"src": str(ROOT), "kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final}
+    fleets = [({**paper, "backend": b, "repeats": 3}) for b in ("compiled", "numpy")]
+    ur5 = {"src": str(ROOT), "kind": "ur5", "n": 24, "dt": 0.001, "backend": "compiled"}
+    fleets.append({**ur5, "t_final": 0.5 if quick else 2.0, "threads": 1, "repeats": 2})
+    for spec in fleets:
+        print(f"  {spec['n']} {spec['kind']}, {spec['backend']}, {spec['t_final']:g} s at 1 ms:")
+        base = None
+        for case in NETWORK_CASES:
+            r = in_subprocess({**spec, "network": case})
+            assert r is not None
+            base = base if base is not None else r["wall"]
+            print(
+                f"    {case:34s} {r['wall']:7.3f} s  {100 * (r['wall'] / base - 1):+6.1f} %  "
+                f"({r['rk4_steps']} RK4 steps)"
+            )
+
+
 def _timed_command(argv: list[str], cwd: Path, src: str) -> float:
     env = {**os.environ, "PYTHONPATH": str(Path(src) / "src"), "MPLBACKEND": "Agg"}
     t0 = time.perf_counter()
@@ -464,6 +529,8 @@ def main() -> None:
         section_comparison(trees)
     if "sweep" in only:
         section_sweep(trees, args.quick)
+    if "network" in only:
+        section_network(args.quick)
 
 
 if __name__ == "__main__":

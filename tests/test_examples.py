@@ -22,6 +22,10 @@ CASES = {
     "user_controller.py": (["--t-final", "0.5"], "your controller vs lagcons.PDConsensus"),
     "controller_comparison.py": (["--t-final", "0.5"], "controller_comparison.png"),
     "decay_rates.py": (["--t-final", "2.0", "--seeds", "1", "--dense", "5"], "fitted l2"),
+    "network_limits.py": (
+        ["--only", "loss_pd", "--t-final", "0.3", "--seeds", "1", "--workers", "1"],
+        "## loss_pd",
+    ),
 }
 
 
@@ -37,6 +41,7 @@ def test_every_example_is_listed_in_the_readme():
 SLOW = {
     "ur_fleet_consensus.py",  # ~8 s: loads and simulates six UR arms
     "controller_comparison.py",  # ~6 s: twelve runs (most on the per-robot path) and a figure
+    "network_limits.py",  # ~15 s: a study of 25 short runs on a local Dask cluster
 }
 
 
