@@ -131,3 +131,8 @@ __all__ += [
 from .study import load_run_trajectory, load_study, read_study, run_study  # noqa: E402
 
 __all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]
+# --- leaders, formations, task space (issue 21) ---
+from . import motions  # noqa: E402
+from .network.leader import Leader, with_leader  # noqa: E402
+
+__all__ += ["motions", "Leader", "with_leader"]

@@ -37,6 +37,7 @@ __all__ = [
     "PlaybackError",
     "OutputError",
     "ClusterError",
+    "AssumptionWarning",
 ]
 
 
@@ -173,3 +174,9 @@ class OutputError(InvalidArgumentError):
 
 class ClusterError(LagconsError, RuntimeError):
     """A study could not use its Dask cluster: no scheduler at the address, or workers lost."""
+
+
+class AssumptionWarning(UserWarning):
+    """A run outside a law's assumptions (a directed or switching graph where its proof
+    needs a fixed undirected one, delays it does not cover): it runs, without the law's
+    guarantee. The law's docstring lists its assumptions."""

@@ -117,6 +117,59 @@ class FleetController(ABC):
         """Extra quantities to record at each sample, by name, each (n, ...) (default none)."""
         return {}
 
+    # -- leaders (optional; lagcons.network.leader) --------------------------------------
+    #: How many derivatives of a leader's motion must be continuous for this law (its
+    #: signal reads q_0, q_0'; the delay history and reference accelerations the rate).
+    leader_smoothness: int = 2
+    #: Whether the law runs fleets whose robots differ in dof (task-space laws).
+    mixed_dof: bool = False
+    #: Where the law seeks agreement: ``"joint"`` (joint positions, rad) or ``"task"`` (a
+    #: frame's position in the world, m).
+    space: str = "joint"
+
+    def leader_size(self, fleet: Fleet) -> int:
+        """d, the coordinates of a leader's motion this law reads (default: the joints, m)."""
+        return int(fleet.m)
+
+    def leader_signal(
+        self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """y_0 (k,), what a leader at (q0, q0', q0'') (d,) sends at time t [s].
+
+        Default, for joint-space laws: what a robot of the fleet would send if it moved
+        as the leader, with the controller state it would start from there (a law whose
+        signal depends on its state or on per-robot offsets overrides it).
+        """
+        Q, V, x0 = self._as_robots(fleet, q0, v0)
+        return np.asarray(self.signal(fleet, t, Q, V, x0), dtype=float)[0]
+
+    def leader_signal_rate(
+        self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """dy_0/dt (k,) along the leader's motion (the delay history keeps it). Default:
+        :meth:`signal_rate` of a robot moving as the leader, its state held."""
+        Q, V, x0 = self._as_robots(fleet, q0, v0)
+        A = np.broadcast_to(a0, Q.shape).copy()
+        held = {name: np.zeros_like(part) for name, part in x0.items()}
+        return np.asarray(self.signal_rate(fleet, t, Q, V, x0, A, held), dtype=float)[0]
+
+    def _as_robots(
+        self, fleet: Fleet, q0: np.ndarray, v0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """Every robot at the leader's (q0, v0), with the state a robot starts from there."""
+        from ..loops.base import fleet_layout, initial_state
+
+        Q = np.broadcast_to(q0, (fleet.n, fleet.m)).copy()
+        V = np.broadcast_to(v0, (fleet.n, fleet.m)).copy()
+        layout = fleet_layout(self, fleet)
+        x = initial_state(self, layout, fleet, Q, V, {})
+        return Q, V, {name: part.copy() for name, part in layout.parts_of(x).items()}
+
+    def check_network(self, spec: Any) -> None:  # noqa: B027 (optional hook)
+        """Check the law's assumptions on the run's network (``spec``: a
+        :class:`~lagcons.loops.protocol.LoopSpec`) before it starts: raise ControllerError
+        where a run is impossible, warn (AssumptionWarning) where its guarantee is void."""
+
     # -- fleet-level hooks -------------------------------------------------------------
     def bind(self, fleet: Fleet) -> None:  # noqa: B027 (optional hook)
         """Check the law against a fleet before a run; raise ControllerError naming the value."""

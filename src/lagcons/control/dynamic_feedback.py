@@ -132,6 +132,18 @@ class DynamicFeedbackConsensus(AdaptiveConsensus):
         """xi_i' = a_i + alpha v_i."""
         return a + self.alpha * v
 
+    def leader_signal(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """A leader sends xi_0 = q_0' + alpha q_0 (eq. (14) applied to its motion)."""
+        return v0 + self.alpha * q0
+
+    def leader_signal_rate(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """xi_0' = q_0'' + alpha q_0'."""
+        return a0 + self.alpha * v0
+
     def control(
         self,
         i: int,

@@ -175,6 +175,21 @@ class PDConsensus(Controller):
         """dy_i/dt = v_i, exact."""
         return np.array(v, dtype=float)
 
+    def leader_signal(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """A leader sends q_0 [rad]."""
+        return np.array(q0, dtype=float)
+
+    def leader_signal_rate(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """q_0'."""
+        return np.array(v0, dtype=float)
+
+    #: A leader's q_0 is sent; its rate q_0' feeds the delay history.
+    leader_smoothness = 1
+
     def control(
         self,
         i: int,

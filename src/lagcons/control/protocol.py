@@ -27,6 +27,13 @@ can also be written for the whole fleet at once
 Writing one: subclass :class:`Controller` and implement the five abstract
 methods (``signal_size``, ``state_size``, ``initial_state``, ``signal``,
 ``control``); everything else has a default. See ``examples/user_controller.py``.
+
+A signal that depends on time (a formation's time-varying offsets) overrides
+``signal_at`` (and ``signal_rate_at``), which the simulator calls; their defaults call
+``signal`` and ``signal_rate``. A law that can follow a leader
+(:mod:`lagcons.network.leader`) says what the leader sends (``leader_signal``, default:
+what robot 0 would send moving as the leader) and how smooth its motion must be
+(``leader_smoothness``).
 """
 
 from __future__ import annotations
@@ -38,6 +45,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
+    from ..fleet import Fleet
+    from ..loops.protocol import LoopSpec
     from ..models.robot import Robot
 
 __all__ = ["Controller", "StatePart"]
@@ -114,10 +123,66 @@ class Controller(ABC):
         ~1e-10 relative; controllers whose signal is linear in (q, v, x) override it with
         the exact expression.
         """
-        h = 1e-6 / max(1.0, float(np.max(np.abs(np.concatenate([v, a, x_dot])), initial=0.0)))
-        plus = self.signal(i, robot, q + h * v, v + h * a, x + h * x_dot)
-        minus = self.signal(i, robot, q - h * v, v - h * a, x - h * x_dot)
-        return (plus - minus) / (2.0 * h)
+        return _central_difference(
+            lambda dt, qq, vv, xx: self.signal(i, robot, qq, vv, xx), q, v, x, a, x_dot
+        )
+
+    # -- signals that depend on time (optional) -------------------------------------------
+    def signal_at(
+        self, i: int, robot: Robot, t: float, q: np.ndarray, v: np.ndarray, x: np.ndarray
+    ) -> np.ndarray:
+        """y_i at time t [s] (what the simulator calls). Default: :meth:`signal`, for a signal
+        that does not depend on t; override it (and :meth:`signal_rate_at`) when it does."""
+        return self.signal(i, robot, q, v, x)
+
+    def signal_rate_at(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        a: np.ndarray,
+        x_dot: np.ndarray,
+    ) -> np.ndarray:
+        """dy_i/dt at time t. Default: :meth:`signal_rate` when the law overrides it, else a
+        central difference of :meth:`signal_at` along (1, v, a, x')."""
+        if type(self).signal_rate is not Controller.signal_rate:
+            return self.signal_rate(i, robot, q, v, x, a, x_dot)
+        return _central_difference(
+            lambda dt, qq, vv, xx: self.signal_at(i, robot, t + dt, qq, vv, xx), q, v, x, a, x_dot
+        )
+
+    # -- leaders (optional; lagcons.network.leader) ----------------------------------------
+    #: How many derivatives of a leader's motion must be continuous for this law: its
+    #: signal reads q_0 and q_0' (the paper's xi_0 = q_0' + alpha q_0), and the delay
+    #: history and the reference accelerations need the signal's rate, so q_0'' too.
+    leader_smoothness: int = 2
+
+    def leader_size(self, robot: Robot) -> int:
+        """d, the coordinates of a leader's motion this law reads (default: the joints, m)."""
+        return int(robot.dof)
+
+    def leader_signal(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """y_0 (k,), what a leader at (q0, q0', q0'') sends at time t [s].
+
+        Default, for joint-space laws: what robot 0 (``robot``) would send if it moved as
+        the leader, with the controller state it would start from there. A law whose
+        signal depends on its state or on per-robot offsets overrides it.
+        """
+        x0 = np.asarray(self.initial_state(0, robot, q0.copy(), v0.copy()), dtype=float)
+        return self.signal_at(0, robot, t, q0, v0, x0)
+
+    def leader_signal_rate(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """dy_0/dt (k,) along the leader's motion (the delay history keeps it). Default:
+        :meth:`signal_rate_at` of robot 0 moving as the leader, its state held."""
+        x0 = np.asarray(self.initial_state(0, robot, q0.copy(), v0.copy()), dtype=float)
+        return self.signal_rate_at(0, robot, t, q0, v0, x0, a0, np.zeros_like(x0))
 
     # -- fleet-level hooks (all optional) -----------------------------------------------
     def bind(self, robots: Sequence[Robot]) -> None:  # noqa: B027 (optional hook)
@@ -125,6 +190,22 @@ class Controller(ABC):
 
         Raise :class:`~lagcons.errors.ControllerError` naming the robot and the value.
         """
+
+    #: Whether the law runs fleets whose robots differ in dof (task-space laws).
+    mixed_dof: bool = False
+    #: Where the law seeks agreement: ``"joint"`` (joint positions, rad) or ``"task"`` (a
+    #: frame's position in the world, m).
+    space: str = "joint"
+
+    def bind_fleet(self, fleet: Fleet) -> None:
+        """Check the controller against a :class:`lagcons.Fleet` (its robots, and the base
+        placements a task-space law needs). Default: :meth:`bind` on the robots."""
+        self.bind(list(fleet.robots))
+
+    def check_network(self, spec: LoopSpec) -> None:  # noqa: B027 (optional hook)
+        """Check the law's assumptions on the run's network before it starts (``spec``:
+        fleet, graphs, delays, leaders): raise ControllerError where a run is impossible,
+        warn (:class:`~lagcons.errors.AssumptionWarning`) where its guarantee is void."""
 
     def stiffness(self, i: int, robot: Robot) -> float:
         """The largest eigenvalue of the velocity feedback gain on robot i [N m s/rad].
@@ -175,3 +256,14 @@ class Controller(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
+
+
+def _central_difference(
+    signal: Any, q: np.ndarray, v: np.ndarray, x: np.ndarray, a: np.ndarray, x_dot: np.ndarray
+) -> np.ndarray:
+    """d/dt of ``signal(dt, q, v, x)`` along (1, v, a, x') by a central difference of step
+    h = 1e-6 / max(1, |v|, |a|, |x'|) (about 1e-10 relative)."""
+    h = 1e-6 / max(1.0, float(np.max(np.abs(np.concatenate([v, a, x_dot])), initial=0.0)))
+    plus = signal(h, q + h * v, v + h * a, x + h * x_dot)
+    minus = signal(-h, q - h * v, v - h * a, x - h * x_dot)
+    return np.asarray((plus - minus) / (2.0 * h))

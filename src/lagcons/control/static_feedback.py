@@ -118,6 +118,18 @@ class StaticFeedbackConsensus(AdaptiveConsensus):
         """dy_i/dt = (v_i, a_i), exact."""
         return np.concatenate([v, a])
 
+    def leader_signal(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """A leader sends (q_0, q_0')."""
+        return np.concatenate([q0, v0])
+
+    def leader_signal_rate(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """(q_0', q_0'')."""
+        return np.concatenate([v0, a0])
+
     def control(
         self,
         i: int,

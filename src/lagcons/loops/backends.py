@@ -69,6 +69,7 @@ def build_loop(law: Any, spec: LoopSpec, backend: str = "auto") -> ClosedLoop:
         )
     table = offered(law)
     name = type(law).__name__
+    law.check_network(spec)  # the law's assumptions on the graphs, delays and leaders
     if backend != "auto":
         builder = table.get(backend)
         if builder is None:

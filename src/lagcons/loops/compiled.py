@@ -211,6 +211,10 @@ def compiled_backend(
     def build(spec: LoopSpec) -> CompiledLoop:
         if not kernel.available():
             raise BackendUnavailable(kernel.missing(), kernel_missing=True)
+        if spec.leaders:
+            raise BackendUnavailable(
+                "the compiled kernel has no leader vertices yet (leaders run on numpy)"
+            )
         reason = refuse(spec) if refuse is not None else None
         if reason:
             raise BackendUnavailable(reason)

@@ -279,6 +279,8 @@ def numpy_backend(
     """A backend-table builder: the numpy loop of the fleet form ``form(spec)``."""
 
     def build(spec: LoopSpec) -> NumpyLoop:
-        return NumpyLoop(spec, form(spec), backend=backend)
+        from .leaders import numpy_loop  # leader vertices: lagcons.loops.leaders
+
+        return numpy_loop(spec, form(spec), backend=backend)
 
     return build

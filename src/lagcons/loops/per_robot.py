@@ -75,7 +75,10 @@ class PerRobotForm(FleetController):
         self.kind = controller.kind
         self.robots = list(fleet.robots)
         self.dofs = [int(d) for d in fleet.dofs]
-        controller.bind(self.robots)
+        controller.bind_fleet(fleet)
+        self.leader_smoothness = int(controller.leader_smoothness)
+        self.mixed_dof = bool(getattr(controller, "mixed_dof", False))
+        self.space = str(getattr(controller, "space", "joint"))
         sizes = {int(controller.signal_size(r)) for r in self.robots}
         if len(sizes) != 1 or min(sizes) < 1:
             raise ControllerError(
@@ -148,7 +151,10 @@ class PerRobotForm(FleetController):
         return np.stack(
             [
                 self._checked(
-                    ctrl.signal(i, r, qs[i], vs[i], self._robot_state(x, i)), (k,), "signal", i
+                    ctrl.signal_at(i, r, t, qs[i], vs[i], self._robot_state(x, i)),
+                    (k,),
+                    "signal",
+                    i,
                 )
                 for i, r in enumerate(self.robots)
             ]
@@ -191,9 +197,10 @@ class PerRobotForm(FleetController):
         out = np.zeros((len(self.robots), k))
         for i, r in enumerate(self.robots):
             d = self.dofs[i]
-            rate = ctrl.signal_rate(
+            rate = ctrl.signal_rate_at(
                 i,
                 r,
+                t,
                 q[i, :d],
                 v[i, :d],
                 self._robot_state(x, i),
@@ -228,6 +235,25 @@ class PerRobotForm(FleetController):
     def stiffness(self, fleet: Fleet) -> np.ndarray:
         return np.array([float(self.controller.stiffness(i, r)) for i, r in enumerate(self.robots)])
 
+    # -- leaders: robot 0 stands in for the model a leader's signal may need ---------------
+    def leader_size(self, fleet: Fleet) -> int:
+        return int(self.controller.leader_size(self.robots[0]))
+
+    def leader_signal(
+        self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        y = self.controller.leader_signal(self.robots[0], t, q0, v0, a0)
+        return self._checked(y, (self.k,), "leader_signal", 0)
+
+    def leader_signal_rate(
+        self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        rate = self.controller.leader_signal_rate(self.robots[0], t, q0, v0, a0)
+        return self._checked(rate, (self.k,), "leader_signal_rate", 0)
+
+    def check_network(self, spec: Any) -> None:
+        self.controller.check_network(spec)
+
     def lyapunov_terms(self, fleet: Fleet) -> tuple[list[np.ndarray], list[np.ndarray]] | None:
         return self.controller.lyapunov_terms(self.robots)
 
@@ -236,9 +262,12 @@ class PerRobotForm(FleetController):
 
 
 def per_robot_backend(controller: Controller) -> Callable[[LoopSpec], NumpyLoop]:
-    """A backend-table builder: ``controller``'s per-robot methods in the numpy loop."""
+    """A backend-table builder: ``controller``'s per-robot methods in the numpy loop (with
+    the leaders' vertices when the run has leaders, :mod:`lagcons.loops.leaders`)."""
 
     def build(spec: LoopSpec) -> NumpyLoop:
-        return NumpyLoop(spec, PerRobotForm(controller, spec.fleet), backend="per_robot")
+        from .leaders import numpy_loop
+
+        return numpy_loop(spec, PerRobotForm(controller, spec.fleet), backend="per_robot")
 
     return build

@@ -148,7 +148,9 @@ class LoopSpec:
 
     ``fleet`` the robots; ``graphs`` the topology's graphs (indexed as it does);
     ``delays`` (n, n) T_ij [s] or None; ``external_torque`` and ``initial_history``
-    (see :func:`lagcons.simulate`); ``threads`` the compiled kernel's (None: the cores).
+    (see :func:`lagcons.simulate`); ``threads`` the compiled kernel's (None: the cores);
+    ``leaders`` the leader vertices (:class:`lagcons.Leader`, vertices n, n + 1, ... of
+    every graph and of ``delays``, which are then (n + L, n + L)).
     """
 
     fleet: Fleet
@@ -157,6 +159,7 @@ class LoopSpec:
     external_torque: ExternalTorque | None = None
     initial_history: InitialHistory | None = None
     threads: int | None = None
+    leaders: tuple[Any, ...] = ()
 
 
 @runtime_checkable

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .._validation import plural, positive_number
+from .._validation import is_integer, plural, positive_number
 from ..errors import InvalidArgumentError
 from .graph import closed_groups
 from .topology import Topology
@@ -64,7 +64,11 @@ class ConnectivityReport:
         When ``ok`` is False: the groups of vertices (0-based) that, in the
         union of the graphs holding since ``failed_since``, listen to nobody
         outside their group. Two or more groups: vertices of different groups
-        cannot reach a common root. Empty when ``ok``.
+        cannot reach a common root. With leaders, the groups of robots that
+        reach no leader. Empty when ``ok``.
+    leaders:
+        L, the leader vertices (the last L); with leaders the union on each interval
+        must have a spanning tree rooted at a leader (every robot reaches one).
     """
 
     ok: bool
@@ -79,6 +83,7 @@ class ConnectivityReport:
     failed_since: float | None
     failing_groups: tuple[tuple[int, ...], ...]
     topology: str
+    leaders: int = 0
 
     def __str__(self) -> str:
         verdict = "holds" if self.ok else "FAILS"
@@ -91,9 +96,10 @@ class ConnectivityReport:
         else:
             lines.append("  no switch")
         p = len(self.intervals)
+        tree = "a directed spanning tree" + (" rooted at the leader" if self.leaders else "")
         if p:
             lines.append(
-                f"  {p} interval{'s' if p > 1 else ''} whose union has a directed spanning tree;"
+                f"  {p} interval{'s' if p > 1 else ''} whose union has {tree};"
                 f" longest {self.longest_interval:.4g} s (from t = {self.longest_start:.6g} s)"
             )
         if self.remainder is not None:
@@ -106,17 +112,22 @@ class ConnectivityReport:
             else:
                 groups = ", ".join("{" + ", ".join(map(str, g)) + "}" for g in self.failing_groups)
                 lines.append(
-                    f"  from t = {start:.6g} s to {end:g} s the union of the graphs has no"
-                    " directed spanning tree:"
+                    f"  from t = {start:.6g} s to {end:g} s the union of the graphs has no {tree}:"
                 )
                 lines.append(
                     f"  the groups {groups} listen to nobody outside themselves,"
-                    " so they have no common root"
+                    + (
+                        " so they never hear the leader"
+                        if self.leaders
+                        else " so they have no common root"
+                    )
                 )
         return "\n".join(lines)
 
 
-def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityReport:
+def check_joint_connectivity(
+    topology: Topology, t_end: float, *, leaders: int = 0
+) -> ConnectivityReport:
     """Check the paper's joint-connectivity condition of ``topology`` on ``[0, t_end)``.
 
     Parameters
@@ -125,6 +136,10 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
         Any :class:`~lagcons.network.topology.Topology`.
     t_end:
         Horizon [s], finite and > 0.
+    leaders:
+        L >= 0, how many of the last vertices are leaders (:mod:`lagcons.network.leader`):
+        each interval's union must then have a spanning tree rooted at a leader, i.e.
+        every robot has a directed path to a leader (its closed groups are leaders only).
 
     Returns
     -------
@@ -149,6 +164,13 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
             valid="FixedTopology, SwitchingTopology or RandomSwitching",
         )
     t_end = positive_number(t_end, "t_end", unit="s")
+    if not is_integer(leaders, 0) or leaders >= topology.n:
+        raise InvalidArgumentError(
+            f"leaders = {leaders!r} for a topology of {topology.n} vertices",
+            value=leaders,
+            valid=f"an integer 0..{topology.n - 1}",
+        )
+    first_leader = topology.n - int(leaders)
     times = topology.switch_times(t_end)
     seq = topology.index_sequence(t_end).tolist()
     bounds = np.concatenate(([0.0], times, [t_end]))
@@ -156,6 +178,11 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
     n = topology.n
     edges = [g.edge_arrays()[:2] for g in graphs]
     cache: dict[int, list[np.ndarray]] = {}
+
+    def joined(groups: list[np.ndarray]) -> bool:
+        if not leaders:
+            return len(groups) == 1
+        return all(g.size == 1 and g[0] >= first_leader for g in groups)
 
     def groups_of(mask: int) -> list[np.ndarray]:
         if mask not in cache:
@@ -169,7 +196,7 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
     mask = 0
     for k, s in enumerate(seq):
         mask |= 1 << s
-        if len(groups_of(mask)) == 1:
+        if joined(groups_of(mask)):
             closes.append(k)
             mask = 0
     ends_at = np.asarray(closes, dtype=np.int64) + 1
@@ -194,6 +221,9 @@ def check_joint_connectivity(topology: Topology, t_end: float) -> ConnectivityRe
         dwell_min=float(dwell.min()) if dwell is not None else None,
         dwell_max=float(dwell.max()) if dwell is not None else None,
         failed_since=None if ok else rem_start,
-        failing_groups=() if ok else tuple(tuple(g.tolist()) for g in groups_of(mask)),
+        failing_groups=()
+        if ok
+        else tuple(tuple(g.tolist()) for g in groups_of(mask) if g.max() < first_leader),
         topology=topology.describe(),
+        leaders=int(leaders),
     )

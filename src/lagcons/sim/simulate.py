@@ -30,6 +30,7 @@ from ..errors import (
 from ..fleet import Fleet
 from ..loops.backends import build_loop
 from ..loops.protocol import ClosedLoop, ExternalTorque, InitialHistory, LoopSpec
+from ..network.leader import Leader, check_leaders, leader_tuple
 from . import budget
 from .integrator import integrate
 from .progress import Progress, progress_callback
@@ -68,6 +69,7 @@ def simulate(
     backend: Backend = "auto",
     threads: int | None = None,
     batched: bool | None = None,
+    leader: Leader | Sequence[Leader] | None = None,
 ) -> Trajectory:
     """Simulate the fleet under a consensus law on a switching, delayed network.
 
@@ -125,6 +127,11 @@ def simulate(
         enough (12 robots per thread). Results are bit-identical for any count.
     batched:
         Deprecated: ``batched=False`` is ``backend="per_robot"``.
+    leader:
+        A :class:`lagcons.Leader` (a prescribed motion that never listens), vertex n of
+        the topology (whose graphs then have n + 1 vertices, ``lagcons.with_leader``) and
+        of ``delays``; every robot must hear it through the union of the graphs. Runs on
+        the numpy paths; the trajectory records its coordinates as output ``"leader"``.
 
     Returns
     -------
@@ -142,7 +149,9 @@ def simulate(
     fleet = robots if isinstance(robots, Fleet) else Fleet(_robot_list(robots))
     _check_controller(controller, fleet)
     n = fleet.n
-    topology = _as_topology(topology, n)
+    leaders = leader_tuple(leader)  # leader vertices n, n + 1, ... (network/leader.py)
+    topology = _as_topology(topology, n, counted=not leaders)
+    check_leaders(topology, n, leaders)
     t_final = positive_number(t_final, "t_final", unit="s")
     dt = positive_number(dt, "dt", unit="s")
     _check_options(record_every, step_check, threads)
@@ -162,6 +171,7 @@ def simulate(
         external_torque=external_torque,
         initial_history=initial_history,
         threads=threads,
+        leaders=leaders,
     )
     loop = build_loop(controller, spec, backend)
     limits = check_step_size(list(fleet.robots), loop.stiffness(), dt, step_check)
@@ -203,6 +213,7 @@ def simulate(
         "topology": topology.to_dict() if hasattr(topology, "to_dict") else repr(topology),
         "delays": None if delay_matrix is None else delay_matrix.tolist(),
         "robots": list(fleet.names),
+        "leaders": [lead.to_dict() for lead in leaders],
         "step_limit": float(limits.min()),
         "theta_hat0": (
             theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given"
@@ -290,7 +301,9 @@ def _check_options(record_every: Any, step_check: Any, threads: Any) -> None:
         )
 
 
-def _as_topology(topology: Any, n: int) -> Topology:
+def _as_topology(topology: Any, n: int, counted: bool = True) -> Topology:
+    """``topology`` as a Topology (a Digraph becomes a FixedTopology) on n vertices (its
+    vertex count is checked elsewhere when not ``counted``: with leaders)."""
     from ..network.graph import Digraph
     from ..network.topology import FixedTopology
 
@@ -303,7 +316,7 @@ def _as_topology(topology: Any, n: int) -> Topology:
             value=topology,
             valid="a lagcons topology",
         )
-    if topology.n != n:
+    if counted and topology.n != n:
         raise TopologyError(
             f"the topology has {plural(topology.n, 'vertex', 'vertices')} but the fleet has "
             f"{plural(n, 'robot')}",

@@ -65,8 +65,9 @@ class Trajectory:
         controller has ``("z", (m,) * n)`` then ``("theta_hat", (p_i, ...))``.
         :meth:`state` returns a part by name.
     graph_index: (N,) index of the graph active on [t_k, next switch).
-    graph_adjacency: (K, n, n) adjacency matrices of the topology's graphs;
-        w_ij > 0 means robot i receives from robot j.
+    graph_adjacency: (K, n + L, n + L) adjacency matrices of the topology's graphs
+        (L leader vertices last, :attr:`n_leaders`); w_ij > 0 means robot i receives
+        from vertex j.
     robot_names: (n,) names.
     outputs: other per-robot quantities the controller recorded, by name,
         each (N, n, ...): the adaptive controllers record ``"s"`` (N, n, m)
@@ -125,7 +126,14 @@ class Trajectory:
         R = sum(sum(sizes) for _, sizes in self.state_layout)
         _shape("x", self.x, (N, R), "N R")
         _shape("graph_index", self.graph_index, (N,), "N")
-        _shape("graph_adjacency", self.graph_adjacency, (None, n, n), "K n n")
+        adj = _shape("graph_adjacency", self.graph_adjacency, (None, None, None), "K V V")
+        if adj[1] != adj[2] or adj[1] < n:
+            raise ShapeError(
+                f"graph_adjacency has shape {adj}, expected (K, V, V) with V = n + L >= n = {n} "
+                "(the robots, then the leaders)",
+                value=adj,
+                valid=(None, n, n),
+            )
         for name, a in self.outputs.items():
             if a.ndim < 2 or a.shape[:2] != (N, n):
                 raise ShapeError(
@@ -153,6 +161,11 @@ class Trajectory:
     def n_robots(self) -> int:
         """n."""
         return int(self.q.shape[1])
+
+    @property
+    def n_leaders(self) -> int:
+        """L, the leader vertices of the network (the last ones of ``graph_adjacency``)."""
+        return int(self.graph_adjacency.shape[1]) - self.n_robots
 
     @property
     def dof(self) -> int:

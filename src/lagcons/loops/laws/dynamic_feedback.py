@@ -49,6 +49,12 @@ class DynamicFeedbackFleet(AdaptiveFleet):
     def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
         return a + self.alpha * v
 
+    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return v0 + self.alpha * q0  # xi_0 = q_0' + alpha q_0
+
+    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return a0 + self.alpha * v0
+
     def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
         z, theta = x["z"], x["theta_hat"]
         z_dot = -self.alpha * v - e  # (3), (21), (25)

@@ -35,6 +35,7 @@ class PDFleet(FleetController):
     """The fleet form of :class:`lagcons.PDConsensus` (module docstring)."""
 
     trusted = True
+    leader_smoothness = 1
 
     def __init__(self, law: PDConsensus, fleet: Fleet) -> None:
         self.law = law
@@ -53,6 +54,12 @@ class PDFleet(FleetController):
 
     def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
         return v.copy()
+
+    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.array(q0, dtype=float)
+
+    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.array(v0, dtype=float)
 
     def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
         tau = self.Kd.apply(v)

@@ -38,6 +38,12 @@ class StaticFeedbackFleet(AdaptiveFleet):
     def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
         return np.concatenate([v, a], axis=1)
 
+    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.concatenate([q0, v0])
+
+    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.concatenate([v0, a0])
+
     def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
         m = fleet.m
         qr_dot = -self.alpha * e[:, :m]
