@@ -133,6 +133,8 @@ from .study import load_run_trajectory, load_study, read_study, run_study  # noq
 __all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]
 # --- leaders, formations, task space (issue 21) ---
 from . import motions  # noqa: E402
+from .control.formation import Offsets  # noqa: E402
+from .control.tracking import DistributedTracking  # noqa: E402
 from .network.leader import Leader, with_leader  # noqa: E402
 
-__all__ += ["motions", "Leader", "with_leader"]
+__all__ += ["motions", "Leader", "with_leader", "Offsets", "DistributedTracking"]

@@ -39,6 +39,27 @@ class AdaptiveFleet(FleetController):
         parts = [initial_theta_hat(form, i, r) for i, r in enumerate(fleet.robots)]
         return np.concatenate(parts) if parts else np.zeros(0)
 
+    def adaptive_torque(
+        self,
+        fleet: Fleet,
+        q: np.ndarray,
+        v: np.ndarray,
+        zeta: np.ndarray,
+        zeta_dot: np.ndarray,
+        theta: np.ndarray,
+        s: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(tau, theta_hat') = (-K s + Y theta_hat, -Gamma Y^T s), Y = Y(q, v, zeta, zeta'):
+        the adaptive Slotine-Li torque and update (the paper's eq. (5)) on a reference
+        velocity zeta (n, m) and its rate."""
+        y_theta, y_s = fleet.slotine_li(q, v, zeta, zeta_dot, theta, s)
+        assert y_theta is not None and y_s is not None  # both inputs were given
+        tau = self.K.apply(s)
+        np.subtract(y_theta, tau, out=tau)  # -K s + Y theta_hat
+        theta_dot = self.Gamma.apply(y_s)
+        np.negative(theta_dot, out=theta_dot)  # -Gamma Y^T s
+        return tau, theta_dot
+
     def recorded(self, fleet: Fleet, q: np.ndarray, s: np.ndarray) -> Mapping[str, np.ndarray]:
         """s (n, m) and s^T M(q) s / 2 (n,) [J], the first term of V_i."""
         return {"s": s, "s_energy": fleet.kinetic_energy(q, s)}

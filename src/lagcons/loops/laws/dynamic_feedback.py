@@ -59,11 +59,7 @@ class DynamicFeedbackFleet(AdaptiveFleet):
         z, theta = x["z"], x["theta_hat"]
         z_dot = -self.alpha * v - e  # (3), (21), (25)
         s = v - z  # (4)
-        y_theta, y_s = fleet.slotine_li(q, v, z, z_dot, theta, s)
-        tau = self.K.apply(s)
-        np.subtract(y_theta, tau, out=tau)  # (5): -K s + Y theta_hat
-        theta_dot = self.Gamma.apply(y_s)
-        np.negative(theta_dot, out=theta_dot)  # (5): -Gamma Y^T s
+        tau, theta_dot = self.adaptive_torque(fleet, q, v, z, z_dot, theta, s)  # (5)
         return tau, {"z": z_dot, "theta_hat": theta_dot}
 
     def outputs(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]

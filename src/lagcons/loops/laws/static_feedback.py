@@ -49,11 +49,7 @@ class StaticFeedbackFleet(AdaptiveFleet):
         qr_dot = -self.alpha * e[:, :m]
         qr_ddot = -self.alpha * e[:, m:]
         s = v - qr_dot
-        y_theta, y_s = fleet.slotine_li(q, v, qr_dot, qr_ddot, x["theta_hat"], s)
-        tau = self.K.apply(s)
-        np.subtract(y_theta, tau, out=tau)
-        theta_dot = self.Gamma.apply(y_s)
-        np.negative(theta_dot, out=theta_dot)
+        tau, theta_dot = self.adaptive_torque(fleet, q, v, qr_dot, qr_ddot, x["theta_hat"], s)
         return tau, {"theta_hat": theta_dot}
 
     def outputs(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
