@@ -168,8 +168,12 @@ def test_a_leader_the_law_cannot_read_is_refused(arms):
         lagcons.ControllerError, match="moves 3 coordinates but DynamicFeedbackConsensus reads 2"
     ):
         lagcons.simulate(arms, ctrl, chain(3), Q0, leader=lagcons.Leader(Hold([0, 0, 0])), **run)
-    rough = FunctionMotion(lambda t: ([abs(t - 1), 0.0], [np.sign(t - 1), 0], [0, 0]), 2,
-                           continuous_derivatives=0, name="kink")  # fmt: skip
+    rough = FunctionMotion(
+        lambda t: ([abs(t - 1), 0.0], [np.sign(t - 1), 0], [0, 0]),
+        2,
+        continuous_derivatives=0,
+        name="kink",
+    )
     with pytest.raises(
         lagcons.ControllerError,
         match="has 0 continuous derivatives; DynamicFeedbackConsensus needs 2",
@@ -293,8 +297,16 @@ def test_the_compiled_kernel_refuses_a_leader_in_one_line(fleet, paper_topology)
     with pytest.raises(
         lagcons.InvalidArgumentError, match="the compiled kernel has no leader vertices yet"
     ) as info:
-        lagcons.simulate(fleet, ctrl, topo, lagcons.paper_initial_positions(), t_final=0.01,
-                         leader=lagcons.Leader(Hold([0, 0])), backend="compiled", **KW)  # fmt: skip
+        lagcons.simulate(
+            fleet,
+            ctrl,
+            topo,
+            lagcons.paper_initial_positions(),
+            t_final=0.01,
+            leader=lagcons.Leader(Hold([0, 0])),
+            backend="compiled",
+            **KW,
+        )
     assert "\n" not in str(info.value)
 
 
@@ -319,8 +331,13 @@ def test_a_user_law_sends_what_a_robot_moving_as_the_leader_sends(fleet, paper_t
     motion would (its signal, and the signal's rate for the delay history), so it runs
     like PD with its explicit hooks to 1e-12."""
     topo = lagcons.with_leader(paper_topology, receivers=[1])
-    kw = dict(t_final=0.3, dt=0.005, delays=0.05, progress=False,
-              leader=lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 1.5)))  # fmt: skip
+    kw = dict(
+        t_final=0.3,
+        dt=0.005,
+        delays=0.05,
+        progress=False,
+        leader=lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 1.5)),
+    )
     user = lagcons.simulate(fleet, FleetPD(), topo, lagcons.paper_initial_positions(), **kw)
     pd = lagcons.PDConsensus(90.0, 30.0, gravity_model=fleet)
     ref = lagcons.simulate(

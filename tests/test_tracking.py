@@ -105,8 +105,16 @@ def test_the_estimator_enters_the_step_size_check(arms):
     RK4 step: a thin layer with dt above that limit is refused, naming the limit."""
     law = lagcons.DistributedTracking(3.0, 30.0, 6.0, beta=1.0, boundary_layer=0.0005)
     with pytest.raises(lagcons.StepSizeError, match="above the estimated explicit RK4 stability"):
-        lagcons.simulate(arms, law, PATH, Q0, t_final=0.01, dt=0.002, progress=False,
-                         leader=lagcons.Leader(Hold([0.0, 0.0])))  # fmt: skip
+        lagcons.simulate(
+            arms,
+            law,
+            PATH,
+            Q0,
+            t_final=0.01,
+            dt=0.002,
+            progress=False,
+            leader=lagcons.Leader(Hold([0.0, 0.0])),
+        )
 
 
 def test_offsets_that_are_a_shift_of_the_base_joint_give_the_shifted_run(arms):
@@ -141,8 +149,16 @@ def test_offsets_of_the_wrong_shape_are_one_line():
     with pytest.raises(
         lagcons.ControllerError, match=r"offsets has shape \(2, 2\); expected \(3, 2\)"
     ) as info:
-        lagcons.simulate(arms, law, PATH, Q0, t_final=0.01, dt=0.002, progress=False,
-                         leader=lagcons.Leader(Hold([0.0, 0.0])))  # fmt: skip
+        lagcons.simulate(
+            arms,
+            law,
+            PATH,
+            Q0,
+            t_final=0.01,
+            dt=0.002,
+            progress=False,
+            leader=lagcons.Leader(Hold([0.0, 0.0])),
+        )
     assert "\n" not in str(info.value)
 
 
@@ -155,8 +171,13 @@ def test_the_tracking_law_agrees_on_its_paths(fleet, paper_topology, delays):
     law = lagcons.DistributedTracking(
         3.0, 30.0, 6.0, beta=2.0, boundary_layer=0.05, offsets=offsets
     )
-    kw = dict(t_final=0.3, dt=0.002, delays=delays, progress=False,
-              leader=lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 4.0)))  # fmt: skip
+    kw = dict(
+        t_final=0.3,
+        dt=0.002,
+        delays=delays,
+        progress=False,
+        leader=lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 4.0)),
+    )
     q0 = lagcons.paper_initial_positions()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", lagcons.AssumptionWarning)

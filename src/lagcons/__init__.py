@@ -134,7 +134,17 @@ __all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]
 # --- leaders, formations, task space (issue 21) ---
 from . import motions  # noqa: E402
 from .control.formation import Offsets  # noqa: E402
+from .control.task_pd import TaskSpacePD  # noqa: E402
+from .control.task_space import TaskSpaceDynamicFeedback  # noqa: E402
 from .control.tracking import DistributedTracking  # noqa: E402
 from .network.leader import Leader, with_leader  # noqa: E402
 
-__all__ += ["motions", "Leader", "with_leader", "Offsets", "DistributedTracking"]
+__all__ += [
+    "motions",
+    "Leader",
+    "with_leader",
+    "Offsets",
+    "DistributedTracking",
+    "TaskSpaceDynamicFeedback",
+    "TaskSpacePD",
+]

@@ -203,10 +203,12 @@ def measured_decay_rate(trajectory: Any, *, low: float = 1e-9, high: float = 0.1
     """The exponential rate [1/s] of a run's consensus error: minus the slope of log(error).
 
     Fitted (least squares) from the first time the error falls below ``high``
-    times its initial value until it first falls below ``low`` [rad] (round-off
-    floor); NaN when fewer than 10 samples fall in that band.
+    times its initial value until it first falls below ``low`` [rad, or m for a
+    task-space run] (round-off floor); NaN when fewer than 10 samples fall in that band.
+    The error is :meth:`Trajectory.agreement_error` (the paper's consensus error for a
+    joint-space run without offsets).
     """
-    err = np.asarray(trajectory.consensus_error(), dtype=float)
+    err = np.asarray(trajectory.agreement_error(), dtype=float)
     t = np.asarray(trajectory.t, dtype=float)
     if err.size < 2 or not np.all(np.isfinite(err)) or err[0] <= 0:
         return math.nan
@@ -264,5 +266,5 @@ def signal_norms(trajectory: Any, *, alpha: float | None = None) -> dict[str, fl
         out["s_L2"], out["s_Linf"] = _l2(t, s), _linf(s)
     else:
         out["s_L2"] = out["s_Linf"] = math.nan
-    out["consensus_error_L2"] = _l2(t, np.asarray(trajectory.consensus_error()))
+    out["consensus_error_L2"] = _l2(t, np.asarray(trajectory.agreement_error()))
     return out

@@ -27,7 +27,55 @@ from .protocol import Controller, StatePart
 if TYPE_CHECKING:  # pragma: no cover
     from ..models.robot import Robot
 
-__all__ = ["PDConsensus"]
+__all__ = ["PDConsensus", "gravity_models", "check_gravity_models"]
+
+
+def gravity_models(value: Any) -> tuple[Robot, ...] | None:
+    """``gravity_model`` (None, or one Robot per robot) checked; ControllerError (argument
+    ``gravity_model``) otherwise."""
+    from ..models.robot import Robot
+
+    if value is None:
+        return None
+    with blame("gravity_model"):
+        if isinstance(value, Robot) or not isinstance(value, Sequence):
+            raise ControllerError(
+                f"gravity_model must be None or a list of Robot (one per robot), got "
+                f"{type(value).__name__}",
+                value=value,
+                valid="None or a list of lagcons.Robot, one per robot",
+            )
+        for k, model in enumerate(value):
+            if not isinstance(model, Robot):
+                raise ControllerError(
+                    f"gravity_model[{k}] is a {type(model).__name__}, not a Robot",
+                    value=model,
+                    valid="a lagcons.Robot",
+                )
+    return tuple(value)
+
+
+def check_gravity_models(models: Sequence[Robot] | None, robots: Sequence[Robot]) -> None:
+    """One gravity model per robot, each with its robot's dof (ControllerError otherwise)."""
+    if models is None:
+        return
+    n = len(robots)
+    with blame("gravity_model"):
+        if len(models) != n:
+            raise ControllerError(
+                f"gravity_model lists {plural(len(models), 'robot')} for a fleet of "
+                f"{plural(n, 'robot')}",
+                value=len(models),
+                valid=f"{plural(n, 'robot')} (one model per robot)",
+            )
+        for i, (model, robot) in enumerate(zip(models, robots)):
+            if model.dof != robot.dof:
+                raise ControllerError(
+                    f"gravity_model[{i}] ({model.name!r}) has {plural(model.dof, 'joint')}, "
+                    f"but robot {i} ({robot.name!r}) has {robot.dof}",
+                    value=model.dof,
+                    valid=robot.dof,
+                )
 
 
 class PDConsensus(Controller):
@@ -51,33 +99,12 @@ class PDConsensus(Controller):
     kind = "pd"
 
     def __init__(self, Kp: Gain, Kd: Gain, gravity_model: Sequence[Robot] | None = None) -> None:
-        from ..models.robot import Robot
 
         with blame("Kp"):
             self.Kp = check_gain_form("Kp", Kp)
         with blame("Kd"):
             self.Kd = check_gain_form("Kd", Kd)
-        self.gravity_model: tuple[Robot, ...] | None = None
-        if gravity_model is not None:
-            if isinstance(gravity_model, Robot) or not isinstance(gravity_model, Sequence):
-                err = ControllerError(
-                    f"gravity_model must be None or a list of Robot (one per robot), got "
-                    f"{type(gravity_model).__name__}",
-                    value=gravity_model,
-                    valid="None or a list of lagcons.Robot, one per robot",
-                )
-                err.argument = "gravity_model"
-                raise err
-            for k, model in enumerate(gravity_model):
-                if not isinstance(model, Robot):
-                    err = ControllerError(
-                        f"gravity_model[{k}] is a {type(model).__name__}, not a Robot",
-                        value=model,
-                        valid="a lagcons.Robot",
-                    )
-                    err.argument = "gravity_model"
-                    raise err
-            self.gravity_model = tuple(gravity_model)
+        self.gravity_model = gravity_models(gravity_model)
         self._bound: tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]] | None = None
 
     def __repr__(self) -> str:
@@ -103,27 +130,7 @@ class PDConsensus(Controller):
             Kp = expand_gain("Kp", self.Kp, dofs, n, "the robot's dof m")
         with blame("Kd"):
             Kd = expand_gain("Kd", self.Kd, dofs, n, "the robot's dof m")
-        if self.gravity_model is not None:
-            models = self.gravity_model
-            if len(models) != n:
-                err = ControllerError(
-                    f"gravity_model lists {plural(len(models), 'robot')} for a fleet of "
-                    f"{plural(n, 'robot')}",
-                    value=len(models),
-                    valid=f"{plural(n, 'robot')} (one model per robot)",
-                )
-                err.argument = "gravity_model"
-                raise err
-            for i, (model, robot) in enumerate(zip(models, robots)):
-                if model.dof != robot.dof:
-                    err = ControllerError(
-                        f"gravity_model[{i}] ({model.name!r}) has {plural(model.dof, 'joint')}, "
-                        f"but robot {i} ({robot.name!r}) has {robot.dof}",
-                        value=model.dof,
-                        valid=robot.dof,
-                    )
-                    err.argument = "gravity_model"
-                    raise err
+        check_gravity_models(self.gravity_model, robots)
         self._bound = (Kp, Kd)
 
     def _gains(self) -> tuple[tuple[np.ndarray, ...], tuple[np.ndarray, ...]]:

@@ -125,6 +125,7 @@ class Fleet:
             ).copy()
         self.base_placements = _read_only(placements)
         self.names = tuple(str(r.name) for r in robots)
+        self._frame_ids: dict[tuple[str, ...], tuple[int, ...]] = {}
         self._physics = _make_physics(self, physics, threads)
         self.physics: str = self._physics.name
 
@@ -239,6 +240,10 @@ class Fleet:
         frames.
         """
         names = [frames] * self.n if isinstance(frames, str) else list(frames)
+        key = tuple(names) if all(isinstance(name, str) for name in names) else None
+        cached = self._frame_ids.get(key) if key is not None else None
+        if cached is not None:
+            return cached
         if len(names) != self.n:
             raise InvalidArgumentError(
                 f"{plural(len(names), 'frame name')} for {plural(self.n, 'robot')}",
@@ -256,6 +261,8 @@ class Fleet:
                     valid=available,
                 )
             ids.append(int(r.model.getFrameId(name)))
+        if key is not None:
+            self._frame_ids[key] = tuple(ids)
         return tuple(ids)
 
     def frame_placements(self, q: np.ndarray, frames: str | Sequence[str]) -> np.ndarray:

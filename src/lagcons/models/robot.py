@@ -840,6 +840,60 @@ class Robot:
             structural_zeros=self.structural_zeros,
         )
 
+    def with_frame(
+        self,
+        name: str,
+        parent: str,
+        translation: Sequence[float],
+        *,
+        rpy: Sequence[float] = (0.0, 0.0, 0.0),
+    ) -> Robot:
+        """The same robot with one more frame: ``name``, rigidly attached to frame ``parent``
+        at ``translation`` [m] (and roll-pitch-yaw ``rpy`` [rad]) in that frame: a tool point
+        for task-space laws on a model that has none (the paper's arms end at ``link2``'s
+        origin; their tip is ``with_frame("tip", "link2", [1, 0, 0])``). The dynamics are
+        unchanged."""
+        from ..errors import JointNotFoundError
+
+        if not isinstance(name, str) or not name or self.model.existFrame(name):
+            raise InvalidArgumentError(
+                f"frame name {name!r} is empty or already a frame of {self.name}",
+                value=name,
+                valid="a new, non-empty frame name",
+            )
+        if not isinstance(parent, str) or not self.model.existFrame(parent):
+            available = [f.name for f in self.model.frames][1:]
+            raise JointNotFoundError(
+                f"{self.name} has no frame {parent!r}; its frames: {', '.join(available)}",
+                value=parent,
+                valid=available,
+            )
+        xyz = _finite_vector(translation, "translation", 3, "m")
+        angles = _finite_vector(rpy, "rpy", 3, "rad")
+        model = self.model.copy()
+        parent_id = model.getFrameId(parent)
+        frame = model.frames[parent_id]
+        placement = frame.placement * pin.SE3(pin.rpy.rpyToMatrix(*angles), xyz)
+        model.addFrame(
+            pin.Frame(name, frame.parentJoint, parent_id, placement, pin.FrameType.OP_FRAME)
+        )
+        return Robot(
+            model=model,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            joints=self._joints,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            parameterization=self.parameterization,
+            name=self.name,
+            coulomb_friction="smooth",
+            friction_velocity=self.friction_velocity,
+            joint_terms=self.joint_terms,
+            base=self._base,
+            nominal_full_parameters=self.nominal_full_parameters,
+            structural_zeros=self.structural_zeros,
+        )
+
     # ------------------------------------------------------------------ properties
     @property
     def gravity(self) -> np.ndarray:

@@ -9,6 +9,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 import numpy as np
 
+from .objective import agreement_coordinates, time_below
+
 __all__ = ["summarize", "format_summary", "CONSENSUS_TOLERANCE"]
 
 CONSENSUS_TOLERANCE = 1e-3
@@ -19,9 +21,14 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
     """A JSON-compatible summary of a :class:`~lagcons.Trajectory`.
 
     Keys: ``robots`` (names), ``t_final`` [s], ``dt`` [s], ``steps``,
-    ``final_consensus_error`` (max |q_i - q_j| at t_final [rad]),
-    ``time_to_1e-3`` (first time after which the error stays below 1e-3 [s],
-    None if never), ``consensus_value`` (mean position at t_final, (m,) [rad]),
+    ``agreement_space`` ("joint" or "task") and ``error_unit`` ("rad" or "m"),
+    ``final_consensus_error`` (the agreement error at t_final, in ``error_unit``: max
+    |q_i - q_j| [rad] for the paper's problem, on q_i - b_i with formation offsets, the
+    largest distance between the p_i - d_i [m] in task space;
+    :meth:`Trajectory.agreement_error`), ``time_to_1e-3`` (first time after which it
+    stays below 1e-3 [s], None if never), ``final_tracking_error`` (the largest distance
+    from the leader at t_final, None without a leader), ``leader`` (its description,
+    or None), ``consensus_value`` (mean of what is agreed on at t_final, [rad] or [m]),
     ``peak_torque`` ((n,) max |tau_i| over time and joints [N m]),
     ``final_velocity_norm`` [rad/s], ``wall_time`` [s] (the given one, else
     the simulator's), ``backend`` ("compiled" or "numpy") and ``threads`` (what ran).
@@ -29,15 +36,22 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
     settings = trajectory.settings
     tau = np.abs(np.asarray(trajectory.tau))
     wall = wall_time if wall_time is not None else settings.get("wall_time")
-    ttc = trajectory.time_to_consensus(CONSENSUS_TOLERANCE)
+    err = trajectory.agreement_error()
+    ttc = time_below(trajectory.t, err, CONSENSUS_TOLERANCE)
+    tracking = trajectory.tracking_error()
+    leaders = settings.get("leaders") or []
     return {
         "robots": list(trajectory.robot_names),
         "t_final": float(trajectory.t[-1]),
         "dt": settings.get("dt"),
         "steps": settings.get("n_steps"),
-        "final_consensus_error": float(trajectory.consensus_error()[-1]),
+        "agreement_space": trajectory.agreement_space,
+        "error_unit": trajectory.error_unit,
+        "final_consensus_error": float(err[-1]),
         "time_to_1e-3": ttc,
-        "consensus_value": [float(x) for x in trajectory.consensus_value()],
+        "final_tracking_error": None if tracking is None else float(tracking[-1]),
+        "leader": None if not leaders else _describe_leader(leaders[0]),
+        "consensus_value": [float(x) for x in agreement_coordinates(trajectory)[-1].mean(axis=0)],
         "peak_torque": [float(x) for x in tau.max(axis=(0, 2))],
         "final_velocity_norm": float(trajectory.velocity_norm()[-1]),
         "wall_time": None if wall is None else float(wall),
@@ -46,10 +60,20 @@ def summarize(trajectory: Trajectory, *, wall_time: float | None = None) -> dict
     }
 
 
+def _describe_leader(recorded: dict[str, Any]) -> str:
+    """One line of a leader's record (``settings["leaders"][k]``)."""
+    motion = recorded.get("motion", {})
+    kind = motion.get("kind", "?")
+    return f"{recorded.get('name', 'leader')}: {kind}"
+
+
 def format_summary(summary: dict[str, Any]) -> str:
     """The summary as a short Markdown table (also readable as plain text)."""
     ttc = summary["time_to_1e-3"]
     wall = summary["wall_time"]
+    unit = summary.get("error_unit", "rad")
+    task = summary.get("agreement_space") == "task"
+    what = "frame positions p_i - d_i, distance" if task else "max over i, j, joints"
     rows = [
         ("scenario", summary.get("scenario", "")),
         (
@@ -57,13 +81,22 @@ def format_summary(summary: dict[str, Any]) -> str:
             f"{summary['t_final']:g} s, {summary['dt']:g} s, {summary['steps']}",
         ),
         (
-            "final consensus error (max over i, j, joints)",
-            f"{summary['final_consensus_error']:.3g} rad",
+            f"final consensus error ({what})",
+            f"{summary['final_consensus_error']:.3g} {unit}",
         ),
         ("time to reach 1e-3 (and stay)", "not reached" if ttc is None else f"{ttc:.3f} s"),
+    ]
+    if summary.get("final_tracking_error") is not None:
+        rows.append(
+            (
+                f"final tracking error ({summary.get('leader') or 'leader'})",
+                f"{summary['final_tracking_error']:.3g} {unit}",
+            )
+        )
+    rows += [
         (
-            "consensus value (mean q at t_final)",
-            "[" + ", ".join(f"{x:.4f}" for x in summary["consensus_value"]) + "] rad",
+            "consensus value (mean " + ("p - d" if task else "q") + " at t_final)",
+            "[" + ", ".join(f"{x:.4f}" for x in summary["consensus_value"]) + f"] {unit}",
         ),
         ("final max speed (norm of v_i)", f"{summary['final_velocity_norm']:.3g} rad/s"),
     ]

@@ -301,13 +301,39 @@ class Trajectory:
 
         ``None`` when it is not below ``tol`` at the end.
         """
-        err = self.consensus_error()
-        above = np.flatnonzero(err >= tol)
-        if above.size == 0:
-            return float(self.t[0])
-        if above[-1] == err.size - 1:
-            return None
-        return float(self.t[above[-1] + 1])
+        from .objective import time_below
+
+        return time_below(self.t, self.consensus_error(), tol)
+
+    # -- what the run agrees on: leaders, formations, task space (sim/objective.py) ------
+    @property
+    def agreement_space(self) -> str:
+        """``"joint"`` (the law agrees on q_i - b_i) or ``"task"`` (on frame positions)."""
+        from .objective import agreement_space
+
+        return agreement_space(self)[0]
+
+    @property
+    def error_unit(self) -> str:
+        """The unit of :meth:`agreement_error` and :meth:`tracking_error`: "rad" or "m"."""
+        from .objective import agreement_space
+
+        return agreement_space(self)[1]
+
+    def agreement_error(self) -> np.ndarray:
+        """(N,) how far the robots are from agreement on what the law agrees on [rad or m]:
+        :meth:`consensus_error` for a joint-space run without offsets; on q_i - b_i with
+        offsets; the largest distance between the x_i = p_i - d_i in task space."""
+        from .objective import agreement_error
+
+        return agreement_error(self)
+
+    def tracking_error(self) -> np.ndarray | None:
+        """(N,) the largest distance of a robot's x_i from the leader [rad or m], or None
+        when the run has no leader."""
+        from .objective import tracking_error
+
+        return tracking_error(self)
 
     @property
     def has_lyapunov(self) -> bool:

@@ -74,6 +74,11 @@ def run_metrics(
         "peak_torque": summary["peak_torque"],
         "peak_torque_max": max(summary["peak_torque"]),
         "consensus_value": summary["consensus_value"],
+        # leaders, formations, task space (issue 21): the errors' unit and the leader's
+        "error_unit": summary["error_unit"],
+        "final_tracking_error": math.nan
+        if summary["final_tracking_error"] is None
+        else summary["final_tracking_error"],
         **signal_norms(trajectory),
         "decay_rate": measured_decay_rate(trajectory),
     }
