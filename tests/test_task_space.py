@@ -138,6 +138,27 @@ def test_a_task_space_leader_at_rest_is_reached(twins):
     assert "final tracking error (leader: rest)" in lagcons.format_summary(summary)
 
 
+def test_the_task_space_tracking_law_follows_a_constant_velocity_leader_exactly(twins):
+    """A leader moving at constant velocity in the arms' plane: the task-space tracking law
+    (known model) converges to zero error, the task-space dynamic feedback settles at a lag."""
+    p0, v0 = np.array([1.2, 0.9, 0.4]), np.array([0.02, -0.01, 0.0])
+    topo = lagcons.with_leader(
+        lagcons.Digraph.from_edges(3, [(0, 1), (1, 0), (1, 2), (2, 1)]), [0, 1, 2]
+    )
+    theta = [np.array(r.parameters) for r in twins]
+    leader = lagcons.Leader(lagcons.motions.ConstantVelocity(p0, v0))
+    kw = dict(t_final=12.0, dt=0.005, record_every=20, leader=leader, progress=False)
+    track = lagcons.TaskSpaceTracking(
+        3.0, 30.0, 0.0, "tip", beta=0.1, boundary_layer=0.01, theta_hat0=theta
+    )
+    traj = lagcons.simulate(twins, track, topo, Q0, **kw)
+    err = traj.tracking_error()
+    assert err[-1] < 1e-6 and err[-1] < 1e-4 * err[0]
+    np.testing.assert_allclose(traj.state("v_hat")[-1], np.tile(v0, (3, 1)), atol=1e-8)
+    lagging = lagcons.TaskSpaceDynamicFeedback(3.0, 30.0, 0.0, "tip", theta_hat0=theta)
+    assert lagcons.simulate(twins, lagging, topo, Q0, **kw).tracking_error()[-1] > 5e-3
+
+
 @pytest.fixture(scope="module")
 def unlike():
     """A UR5, a panda (fingers locked) and a paper arm with a tip: 6, 7 and 2 joints."""
@@ -167,12 +188,15 @@ def _unlike_q0():
             ["tool0", "panda_hand", "tip"],
             offsets=[[0, 0, 0], [0.5, 0, 0], [0, 0.6, 0]],
         ),
+        lambda: lagcons.TaskSpaceTracking(
+            2.0, 10.0, 1.0, ["tool0", "panda_hand", "tip"], beta=0.5, boundary_layer=0.05
+        ),
         lambda: lagcons.TaskSpacePD(100.0, 10.0, ["tool0", "panda_hand", "tip"]),
         lambda: lagcons.TaskSpacePD(
             100.0, 10.0, ["tool0", "panda_hand", "tip"], orientation=True, Kr=5.0
         ),
     ],
-    ids=["dynamic", "pd", "pd-orientation"],
+    ids=["dynamic", "tracking", "pd", "pd-orientation"],
 )
 def test_unlike_robots_agree_on_every_path(unlike, make):
     """A UR5, a panda and a planar arm in one fleet: the fleet form of each task-space law
@@ -185,8 +209,10 @@ def test_unlike_robots_agree_on_every_path(unlike, make):
     if not getattr(law, "orientation", False):
         topo = lagcons.with_leader(topo, receivers=[0])
         kw["leader"] = lagcons.Leader(Circle([0.3, 0.3, 0.6], 0.1, 4.0))
-    fast = lagcons.simulate(unlike, law, topo, _unlike_q0(), **kw)
-    ref = lagcons.simulate(unlike, law, topo, _unlike_q0(), backend="per_robot", **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", lagcons.AssumptionWarning)  # the tracking law's
+        fast = lagcons.simulate(unlike, law, topo, _unlike_q0(), **kw)
+        ref = lagcons.simulate(unlike, law, topo, _unlike_q0(), backend="per_robot", **kw)
     assert fast.settings["backend"] == "numpy" and ref.settings["backend"] == "per_robot"
     assert_runs_equal(fast, ref)
     assert np.abs(fast.q[:, 2, 2:]).max() == 0.0  # the planar arm's padded joints stay 0

@@ -136,6 +136,7 @@ from . import motions  # noqa: E402
 from .control.formation import Offsets  # noqa: E402
 from .control.task_pd import TaskSpacePD  # noqa: E402
 from .control.task_space import TaskSpaceDynamicFeedback  # noqa: E402
+from .control.task_tracking import TaskSpaceTracking  # noqa: E402
 from .control.tracking import DistributedTracking  # noqa: E402
 from .network.leader import Leader, with_leader  # noqa: E402
 
@@ -147,4 +148,5 @@ __all__ += [
     "DistributedTracking",
     "TaskSpaceDynamicFeedback",
     "TaskSpacePD",
+    "TaskSpaceTracking",
 ]

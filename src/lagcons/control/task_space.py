@@ -74,6 +74,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "TaskSpaceDynamicFeedback",
+    "TaskSlotineLi",
     "FrameKinematics",
     "damped_pinv",
     "frame_names",
@@ -220,33 +221,16 @@ class TaskSpaceMixin:
         return 3
 
 
-class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
-    """The paper's dynamic-feedback adaptive law in task space (module docstring).
+class TaskSlotineLi(TaskSpaceMixin, AdaptiveConsensus):
+    """What the adaptive task-space laws share (module docstring): a task reference r_i
+    (and r_i'), built by the subclass from a 3-vector state (``reference_part``) and the
+    disagreement; then the joint reference zeta_i (its filter through the damped
+    pseudo-inverse, with null-space damping) and the adaptive Slotine-Li torque and
+    update on it. The state is (reference part (3), zeta_i (m_i), theta_hat_i (p_i))."""
 
-    Parameters
-    ----------
-    alpha:
-        The dynamic system's constant [1/s], > 0.
-    K, Gamma, theta_hat0:
-        Feedback gain K_i [N m s/rad] (a scalar, or one per robot: the robots may differ
-        in dof), adaptation gain Gamma_i (``0``: fixed estimates), initial estimates.
-    frames:
-        The frame agreed on: one name for every robot or one per robot.
-    reference_gain:
-        lambda_r [1/s]: how fast J zeta follows the wanted task velocity.
-    null_space_damping:
-        k_n [1/s]: how fast a redundant arm's self-motion reference decays.
-    pinv_threshold, pinv_damping:
-        sigma_0 and lambda_0 [m/rad] of the damped pseudo-inverse (lambda_0 <= sigma_0).
-    offsets:
-        Formation offsets d_i [m]: an (n, 3) array or one 3-D Motion per robot.
-
-    Signal xi_i (3,); state z_i (3), zeta_i (m_i), theta_hat_i (p_i); outputs ``s``,
-    ``s_energy``, ``p`` (the frame's position [m]) and ``offset``.
-    """
-
-    kind = "task_dynamic_feedback"
     allow_zero_gamma = True
+    #: The name of the 3-vector state the task reference is built from.
+    reference_part = "z"
 
     def __init__(
         self,
@@ -263,7 +247,8 @@ class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
         offsets: Offsets | npt.ArrayLike | Sequence[Motion] | None = None,
     ) -> None:
         super().__init__(alpha, K, Gamma, theta_hat0)
-        self.frames = check_frames(frames, type(self).__name__)
+        law = type(self).__name__
+        self.frames = check_frames(frames, law)
         self.reference_gain = positive_number(
             reference_gain, "reference_gain", unit="1/s", error=ControllerError
         )
@@ -292,7 +277,7 @@ class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
 
     def __repr__(self) -> str:
         return (
-            f"TaskSpaceDynamicFeedback(alpha={self.alpha}, K={gain_repr(self.K)}, "
+            f"{type(self).__name__}(alpha={self.alpha}, K={gain_repr(self.K)}, "
             f"Gamma={gain_repr(self.Gamma)}, frames={self.frames!r})"
         )
 
@@ -320,30 +305,23 @@ class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
         self.bind(list(fleet.robots))
         self._bind_frames(fleet)
 
-    def backends(self) -> dict[str, Any]:
-        """Numpy (:mod:`lagcons.loops.laws.task_space`) and per-robot (these methods); the
-        compiled kernel does not run it yet (one line says so)."""
-        from ..loops.laws.task_space import dynamic_feedback_backends
-
-        return dynamic_feedback_backends(self)
-
     # -- sizes ---------------------------------------------------------------------------
-    def signal_size(self, robot: Robot) -> int:
-        """k = 3: xi_i = x_i' + alpha x_i in the world [m/s]."""
-        return 3
-
     def state_size(self, robot: Robot) -> int:
         """3 + m_i + p_i."""
         return 3 + int(robot.dof) + int(robot.n_parameters)
 
     def state_parts(self, robot: Robot) -> Sequence[StatePart]:
-        """``("z", 3)``, ``("zeta", m_i)``, ``("theta_hat", p_i)``."""
-        return [("z", 3), ("zeta", int(robot.dof)), ("theta_hat", int(robot.n_parameters))]
+        """``(reference_part, 3)``, ``("zeta", m_i)``, ``("theta_hat", p_i)``."""
+        return [
+            (self.reference_part, 3),
+            ("zeta", int(robot.dof)),
+            ("theta_hat", int(robot.n_parameters)),
+        ]
 
     # -- the law -------------------------------------------------------------------------
     def initial_state(self, i: int, robot: Robot, q0: np.ndarray, v0: np.ndarray) -> np.ndarray:
-        """z_i(0) = 0, zeta_i(0) = J#(q0) d_i'(0) (the task velocity wanted at rest) and
-        theta_hat_i(0)."""
+        """The reference part 0, zeta_i(0) = J#(q0) d_i'(0) (the task velocity wanted at
+        rest) and theta_hat_i(0)."""
         _, db, _ = self._offset(i, 0.0)
         J = self.kinematics(i).jacobian(q0)[:3]
         zeta = damped_pinv(J, self.pinv_threshold, self.pinv_damping) @ db
@@ -352,8 +330,111 @@ class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
     def signal(
         self, i: int, robot: Robot, q: np.ndarray, v: np.ndarray, x: np.ndarray
     ) -> np.ndarray:
-        """xi_i at t = 0 (:meth:`signal_at` at any time)."""
+        """y_i at t = 0 (:meth:`signal_at` at any time)."""
         return self.signal_at(i, robot, 0.0, q, v, x)
+
+    def task_reference(
+        self, i: int, t: float, task_rate: np.ndarray, ref: np.ndarray, e: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(r_i, r_i', the reference part's rate) from x_i' = ``task_rate`` (3,), the
+        reference part ``ref`` (3,) and the disagreement e_i."""
+        raise NotImplementedError
+
+    def control(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """tau_i and the rates of (reference part, zeta_i, theta_hat_i)."""
+        gains = self.gains
+        m = int(robot.dof)
+        ref, zeta, theta_hat = x[:3], x[3 : 3 + m], x[3 + m :]
+        kin = self.kinematics(i)
+        _, dd, _ = self._offset(i, t)
+        J = kin.jacobian(q)[:3]
+        r, r_dot, ref_dot = self.task_reference(i, t, J @ v - dd, ref, e)
+        Jdot_zeta = 0.25 * (kin.bias(q, v + zeta)[:3] - kin.bias(q, v - zeta)[:3])
+        Jp = damped_pinv(J, self.pinv_threshold, self.pinv_damping)
+        null = np.eye(m) - Jp @ J
+        zeta_dot = Jp @ (r_dot - Jdot_zeta + self.reference_gain * (r - J @ zeta))
+        zeta_dot -= self.null_space_damping * (null @ zeta)
+        s = v - zeta
+        Y = robot.regressor(q, v, zeta, zeta_dot)
+        tau = -gains.K[i] @ s + Y @ theta_hat
+        theta_hat_dot = -gains.Gamma[i] @ (Y.T @ s)
+        return tau, np.concatenate([ref_dot, zeta_dot, theta_hat_dot])
+
+    def outputs(
+        self,
+        i: int,
+        robot: Robot,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        x: np.ndarray,
+        e: np.ndarray,
+    ) -> dict[str, np.ndarray | float]:
+        """s_i = v_i - zeta_i, s_i^T M s_i / 2 [J], p_i [m], and d_i with offsets."""
+        m = int(robot.dof)
+        s = v - x[3 : 3 + m]
+        out: dict[str, np.ndarray | float] = {
+            "s": _padded(s, self._width),
+            "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s),
+            "p": self.kinematics(i).pose(q)[0],
+        }
+        if self.offsets is not None:
+            out["offset"] = self._offset(i, t)[0]
+        return out
+
+    @property
+    def _width(self) -> int:
+        return max(k.model.nv for k in self._kinematics) if self._kinematics else 0
+
+
+class TaskSpaceDynamicFeedback(TaskSlotineLi):
+    """The paper's dynamic-feedback adaptive law in task space (module docstring).
+
+    Parameters
+    ----------
+    alpha:
+        The dynamic system's constant [1/s], > 0.
+    K, Gamma, theta_hat0:
+        Feedback gain K_i [N m s/rad] (a scalar, or one per robot: the robots may differ
+        in dof), adaptation gain Gamma_i (``0``: fixed estimates), initial estimates.
+    frames:
+        The frame agreed on: one name for every robot or one per robot.
+    reference_gain:
+        lambda_r [1/s]: how fast J zeta follows the wanted task velocity.
+    null_space_damping:
+        k_n [1/s]: how fast a redundant arm's self-motion reference decays.
+    pinv_threshold, pinv_damping:
+        sigma_0 and lambda_0 [m/rad] of the damped pseudo-inverse (lambda_0 <= sigma_0).
+    offsets:
+        Formation offsets d_i [m]: an (n, 3) array or one 3-D Motion per robot.
+
+    Signal xi_i (3,); state z_i (3), zeta_i (m_i), theta_hat_i (p_i); outputs ``s``,
+    ``s_energy``, ``p`` (the frame's position [m]) and ``offset``. Like the paper's law
+    it lags a moving leader (at constant velocity by -(H^-1 1) p_0'); the task-space
+    tracking law (:class:`~lagcons.control.task_tracking.TaskSpaceTracking`) does not.
+    """
+
+    kind = "task_dynamic_feedback"
+
+    def backends(self) -> dict[str, Any]:
+        """Numpy (:mod:`lagcons.loops.laws.task_space`) and per-robot (these methods); the
+        compiled kernel does not run it yet (one line says so)."""
+        from ..loops.laws.task_space import dynamic_feedback_backends
+
+        return dynamic_feedback_backends(self)
+
+    def signal_size(self, robot: Robot) -> int:
+        """k = 3: xi_i = x_i' + alpha x_i in the world [m/s]."""
+        return 3
 
     def signal_at(
         self, i: int, robot: Robot, t: float, q: np.ndarray, v: np.ndarray, x: np.ndarray
@@ -393,61 +474,13 @@ class TaskSpaceDynamicFeedback(TaskSpaceMixin, AdaptiveConsensus):
         """p_0'' + alpha p_0'."""
         return a0 + self.alpha * v0
 
-    def control(
-        self,
-        i: int,
-        robot: Robot,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        x: np.ndarray,
-        e: np.ndarray,
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """tau_i and (z_i', zeta_i', theta_hat_i') from e_i (3,)."""
-        gains = self.gains
-        m = int(robot.dof)
-        z, zeta, theta_hat = x[:3], x[3 : 3 + m], x[3 + m :]
-        kin = self.kinematics(i)
+    def task_reference(
+        self, i: int, t: float, task_rate: np.ndarray, ref: np.ndarray, e: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """z' = -alpha x' - e (the paper's eq. (3) in task space); r = z + d', r' = z' + d''."""
         _, dd, ddd = self._offset(i, t)
-        J = kin.jacobian(q)[:3]
-        z_dot = -self.alpha * (J @ v - dd) - e  # (3) in task space
-        r, r_dot = z + dd, z_dot + ddd
-        Jdot_zeta = 0.25 * (kin.bias(q, v + zeta)[:3] - kin.bias(q, v - zeta)[:3])
-        Jp = damped_pinv(J, self.pinv_threshold, self.pinv_damping)
-        null = np.eye(m) - Jp @ J
-        zeta_dot = Jp @ (r_dot - Jdot_zeta + self.reference_gain * (r - J @ zeta))
-        zeta_dot -= self.null_space_damping * (null @ zeta)
-        s = v - zeta
-        Y = robot.regressor(q, v, zeta, zeta_dot)
-        tau = -gains.K[i] @ s + Y @ theta_hat
-        theta_hat_dot = -gains.Gamma[i] @ (Y.T @ s)
-        return tau, np.concatenate([z_dot, zeta_dot, theta_hat_dot])
-
-    def outputs(
-        self,
-        i: int,
-        robot: Robot,
-        t: float,
-        q: np.ndarray,
-        v: np.ndarray,
-        x: np.ndarray,
-        e: np.ndarray,
-    ) -> dict[str, np.ndarray | float]:
-        """s_i = v_i - zeta_i, s_i^T M s_i / 2 [J], p_i [m], and d_i with offsets."""
-        m = int(robot.dof)
-        s = v - x[3 : 3 + m]
-        out: dict[str, np.ndarray | float] = {
-            "s": _padded(s, self._width),
-            "s_energy": 0.5 * float(s @ robot.mass_matrix(q) @ s),
-            "p": self.kinematics(i).pose(q)[0],
-        }
-        if self.offsets is not None:
-            out["offset"] = self._offset(i, t)[0]
-        return out
-
-    @property
-    def _width(self) -> int:
-        return max(k.model.nv for k in self._kinematics) if self._kinematics else 0
+        z_dot = -self.alpha * task_rate - e
+        return ref + dd, z_dot + ddd, z_dot
 
 
 def _padded(a: np.ndarray, width: int) -> np.ndarray:

@@ -21,6 +21,7 @@ from ...control.batched import FleetController, FleetPart
 from ...control.gains import FleetGain
 from ...control.task_pd import skew, vee
 from ...control.task_space import damped_pinv
+from ...control.tracking import estimator_stiffness, saturate
 from .adaptive import AdaptiveFleet
 from .pd import gravity_fleet
 from .unavailable import numpy_only
@@ -28,11 +29,15 @@ from .unavailable import numpy_only
 if TYPE_CHECKING:  # pragma: no cover
     from ...control.formation import Offsets
     from ...control.task_pd import TaskSpacePD
-    from ...control.task_space import TaskSpaceDynamicFeedback
+    from ...control.task_space import TaskSlotineLi
+    from ...control.task_tracking import TaskSpaceTracking
     from ...fleet import Fleet
 
 __all__ = [
+    "TaskAdaptiveFleet",
     "TaskDynamicFeedbackFleet",
+    "TaskTrackingFleet",
+    "tracking_backends",
     "TaskPDFleet",
     "dynamic_feedback_backends",
     "pd_backends",
@@ -66,28 +71,28 @@ class _Frames:
         return out
 
 
-class TaskDynamicFeedbackFleet(AdaptiveFleet):
-    """The fleet form of :class:`~lagcons.control.task_space.TaskSpaceDynamicFeedback`."""
+class TaskAdaptiveFleet(AdaptiveFleet):
+    """The fleet form of :class:`~lagcons.control.task_space.TaskSlotineLi`: the joint
+    reference zeta through the damped pseudo-inverse and the adaptive torque, on a task
+    reference r (and r') the subclass builds (:meth:`task_reference`)."""
 
     space = "task"
     mixed_dof = True
 
-    def __init__(self, law: TaskSpaceDynamicFeedback, fleet: Fleet) -> None:
+    def __init__(self, law: TaskSlotineLi, fleet: Fleet) -> None:
         super().__init__(law, fleet)
         law.bind_fleet(fleet)
         self.task = law
+        self.part = law.reference_part
         self.on = _Frames(fleet, law.frame_list, law.offsets)
         self.mask = fleet.mask
 
     def leader_size(self, fleet: Fleet) -> int:
         return 3
 
-    def signal_size(self, fleet: Fleet) -> int:
-        return 3
-
     def state_parts(self, fleet: Fleet) -> list[FleetPart]:
         return [
-            ("z", 3),
+            (self.part, 3),
             ("zeta", [int(d) for d in fleet.dofs]),
             ("theta_hat", [int(p) for p in fleet.n_parameters]),
         ]
@@ -104,37 +109,24 @@ class TaskDynamicFeedbackFleet(AdaptiveFleet):
         J = fleet.frame_jacobians(q0, self.on.frames)[:, :3]
         zeta = _matvec(self._pinv(J), self.on.offset(0.0)[1])
         return {
-            "z": np.zeros((fleet.n, 3)),
+            self.part: np.zeros((fleet.n, 3)),
             "zeta": zeta[self.mask],
             "theta_hat": self.initial_theta(fleet),
         }
 
-    def signal(self, fleet, t, q, v, x):  # type: ignore[no-untyped-def]
-        d, dd, _ = self.on.offset(t)
-        p = fleet.frame_placements(q, self.on.frames)[:, :3, 3]
-        J = fleet.frame_jacobians(q, self.on.frames)[:, :3]
-        return _matvec(J, v) - dd + self.alpha * (p - d)
-
-    def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
-        _, dd, ddd = self.on.offset(t)
-        J = fleet.frame_jacobians(q, self.on.frames)[:, :3]
-        bias = fleet.frame_bias_accelerations(q, v, self.on.frames)[:, :3]
-        return _matvec(J, a) + bias - ddd + self.alpha * (_matvec(J, v) - dd)
-
-    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
-        return v0 + self.alpha * q0
-
-    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
-        return a0 + self.alpha * v0
+    def task_reference(
+        self, fleet: Fleet, t: float, task_rate: np.ndarray, ref: np.ndarray, e: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(r, r', the reference part's rate), each (n, 3)."""
+        raise NotImplementedError
 
     def control(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
         law, frames = self.task, self.on.frames
-        _, dd, ddd = self.on.offset(t)
-        z, theta = x["z"], x["theta_hat"]
+        _, dd, _ = self.on.offset(t)
+        theta = x["theta_hat"]
         zeta = self._padded(fleet, x["zeta"])
         J = fleet.frame_jacobians(q, frames)[:, :3]
-        z_dot = -self.alpha * (_matvec(J, v) - dd) - e  # (3) in task space
-        r, r_dot = z + dd, z_dot + ddd
+        r, r_dot, ref_dot = self.task_reference(fleet, t, _matvec(J, v) - dd, x[self.part], e)
         b_plus = fleet.frame_bias_accelerations(q, v + zeta, frames)[:, :3]
         b_minus = fleet.frame_bias_accelerations(q, v - zeta, frames)[:, :3]
         Jdot_zeta = 0.25 * (b_plus - b_minus)
@@ -144,11 +136,100 @@ class TaskDynamicFeedbackFleet(AdaptiveFleet):
         zeta_dot -= law.null_space_damping * (zeta - _matvec(Jp, J_zeta))
         s = v - zeta
         tau, theta_dot = self.adaptive_torque(fleet, q, v, zeta, zeta_dot, theta, s)
-        return tau, {"z": z_dot, "zeta": zeta_dot[self.mask], "theta_hat": theta_dot}
+        return tau, {self.part: ref_dot, "zeta": zeta_dot[self.mask], "theta_hat": theta_dot}
 
     def outputs(self, fleet, t, q, v, x, e):  # type: ignore[no-untyped-def]
         s = v - self._padded(fleet, x["zeta"])
         return {**self.recorded(fleet, q, s), **self.on.recorded(fleet, t, q)}
+
+    def _task_rates(
+        self, fleet: Fleet, t: float, q: np.ndarray, v: np.ndarray, a: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x' = J v - d', x'' = J a + J' v - d''), each (n, 3)."""
+        _, dd, ddd = self.on.offset(t)
+        J = fleet.frame_jacobians(q, self.on.frames)[:, :3]
+        bias = fleet.frame_bias_accelerations(q, v, self.on.frames)[:, :3]
+        return _matvec(J, v) - dd, _matvec(J, a) + bias - ddd
+
+    def _task_state(
+        self, fleet: Fleet, t: float, q: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(x = p - d, x' = J v - d'), each (n, 3)."""
+        d, dd, _ = self.on.offset(t)
+        p = fleet.frame_placements(q, self.on.frames)[:, :3, 3]
+        J = fleet.frame_jacobians(q, self.on.frames)[:, :3]
+        return p - d, _matvec(J, v) - dd
+
+
+class TaskDynamicFeedbackFleet(TaskAdaptiveFleet):
+    """The fleet form of :class:`~lagcons.control.task_space.TaskSpaceDynamicFeedback`."""
+
+    def signal_size(self, fleet: Fleet) -> int:
+        return 3
+
+    def signal(self, fleet, t, q, v, x):  # type: ignore[no-untyped-def]
+        pos, rate = self._task_state(fleet, t, q, v)
+        return rate + self.alpha * pos
+
+    def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
+        rate, accel = self._task_rates(fleet, t, q, v, a)
+        return accel + self.alpha * rate
+
+    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return v0 + self.alpha * q0
+
+    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return a0 + self.alpha * v0
+
+    def task_reference(self, fleet, t, task_rate, ref, e):  # type: ignore[no-untyped-def]
+        _, dd, ddd = self.on.offset(t)
+        z_dot = -self.alpha * task_rate - e  # (3) in task space
+        return ref + dd, z_dot + ddd, z_dot
+
+
+class TaskTrackingFleet(TaskAdaptiveFleet):
+    """The fleet form of :class:`~lagcons.control.task_tracking.TaskSpaceTracking`."""
+
+    def __init__(self, law: TaskSpaceTracking, fleet: Fleet) -> None:
+        super().__init__(law, fleet)
+        self.tracking = law
+
+    def signal_size(self, fleet: Fleet) -> int:
+        return 9
+
+    def signal(self, fleet, t, q, v, x):  # type: ignore[no-untyped-def]
+        pos, rate = self._task_state(fleet, t, q, v)
+        return np.concatenate([pos, rate, x["v_hat"]], axis=1)
+
+    def signal_rate(self, fleet, t, q, v, x, a, x_dot):  # type: ignore[no-untyped-def]
+        rate, accel = self._task_rates(fleet, t, q, v, a)
+        return np.concatenate([rate, accel, x_dot["v_hat"]], axis=1)
+
+    def leader_signal(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.concatenate([q0, v0, v0])
+
+    def leader_signal_rate(self, fleet, t, q0, v0, a0):  # type: ignore[no-untyped-def]
+        return np.concatenate([v0, a0, a0])
+
+    def check_network(self, spec: Any) -> None:
+        self.tracking.check_network(spec)
+
+    def stiffness(self, fleet: Fleet) -> np.ndarray:
+        rate = self.tracking._estimator_rate
+        return np.array(
+            [
+                max(float(k), estimator_stiffness(r, rate))
+                for k, r in zip(self.K.max_eigenvalues(), fleet.robots)
+            ]
+        )
+
+    def task_reference(self, fleet, t, task_rate, ref, e):  # type: ignore[no-untyped-def]
+        _, dd, ddd = self.on.offset(t)
+        law = self.tracking
+        v_hat_dot = -law.beta * saturate(e[:, 6:9], law.boundary_layer)
+        r = dd + ref - self.alpha * e[:, :3]
+        r_dot = ddd + v_hat_dot - self.alpha * e[:, 3:6]
+        return r, r_dot, v_hat_dot
 
 
 class TaskPDFleet(FleetController):
@@ -237,6 +318,18 @@ def dynamic_feedback_backends(law: Any) -> dict[str, Any]:
     return {
         "compiled": numpy_only(law),
         "numpy": numpy_backend(lambda spec: TaskDynamicFeedbackFleet(law, spec.fleet)),
+        "per_robot": per_robot_backend(law),
+    }
+
+
+def tracking_backends(law: Any) -> dict[str, Any]:
+    """Numpy (:class:`TaskTrackingFleet`) and per-robot; "compiled" refused in one line."""
+    from ..numpy_loop import numpy_backend
+    from ..per_robot import per_robot_backend
+
+    return {
+        "compiled": numpy_only(law),
+        "numpy": numpy_backend(lambda spec: TaskTrackingFleet(law, spec.fleet)),
         "per_robot": per_robot_backend(law),
     }
 
