@@ -67,7 +67,40 @@ times in s; an angle may be written as a string such as ``"-2*pi/3"``)::
     robot = 0
     start = 5.0
     stop = 6.0
-    torque = [2.0, 0.0]               # [N m], shape (m,)
+    torque = [2.0, 0.0]               # [N m], shape (m,) of that robot
+
+Leaders, formations and task space (issue 21)::
+
+    [leader]                          # a prescribed motion that never listens (vertex n)
+    motion = "circle"                 # "rest", "constant_velocity", "sine", "smooth_step",
+                                      #   "circle" or "samples" (lagcons.motions), and its
+    center = [0.0, 0.0, 0.5]          #   parameters: rest: position; constant_velocity:
+    radius = 0.1                      #   start, velocity; sine: center, amplitude, period,
+    period = 8.0                      #   phase; smooth_step: start, stop, t0, duration;
+                                      #   circle: center, radius, period, normal, phase;
+                                      #   samples: times, positions (a quintic spline)
+    receivers = [0, 3]                # required: the robots that hear it (edges (i, n))
+    weight = 1.0                      # w_{i,n} of those edges
+    graphs = [0, 2]                   # the graphs that carry them (default: every graph)
+    name = "leader"
+    # with a leader, an (n, n) delays matrix is (n + 1, n + 1): the leader is vertex n
+
+    [controller]
+    kind = "distributed_tracking"     # Mei, Ren and Ma (joint space; needs a leader): alpha,
+    beta = 1.0                        #   K, Gamma, theta_hat0, beta [rad/s^2] (> the leader's
+    boundary_layer = 0.01             #   acceleration bound), boundary_layer (default 0)
+    # kind = "task_dynamic_feedback"  # the paper's law in task space: alpha, K, Gamma,
+    #                                 #   theta_hat0, frame, reference_gain, null_space_damping,
+    #                                 #   pinv_threshold, pinv_damping
+    # kind = "task_tracking"          # the tracking law in task space: those, beta, boundary_layer
+    # kind = "task_pd"                # J^T PD: Kp [N/m], Kd, gravity, frame, orientation, Kr
+    frame = "tool0"                   # task kinds: the frame every robot agrees on ...
+
+    [[robots]]
+    frame = "panda_hand_tcp"          # ... or this robot's (task kinds take robots of any dof)
+    tool = { name = "tip", parent = "link2", xyz = [1.0, 0, 0] }   # add a frame (and use it)
+    offset = [0.5, 0.0, 0.0]          # the formation offset: m numbers [rad] (joint kinds),
+                                      #   3 [m] (task kinds); default 0
 """
 
 from .parse import (

@@ -54,6 +54,7 @@ _TOP_KEYS = (
     "robots",
     "topology",
     "pushes",
+    "leader",
 )
 #: ``[controller] kind`` -> the keys that kind accepts
 _CONTROLLER_KEYS = {
@@ -77,6 +78,9 @@ _ROBOT_KEYS = (
     "armature",
     "plane",
     "structural_zeros",
+    "frame",
+    "tool",
+    "offset",
 )
 _BASE_KEYS = ("xyz", "rpy")
 _PERTURB_KEYS = ("spread", "seed")
@@ -132,6 +136,11 @@ class RobotSpec:
     armature: float | tuple[float, ...] | None = None
     plane: Literal["horizontal", "vertical"] = "vertical"
     structural_zeros: tuple[str, ...] = ()
+    #: issue 21: the frame a task-space law agrees on, a tool point to add first
+    #: (name, parent frame, xyz [m], rpy [rad]), the formation offset (rad or m)
+    frame: str | None = None
+    tool: tuple[str, str, tuple[float, ...], tuple[float, ...]] | None = None
+    offset: tuple[float, ...] | None = None
 
 
 class _FleetOptions(TypedDict):
@@ -188,6 +197,8 @@ class Scenario:
     topology_options: Mapping[str, Any] = field(default_factory=dict)
     pushes: tuple[Push, ...] = ()
     text: str = ""
+    #: the ``[leader]`` table, validated (issue 21), or None
+    leader: Mapping[str, Any] | None = None
 
     @property
     def n_robots(self) -> int:
@@ -287,13 +298,21 @@ class Scenario:
                 except LagconsError as exc:
                     key = f"{spec.key}.perturb"
                     raise self._error(exc.message, key, list(spec.perturb), exc.valid) from exc
+            if spec.tool is not None:  # issue 21: a tool point for a task-space law
+                name, parent, xyz, rpy = spec.tool
+                try:
+                    robot = robot.with_frame(name, parent, xyz, rpy=rpy)
+                except LagconsError as exc:
+                    raise self._error(exc.message, f"{spec.key}.tool", parent, exc.valid) from exc
             robots.append(robot)
         m0 = robots[0].dof
+        mixed = self.controller["kind"] in TASK_KINDS  # task-space laws take any dofs
         for spec, robot in zip(self.robots, robots):
-            if robot.dof != m0:
+            if robot.dof != m0 and not mixed:
                 raise self._error(
                     f"robot {spec.name!r} has {plural(robot.dof, 'joint')} but "
-                    f"{self.robots[0].name!r} has {m0}: a fleet needs one dof",
+                    f"{self.robots[0].name!r} has {m0}: a fleet needs one dof (the task-space "
+                    f"controller kinds, {', '.join(TASK_KINDS)}, take robots of any dof)",
                     spec.key,
                     robot.dof,
                     m0,
@@ -308,12 +327,14 @@ class Scenario:
                         plural(robot.dof, "number"),
                     )
         for k, push in enumerate(self.pushes):
-            if len(push.torque) != m0:
+            m_push = robots[push.robot].dof
+            if len(push.torque) != m_push:
                 raise self._error(
-                    f"{plural(len(push.torque), 'torque')} for robots with {plural(m0, 'joint')}",
+                    f"{plural(len(push.torque), 'torque')} for robot {push.robot} with "
+                    f"{plural(m_push, 'joint')}",
                     f"pushes[{k}].torque",
                     list(push.torque),
-                    f"{plural(m0, 'number')} [N m]",
+                    f"{plural(m_push, 'number')} [N m]",
                 )
         return robots
 
@@ -329,6 +350,8 @@ class Scenario:
 
         c = self.controller
         kind = c["kind"]
+        if kind in ISSUE21_KINDS:
+            return self._build_issue21_controller(robots)
         try:
             if kind == "pd":
                 gravity_model = None
@@ -385,9 +408,12 @@ class Scenario:
                     float(positive.min()),
                     f"delays of 0 or >= {self.dt:g} s (or dt <= {positive.min():g} s)",
                 )
-        m = robots[0].dof
-        q0 = np.array([s.q0 if s.q0 is not None else np.zeros(m) for s in self.robots], float)
-        v0 = np.array([s.v0 if s.v0 is not None else np.zeros(m) for s in self.robots], float)
+        m = max(r.dof for r in robots)  # robots of different dof: padded (lagcons.Fleet)
+        q0, v0 = np.zeros((len(robots), m)), np.zeros((len(robots), m))
+        for i, (spec, robot) in enumerate(zip(self.robots, robots)):
+            for target, given in ((q0, spec.q0), (v0, spec.v0)):
+                if given is not None:
+                    target[i, : robot.dof] = given
         kwargs: dict[str, Any] = {
             "q0": q0,
             "v0": v0,
@@ -396,7 +422,9 @@ class Scenario:
             "delays": self.delays,
             "record_every": self.record_every,
             "step_check": self.step_check,
-            "external_torque": _push_torque(self.pushes, m) if self.pushes else None,
+            "external_torque": (
+                _push_torque(self.pushes, [r.dof for r in robots]) if self.pushes else None
+            ),
         }
         if self.controller["kind"] == "dynamic_feedback":
             kwargs["theta_hat0"] = None if self.controller["theta_hat0"] == "zeros" else "nominal"
@@ -409,16 +437,138 @@ class Scenario:
             bases = np.array(
                 [s.base if s.base is not None else default[i] for i, s in enumerate(self.robots)]
             )
+        topology = self._with_leader(topology, kwargs, robots, bases)
         return BuiltScenario(robots, controller, topology, kwargs, bases)
 
+    # -- leaders, formations, task space (issue 21) ----------------------------------------
+    def _build_issue21_controller(self, robots: Sequence[Robot]) -> Controller:
+        """The tracking and task-space kinds: their law, with the robots' frames and offsets."""
+        from ..control.task_pd import TaskSpacePD
+        from ..control.task_space import TaskSpaceDynamicFeedback
+        from ..control.task_tracking import TaskSpaceTracking
+        from ..control.tracking import DistributedTracking
 
-def _push_torque(pushes: Sequence[Push], m: int) -> Callable[..., np.ndarray]:
+        c = dict(self.controller)
+        kind = c["kind"]
+        offsets = None
+        if any(spec.offset is not None for spec in self.robots):
+            width = 3 if kind in TASK_KINDS else max(r.dof for r in robots)
+            offsets = np.array(
+                [spec.offset if spec.offset is not None else (0.0,) * width for spec in self.robots]
+            )
+        theta0 = None if c.get("theta_hat0", "zeros") == "zeros" else "nominal"
+        frames = [spec.frame or c.get("frame") or "" for spec in self.robots]
+        for spec, robot, frame in zip(self.robots, robots, frames):
+            if kind in TASK_KINDS and not robot.model.existFrame(frame):
+                available = [f.name for f in robot.model.frames][1:]
+                raise self._error(
+                    f"{robot.name} has no frame {frame!r}; its frames: {', '.join(available)} "
+                    "(or add one: tool = { parent = ..., xyz = [...] })",
+                    f"{spec.key}.frame",
+                    frame,
+                    available,
+                )
+        adaptive: dict[str, Any] = {
+            "alpha": c.get("alpha"),
+            "K": c.get("K"),
+            "Gamma": c.get("Gamma"),
+        }
+        task = {k: c[k] for k in _TASK_REFERENCE_KEYS if k in c}
+        law: Any
+        try:
+            if kind == "distributed_tracking":
+                law = DistributedTracking(
+                    **adaptive,
+                    beta=c["beta"],
+                    boundary_layer=c.get("boundary_layer", 0.0),
+                    theta_hat0=theta0,
+                    offsets=offsets,
+                )
+                law.bind(robots)
+                return law  # type: ignore[no-any-return]
+            if kind == "task_pd":
+                gravity_model: Any = None
+                if c["gravity"] == "exact":
+                    gravity_model = list(robots)
+                elif c["gravity"] == "nominal":
+                    nominal = tuple(dataclasses.replace(s, perturb=None) for s in self.robots)
+                    gravity_model = dataclasses.replace(self, robots=nominal).build_robots()
+                law = TaskSpacePD(
+                    c["Kp"],
+                    c["Kd"],
+                    frames,
+                    gravity_model=gravity_model,
+                    orientation=c.get("orientation", False),
+                    Kr=c.get("Kr"),
+                    offsets=offsets,
+                )
+            elif kind == "task_tracking":
+                law = TaskSpaceTracking(
+                    **adaptive,
+                    frames=frames,
+                    beta=c["beta"],
+                    boundary_layer=c.get("boundary_layer", 0.0),
+                    theta_hat0=theta0,
+                    offsets=offsets,
+                    **task,
+                )
+            else:
+                law = TaskSpaceDynamicFeedback(
+                    **adaptive, frames=frames, theta_hat0=theta0, offsets=offsets, **task
+                )
+            law.bind(robots)
+        except LagconsError as exc:
+            key = f"controller.{exc.argument}" if exc.argument else "controller"
+            if exc.argument == "gravity_model":
+                key = "controller.gravity"
+            raise self._error(exc.message, key, exc.value, exc.valid) from exc
+        return law  # type: ignore[no-any-return]
+
+    def _with_leader(
+        self,
+        topology: Topology,
+        kwargs: dict[str, Any],
+        robots: Sequence[Robot],
+        bases: np.ndarray | None,
+    ) -> Topology:
+        """The topology with the ``[leader]``'s vertex and ``simulate``'s ``leader``; and the
+        base placements a task-space law computes with (``base_placements``)."""
+        if self.controller["kind"] in TASK_KINDS:
+            from ..models.placement import default_base_placements
+
+            kwargs["base_placements"] = (
+                bases if bases is not None else default_base_placements(robots)
+            )
+        if self.leader is None:
+            return topology
+        from ..motions import MOTION_KINDS
+        from ..network.leader import Leader, with_leader
+
+        lead = self.leader
+        params = {k: lead[k] for k in _MOTION_PARAMS[lead["motion"]] if k in lead}
+        try:
+            motion = MOTION_KINDS[lead["motion"]](**params)
+            kwargs["leader"] = Leader(motion, name=lead.get("name", "leader"))
+        except LagconsError as exc:
+            raise self._error(exc.message, "leader", exc.value, exc.valid) from exc
+        try:
+            return with_leader(  # type: ignore[no-any-return]
+                topology,
+                lead["receivers"],
+                weight=lead.get("weight", 1.0),
+                graphs=lead.get("graphs"),
+            )
+        except LagconsError as exc:
+            raise self._error(exc.message, "leader.receivers", exc.value, exc.valid) from exc
+
+
+def _push_torque(pushes: Sequence[Push], dofs: Sequence[int]) -> Callable[..., np.ndarray]:
     """The ``external_torque(t, i, q, v)`` of the pushes: their sum on robot i at time t."""
     table = [(p.robot, p.start, p.stop, np.array(p.torque, dtype=float)) for p in pushes]
-    zero = np.zeros(m)
+    zeros = [np.zeros(d) for d in dofs]
 
     def external_torque(t: float, i: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        out = zero
+        out = zeros[i]
         for robot, start, stop, tau in table:
             if robot == i and start <= t < stop:
                 out = out + tau
@@ -678,18 +828,23 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
     robots = _parse_robots(r, doc["robots"], base_dir)
     n = len(robots)
     kind, graphs, options = _parse_topology(r, doc["topology"], n)
+    leader = _parse_leader(r, doc.get("leader"), n, len(graphs), controller["kind"])
+    _check_issue21_robots(r, robots, controller)
+    n_vertices = n + (leader is not None)  # the leader is vertex n of the delays too
 
     delays: Any = None
     if "delays" in doc:
         d = doc["delays"]
         if isinstance(d, list):
             delays = r.matrix(d, "delays")
-            if len(delays) != n or len(delays[0]) != n:
+            if len(delays) != n_vertices or len(delays[0]) != n_vertices:
+                with_leader = " and the leader (vertex n)" if leader is not None else ""
                 r.error(
-                    f"a {len(delays)} x {len(delays[0])} matrix for {plural(n, 'robot')}",
+                    f"a {len(delays)} x {len(delays[0])} matrix for {plural(n, 'robot')}"
+                    + with_leader,
                     "delays",
                     d,
-                    f"an {n} x {n} matrix",
+                    f"an {n_vertices} x {n_vertices} matrix",
                 )
             if any(x < 0 for row in delays for x in row):
                 r.error("negative delay", "delays", d, "delays >= 0 [s]")
@@ -734,6 +889,7 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str) -> Scenar
         topology_options=options,
         pushes=tuple(pushes),
         text=text,
+        leader=leader,
     )
 
 
@@ -743,6 +899,8 @@ def _parse_controller(r: _Reader, raw: Any) -> dict[str, Any]:
         r.error(f"{raw!r} is not a table", "controller", raw, "a TOML table")
     kind = r.choice(raw.get("kind", "dynamic_feedback"), "controller.kind", list(_CONTROLLER_KEYS))
     ctrl = r.table(raw, "controller", _CONTROLLER_KEYS[kind])
+    if kind in ISSUE21_KINDS:
+        return _parse_issue21_controller(r, ctrl, kind)
     out: dict[str, Any] = {"kind": kind}
     if kind == "pd":
         for key in ("Kp", "Kd"):
@@ -892,6 +1050,7 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                 zeros,
                 'a list of full parameter names, e.g. ["link2.mcy"]',
             )
+        frame, tool, offset = _parse_robot_task_keys(r, t, key)
         for c in range(count):
             placement = None
             if base is not None:
@@ -912,6 +1071,9 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
                     armature=armature,
                     plane=plane,
                     structural_zeros=tuple(zeros),
+                    frame=frame,
+                    tool=tool,
+                    offset=offset,
                 )
             )
     return out
@@ -1029,3 +1191,254 @@ def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...],
     if extra:
         r.error(f"not used by kind = '{kind}'", f"topology.{extra[0]}", t[extra[0]], "remove it")
     return kind, graphs, options
+
+
+# ----------------------------------------------------------------------------
+# leaders, formations, task space (issue 21): [leader], the tracking and task-space
+# controller kinds, and the robots' frame, tool and offset keys
+# ----------------------------------------------------------------------------
+
+#: The controller kinds that agree on a frame's position (robots of any dof).
+TASK_KINDS = ("task_dynamic_feedback", "task_tracking", "task_pd")
+#: Every controller kind of issue 21.
+ISSUE21_KINDS = ("distributed_tracking", *TASK_KINDS)
+_ADAPTIVE_KEYS = ("kind", "alpha", "K", "Gamma", "theta_hat0")
+_TASK_REFERENCE_KEYS = ("reference_gain", "null_space_damping", "pinv_threshold", "pinv_damping")
+_CONTROLLER_KEYS.update(
+    {
+        "distributed_tracking": (*_ADAPTIVE_KEYS, "beta", "boundary_layer"),
+        "task_dynamic_feedback": (*_ADAPTIVE_KEYS, "frame", *_TASK_REFERENCE_KEYS),
+        "task_tracking": (
+            *_ADAPTIVE_KEYS,
+            "frame",
+            "beta",
+            "boundary_layer",
+            *_TASK_REFERENCE_KEYS,
+        ),
+        "task_pd": ("kind", "Kp", "Kd", "gravity", "frame", "orientation", "Kr"),
+    }
+)
+#: ``[leader] motion`` -> its parameters (:mod:`lagcons.motions`), the required ones first.
+_MOTION_PARAMS = {
+    "rest": ("position",),
+    "constant_velocity": ("start", "velocity"),
+    "sine": ("center", "amplitude", "period", "phase"),
+    "smooth_step": ("start", "stop", "t0", "duration"),
+    "circle": ("center", "radius", "period", "normal", "phase"),
+    "samples": ("times", "positions"),
+}
+_MOTION_OPTIONAL = ("phase", "t0", "duration", "normal")
+_LEADER_KEYS = (
+    "name",
+    "motion",
+    "receivers",
+    "weight",
+    "graphs",
+    *sorted({k for keys in _MOTION_PARAMS.values() for k in keys}),
+)
+_TOOL_KEYS = ("name", "parent", "xyz", "rpy")
+
+
+def _parse_issue21_controller(r: _Reader, ctrl: dict[str, Any], kind: str) -> dict[str, Any]:
+    """The tracking and task-space ``[controller]`` kinds, validated, defaults filled in."""
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "task_pd":
+        for key in ("Kp", "Kd"):
+            if key not in ctrl:
+                r.error("required key is missing", f"controller.{key}", None, "a positive gain")
+            out[key] = r.gain(ctrl[key], f"controller.{key}")
+        out["gravity"] = r.choice(
+            ctrl.get("gravity", "none"), "controller.gravity", ("none", "nominal", "exact")
+        )
+        orientation = ctrl.get("orientation", False)
+        if not isinstance(orientation, bool):
+            r.error(
+                f"{orientation!r} is not true or false",
+                "controller.orientation",
+                orientation,
+                "true or false",
+            )
+        out["orientation"] = orientation
+        if "Kr" in ctrl:
+            out["Kr"] = r.gain(ctrl["Kr"], "controller.Kr")
+        elif orientation:
+            r.error(
+                "orientation = true needs Kr [N m/rad]", "controller.Kr", None, "a positive gain"
+            )
+    else:
+        for key in ("alpha", "K", "Gamma"):
+            if key not in ctrl:
+                r.error("required key is missing", f"controller.{key}", None, "a positive gain")
+        out["alpha"] = r.positive(ctrl["alpha"], "controller.alpha")
+        out["K"] = r.gain(ctrl["K"], "controller.K")
+        gamma = ctrl["Gamma"]
+        out["Gamma"] = 0.0 if gamma == 0 else r.gain(gamma, "controller.Gamma")
+        out["theta_hat0"] = r.choice(
+            ctrl.get("theta_hat0", "zeros"), "controller.theta_hat0", ("zeros", "nominal")
+        )
+        if kind != "task_dynamic_feedback":
+            if "beta" not in ctrl:
+                r.error(
+                    "required key is missing: the sliding-mode gain, above the leader's "
+                    "acceleration bound",
+                    "controller.beta",
+                    None,
+                    "a number > 0",
+                )
+            out["beta"] = r.positive(ctrl["beta"], "controller.beta")
+            layer = r.number(ctrl.get("boundary_layer", 0.0), "controller.boundary_layer")
+            if layer < 0:
+                r.error(f"{layer!r} is negative", "controller.boundary_layer", layer, ">= 0")
+            out["boundary_layer"] = layer
+        for key in _TASK_REFERENCE_KEYS:
+            if key in ctrl:
+                out[key] = r.positive(ctrl[key], f"controller.{key}")
+    if kind in TASK_KINDS and "frame" in ctrl:
+        if not isinstance(ctrl["frame"], str) or not ctrl["frame"]:
+            r.error(
+                f"{ctrl['frame']!r} is not a frame name",
+                "controller.frame",
+                ctrl["frame"],
+                "a frame name",
+            )
+        out["frame"] = ctrl["frame"]
+    return out
+
+
+def _parse_robot_task_keys(
+    r: _Reader, t: dict[str, Any], key: str
+) -> tuple[
+    str | None,
+    tuple[str, str, tuple[float, ...], tuple[float, ...]] | None,
+    tuple[float, ...] | None,
+]:
+    """A ``[[robots]]`` entry's ``frame``, ``tool`` and ``offset`` (issue 21)."""
+    frame = t.get("frame")
+    if frame is not None and (not isinstance(frame, str) or not frame):
+        r.error(
+            f"{frame!r} is not a frame name", f"{key}.frame", frame, "a frame name of the robot"
+        )
+    tool = None
+    if "tool" in t:
+        tt = r.table(t["tool"], f"{key}.tool", _TOOL_KEYS)
+        if "parent" not in tt or not isinstance(tt["parent"], str):
+            r.error(
+                "a tool needs parent, the frame it is fixed to",
+                f"{key}.tool.parent",
+                tt.get("parent"),
+                "a frame name",
+            )
+        name = tt.get("name", "tool")
+        if not isinstance(name, str) or not name:
+            r.error(f"{name!r} is not a frame name", f"{key}.tool.name", name, "a new frame name")
+        xyz = r.vector(tt.get("xyz", [0.0, 0.0, 0.0]), f"{key}.tool.xyz", 3)
+        rpy = r.vector(tt.get("rpy", [0.0, 0.0, 0.0]), f"{key}.tool.rpy", 3)
+        tool = (name, tt["parent"], xyz, rpy)
+        frame = frame or name
+    offset = r.vector(t["offset"], f"{key}.offset") if "offset" in t else None
+    return frame, tool, offset
+
+
+def _check_issue21_robots(
+    r: _Reader, robots: Sequence[RobotSpec], controller: Mapping[str, Any]
+) -> None:
+    """frame/offset only with the laws that read them; every robot of a task-space law has a
+    frame; offsets of 3 numbers in task space."""
+    kind = controller["kind"]
+    for spec in robots:
+        if spec.offset is not None and kind not in ISSUE21_KINDS:
+            r.error(
+                f"offset is read by the controller kinds {', '.join(ISSUE21_KINDS)}, not {kind!r}",
+                f"{spec.key}.offset",
+                list(spec.offset),
+                "remove it, or choose one of those kinds",
+            )
+        if spec.frame is not None and kind not in TASK_KINDS and spec.tool is None:
+            r.error(
+                f"frame is read by the task-space controller kinds, not {kind!r}",
+                f"{spec.key}.frame",
+                spec.frame,
+                ", ".join(TASK_KINDS),
+            )
+        if kind in TASK_KINDS:
+            if spec.frame is None and "frame" not in controller:
+                r.error(
+                    "a task-space law needs the frame each robot agrees on: give frame (here or "
+                    "in [controller]) or a tool",
+                    f"{spec.key}.frame",
+                    None,
+                    "a frame name of the robot, e.g. tool0",
+                )
+            if spec.offset is not None and len(spec.offset) != 3:
+                r.error(
+                    f"{plural(len(spec.offset), 'number')} given: a task-space offset is a "
+                    "position [m]",
+                    f"{spec.key}.offset",
+                    list(spec.offset),
+                    "3 numbers (x, y, z) [m]",
+                )
+
+
+def _parse_leader(r: _Reader, raw: Any, n: int, n_graphs: int, kind: str) -> dict[str, Any] | None:
+    """The ``[leader]`` table: its motion and parameters, its receivers, validated."""
+    if raw is None:
+        return None
+    t = r.table(raw, "leader", _LEADER_KEYS)
+    motion = r.choice(t.get("motion", "rest"), "leader.motion", list(_MOTION_PARAMS))
+    allowed = _MOTION_PARAMS[motion]
+    for k in t:
+        if k in _LEADER_KEYS[5:] and k not in allowed:
+            r.error(f"not a parameter of motion = {motion!r}", f"leader.{k}", t[k], list(allowed))
+    out: dict[str, Any] = {"motion": motion, "name": t.get("name", "leader")}
+    if not isinstance(out["name"], str) or not out["name"]:
+        r.error(f"{out['name']!r} is not a name", "leader.name", out["name"], "a string")
+    for k in allowed:
+        if k not in t:
+            if k not in _MOTION_OPTIONAL:
+                r.error(f"required for motion = {motion!r}", f"leader.{k}", None, list(allowed))
+            continue
+        value = t[k]
+        if k == "positions":
+            out[k] = r.matrix(value, f"leader.{k}")
+        elif isinstance(value, list):
+            out[k] = list(r.vector(value, f"leader.{k}"))
+        else:
+            out[k] = r.number(value, f"leader.{k}")
+    if "receivers" not in t:
+        r.error(
+            "required: the robots that hear the leader",
+            "leader.receivers",
+            None,
+            f"indices 0..{n - 1}",
+        )
+    receivers = t["receivers"]
+    if not isinstance(receivers, list) or not receivers:
+        r.error(
+            f"{receivers!r} is not a list of robots",
+            "leader.receivers",
+            receivers,
+            f"indices 0..{n - 1}",
+        )
+    out["receivers"] = [r.integer(i, f"leader.receivers[{k}]", 0) for k, i in enumerate(receivers)]
+    bad = [i for i in out["receivers"] if i >= n]
+    if bad:
+        r.error(f"robot {bad[0]} does not exist", "leader.receivers", receivers, f"0..{n - 1}")
+    out["weight"] = r.positive(t.get("weight", 1.0), "leader.weight")
+    if "graphs" in t:
+        graphs = t["graphs"]
+        if not isinstance(graphs, list) or not graphs:
+            r.error(
+                f"{graphs!r} is not a list of graph indices",
+                "leader.graphs",
+                graphs,
+                f"0..{n_graphs - 1}",
+            )
+        out["graphs"] = [r.integer(g, f"leader.graphs[{k}]", 0) for k, g in enumerate(graphs)]
+        if max(out["graphs"]) >= n_graphs:
+            r.error(
+                f"graph {max(out['graphs'])} does not exist",
+                "leader.graphs",
+                graphs,
+                f"0..{n_graphs - 1}",
+            )
+    return out

@@ -70,6 +70,7 @@ def simulate(
     threads: int | None = None,
     batched: bool | None = None,
     leader: Leader | Sequence[Leader] | None = None,
+    base_placements: npt.ArrayLike | None = None,
 ) -> Trajectory:
     """Simulate the fleet under a consensus law on a switching, delayed network.
 
@@ -132,6 +133,10 @@ def simulate(
         the topology (whose graphs then have n + 1 vertices, ``lagcons.with_leader``) and
         of ``delays``; every robot must hear it through the union of the graphs. Runs on
         the numpy paths; the trajectory records its coordinates as output ``"leader"``.
+    base_placements:
+        (n, 4, 4) where the robots' bases stand in the world [m] (the frames of a
+        task-space law are in the world); default every base at the origin. A
+        :class:`lagcons.Fleet` carries its own (giving both is an error).
 
     Returns
     -------
@@ -146,7 +151,7 @@ def simulate(
         When the state becomes non-finite or explodes; names the time and robot.
     """
     backend = _deprecated_batched(batched, backend)
-    fleet = robots if isinstance(robots, Fleet) else Fleet(_robot_list(robots))
+    fleet = _fleet(robots, base_placements)
     _check_controller(controller, fleet)
     n = fleet.n
     leaders = leader_tuple(leader)  # leader vertices n, n + 1, ... (network/leader.py)
@@ -242,6 +247,20 @@ def _deprecated_batched(batched: bool | None, backend: Any) -> Any:
             valid="backend='per_robot' (or 'auto') with batched=False",
         )
     return "per_robot"
+
+
+def _fleet(robots: Any, base_placements: Any) -> Fleet:
+    """``robots`` as a Fleet (with ``base_placements``; a Fleet keeps its own)."""
+    if not isinstance(robots, Fleet):
+        return Fleet(_robot_list(robots), base_placements=base_placements)
+    if base_placements is not None:
+        raise InvalidArgumentError(
+            "base_placements given with a lagcons.Fleet, which has its own: give the robots "
+            "as a list, or build the Fleet with base_placements",
+            value="base_placements",
+            valid="base_placements=None with a Fleet",
+        )
+    return robots
 
 
 def _robot_list(robots: Any) -> list[Any]:
