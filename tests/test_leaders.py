@@ -344,3 +344,37 @@ def test_a_user_law_sends_what_a_robot_moving_as_the_leader_sends(fleet, paper_t
         fleet, pd, topo, lagcons.paper_initial_positions(), backend="numpy", **kw
     )
     assert_runs_equal(user, ref, rtol=1e-9)
+
+
+def test_a_leader_on_time_varying_delays_and_sampled_control_agrees_on_its_paths(
+    fleet, paper_topology
+):
+    """A leader behind sinusoidal delays (its edges' too), and under a sampled-data
+    controller: the fleet form equals the per-robot definition to 1e-12; a leader with
+    sampled communication is refused in one line."""
+    topo = lagcons.with_leader(paper_topology, receivers=[0, 4])
+    leader = lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 1.5))
+    ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
+    q0 = lagcons.paper_initial_positions()
+    for extra in (
+        {"delays": lagcons.SinusoidalDelay(0.04, 0.02, 0.3)},
+        {"control_period": 0.005, "delays": 0.02},
+    ):
+        kw = dict(t_final=0.3, dt=0.005, leader=leader, progress=False, **extra)
+        fast = lagcons.simulate(fleet, ctrl, topo, q0, **kw)
+        ref = lagcons.simulate(fleet, ctrl, topo, q0, backend="per_robot", **kw)
+        assert_runs_equal(fast, ref)
+    sampled = lagcons.Communication(lagcons.Transmission(0.01))
+    with pytest.raises(lagcons.LagconsError, match="sampled communication") as info:
+        lagcons.simulate(
+            fleet,
+            ctrl,
+            topo,
+            q0,
+            t_final=0.02,
+            dt=0.005,
+            leader=leader,
+            communication=sampled,
+            progress=False,
+        )
+    assert "\n" not in str(info.value)

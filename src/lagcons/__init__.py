@@ -49,7 +49,20 @@ __all__ += [
     "robots_dir",
 ]
 # --- graph layer (issue 3) ---
+from .network.communication import (  # noqa: E402
+    BernoulliLoss,
+    Communication,
+    GilbertElliott,
+    Transmission,
+)
 from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
+from .network.delay_models import (  # noqa: E402
+    ConstantDelay,
+    DelayModel,
+    FunctionDelay,
+    RandomDelay,
+    SinusoidalDelay,
+)
 from .network.delays import max_delay, validate_delays  # noqa: E402
 from .network.graph import Digraph, paper_graphs, union  # noqa: E402
 from .network.topology import (  # noqa: E402
@@ -71,6 +84,15 @@ __all__ += [
     "topology_from_dict",
     "validate_delays",
     "max_delay",
+    "DelayModel",
+    "ConstantDelay",
+    "SinusoidalDelay",
+    "RandomDelay",
+    "FunctionDelay",
+    "Communication",
+    "Transmission",
+    "BernoulliLoss",
+    "GilbertElliott",
     "ConnectivityReport",
     "check_joint_connectivity",
 ]
@@ -113,9 +135,13 @@ from .scenario import (  # noqa: E402
     scenarios_dir,
     shipped_scenario,
 )
+from .sim.step_check import StepCheck, StepErrorWarning, check_step  # noqa: E402
 from .sim.summary import format_summary, summarize  # noqa: E402
 
 __all__ += [
+    "check_step",
+    "StepCheck",
+    "StepErrorWarning",
     "Scenario",
     "BuiltScenario",
     "RunResult",
@@ -138,9 +164,11 @@ from .control.task_pd import TaskSpacePD  # noqa: E402
 from .control.task_space import TaskSpaceDynamicFeedback  # noqa: E402
 from .control.task_tracking import TaskSpaceTracking  # noqa: E402
 from .control.tracking import DistributedTracking  # noqa: E402
+from .errors import AssumptionWarning  # noqa: E402
 from .network.leader import Leader, with_leader  # noqa: E402
 
 __all__ += [
+    "AssumptionWarning",
     "motions",
     "Leader",
     "with_leader",

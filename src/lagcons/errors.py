@@ -37,7 +37,6 @@ __all__ = [
     "PlaybackError",
     "OutputError",
     "ClusterError",
-    "AssumptionWarning",
 ]
 
 
@@ -176,7 +175,7 @@ class ClusterError(LagconsError, RuntimeError):
     """A study could not use its Dask cluster: no scheduler at the address, or workers lost."""
 
 
-class AssumptionWarning(UserWarning):
+class AssumptionWarning(UserWarning):  # a warning, not an error: outside __all__
     """A run outside a law's assumptions (a directed or switching graph where its proof
     needs a fixed undirected one, delays it does not cover): it runs, without the law's
     guarantee. The law's docstring lists its assumptions."""

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .._validation import plural
-from ..errors import ControllerError
+from ..errors import ControllerError, InvalidArgumentError
 from .coupling import Coupling
 from .history import SignalHistory, initial_value
 from .numpy_loop import NumpyLoop
@@ -50,13 +50,15 @@ def numpy_loop(spec: LoopSpec, law: FleetController, backend: str = "numpy") -> 
 
 
 def robots_only(spec: LoopSpec) -> LoopSpec:
-    """``spec`` without its leaders: the robots' subgraphs (n vertices) and delays."""
+    """``spec`` without its leaders and network: the robots' subgraphs (n vertices), no
+    delays (the :class:`LeaderLoop` builds the network of n + L vertices itself)."""
     from ..network.graph import Digraph
 
     n = spec.fleet.n
     graphs = tuple(Digraph(np.asarray(g.adjacency)[:n, :n]) for g in spec.graphs)
-    delays = None if spec.delays is None else np.asarray(spec.delays)[:n, :n]
-    return dataclasses.replace(spec, graphs=graphs, delays=delays, leaders=())
+    return dataclasses.replace(
+        spec, graphs=graphs, delays=None, varying_delays=None, messages=None, leaders=()
+    )
 
 
 class LeaderSignals:
@@ -199,12 +201,21 @@ class LeaderLoop(NumpyLoop):
     """The numpy loop of ``law`` on a network with leader vertices (module docstring)."""
 
     def __init__(self, spec: LoopSpec, law: FleetController, backend: str = "numpy") -> None:
+        if spec.messages is not None:
+            raise InvalidArgumentError(
+                "a leader with sampled communication (simulate(communication=...)) is not "
+                "built yet: leaders send continuously (constant or time-varying delays)",
+                value="communication",
+                valid="communication=None with a leader",
+            )
         super().__init__(robots_only(spec), law, backend)
         self.spec = spec
         fleet = spec.fleet
         n, n_leaders = fleet.n, len(spec.leaders)
         self.leader_signals = LeaderSignals(law, fleet, spec.leaders, self.k)
-        coupling = Coupling(n + n_leaders, self.k, spec.graphs, spec.delays)
+        coupling = Coupling(
+            n + n_leaders, self.k, spec.graphs, spec.delays, spec.varying_delays, spec.t_final
+        )
         self.coupling = _LeaderCoupling(n, self.leader_signals, coupling)  # type: ignore[assignment]
         self.history = None
         if spec.delays is not None:

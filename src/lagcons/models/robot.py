@@ -37,27 +37,31 @@ import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Literal, NamedTuple
+from typing import Literal
 
 import numpy as np
 import pinocchio as pin
 
-from .._validation import blame, is_integer, plural, positive_number, real_array
+from .._validation import blame, is_integer, positive_number, real_array
 from ..errors import (
-    InertiaError,
     InvalidArgumentError,
-    JointNotFoundError,
     RobotModelError,
     UnsupportedJointError,
-    URDFParseError,
 )
-from .base_parameters import BaseParameters, find_base_parameters
+from .base_parameters import BaseParameters
+from .basis import ParameterBasis
 from .example_robots import example_robot
-from .urdf import UrdfJoint, UrdfSource, read_urdf
+from .loading import load_reduced_model
+from .regressor_layout import (
+    LAYOUT_INDEX_FIELDS,
+    JointTermColumns,
+    RegressorLayout,
+)
+from .robot_parameters import BODY_PARAMETER_NAMES, RobotParameters
+from .urdf import UrdfJoint
 
 __all__ = ["Robot", "RegressorLayout", "JointTermColumns", "BODY_PARAMETER_NAMES"]
 
-BODY_PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 _PARAMETERIZATIONS = ("base", "full")
 _COULOMB_MODES = ("smooth", "ignore", "refuse")
 _JOINT_TERMS = ("present", "all")
@@ -86,149 +90,7 @@ def _finite_vector(
     ).copy()
 
 
-#: The index arrays of a :class:`RegressorLayout` (what the compiled kernel copies too).
-LAYOUT_INDEX_FIELDS = (
-    "columns",
-    "damping_rows",
-    "damping_flat",
-    "coulomb_rows",
-    "coulomb_flat",
-    "armature_rows",
-    "armature_flat",
-    "plain_q",
-    "plain_v",
-    "cos_q",
-    "sin_q",
-    "cont_v",
-)
-
-
-@dataclasses.dataclass(frozen=True)
-class RegressorLayout:
-    """How a robot's regressor is assembled: what a batched simulator needs to build it.
-
-    The full regressor (m, p_full) is ``R(q, (v + zeta)/2, zeta_dot)`` on
-    :attr:`model` minus ``R(q, (v - zeta)/2, 0)`` on :attr:`model0` (gravity
-    off) in its first ``n_body`` columns (10 per body, Pinocchio's order),
-    followed by the joint-term columns: entry ``flat`` of the row-major
-    (m, p_full) array is ``v[rows]`` (damping), ``tanh(v[rows] / v_f)``
-    (Coulomb) or ``zeta_dot[rows]`` (armature). The robot's own
-    parameterisation keeps the full columns ``columns``.
-
-    Pinocchio configuration: ``q_pin[plain_q] = q[plain_v]``;
-    ``q_pin[cos_q], q_pin[sin_q] = cos(q[cont_v]), sin(q[cont_v])`` for the
-    continuous joints. All index arrays are read-only ``intp``.
-    """
-
-    model: pin.Model
-    data: pin.Data
-    model0: pin.Model
-    data0: pin.Data
-    n_body: int
-    p_full: int
-    columns: np.ndarray
-    damping_rows: np.ndarray
-    damping_flat: np.ndarray
-    coulomb_rows: np.ndarray
-    coulomb_flat: np.ndarray
-    armature_rows: np.ndarray
-    armature_flat: np.ndarray
-    friction_velocity: float
-    plain_q: np.ndarray
-    plain_v: np.ndarray
-    cos_q: np.ndarray
-    sin_q: np.ndarray
-    cont_v: np.ndarray
-
-    @property
-    def has_continuous(self) -> bool:
-        """Whether some joint is continuous (stored as cos, sin by Pinocchio)."""
-        return bool(self.cos_q.size)
-
-    def group_key(self) -> tuple[object, ...]:
-        """Robots with equal keys have regressors of one shape and one coordinate layout."""
-        return (
-            self.p_full,
-            self.n_body,
-            int(self.model.nq),
-            tuple(self.plain_q.tolist()),
-            tuple(self.cos_q.tolist()),
-        )
-
-
-class _TermIndices(NamedTuple):
-    """Where one robot's joint terms go in its (m, p_full) regressor (see RegressorLayout)."""
-
-    damping_rows: np.ndarray
-    damping_flat: np.ndarray
-    coulomb_rows: np.ndarray
-    coulomb_flat: np.ndarray
-    armature_rows: np.ndarray
-    armature_flat: np.ndarray
-    friction_velocity: float
-
-
-@dataclasses.dataclass(frozen=True)
-class JointTermColumns:
-    """The joint-term columns of regressors held in one flat row-major buffer.
-
-    Entry ``damping_pos[k]`` of the buffer is ``v[damping_src[k]]``, entry
-    ``coulomb_pos[k]`` is ``tanh(v[coulomb_src[k]] * coulomb_inv_vf[k])`` and entry
-    ``armature_pos[k]`` is ``zeta_dot[armature_src[k]]`` (v and zeta_dot flat too).
-    One robot's (used by :meth:`Robot.regressor`) and a stack of robots'
-    (:meth:`stacked`, used by the batched simulator) are filled by the same
-    :meth:`fill`: the columns are assembled in one place.
-    """
-
-    damping_pos: np.ndarray
-    damping_src: np.ndarray
-    coulomb_pos: np.ndarray
-    coulomb_src: np.ndarray
-    coulomb_inv_vf: np.ndarray
-    armature_pos: np.ndarray
-    armature_src: np.ndarray
-
-    @classmethod
-    def stacked(
-        cls, members: Sequence[tuple[RegressorLayout | _TermIndices, int, int]]
-    ) -> JointTermColumns:
-        """Columns of several regressors stacked in one buffer: for each member, its layout,
-        the offset of its (m, p_full) block in the buffer and the offset of its joints in
-        the flat v and zeta_dot."""
-        parts: dict[str, list[np.ndarray]] = {
-            k: [] for k in ("dp", "ds", "cp", "cs", "cv", "ap", "as")
-        }
-        for lay, block, joints in members:
-            parts["dp"].append(block + lay.damping_flat)
-            parts["ds"].append(joints + lay.damping_rows)
-            parts["cp"].append(block + lay.coulomb_flat)
-            parts["cs"].append(joints + lay.coulomb_rows)
-            parts["cv"].append(np.full(lay.coulomb_rows.size, 1.0 / lay.friction_velocity))
-            parts["ap"].append(block + lay.armature_flat)
-            parts["as"].append(joints + lay.armature_rows)
-        cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
-        idx = {k: _read_only(cat[k].astype(np.intp)) for k in ("dp", "ds", "cp", "cs", "ap", "as")}
-        return cls(
-            damping_pos=idx["dp"],
-            damping_src=idx["ds"],
-            coulomb_pos=idx["cp"],
-            coulomb_src=idx["cs"],
-            coulomb_inv_vf=_read_only(cat["cv"].astype(float)),
-            armature_pos=idx["ap"],
-            armature_src=idx["as"],
-        )
-
-    def fill(self, flat: np.ndarray, v: np.ndarray, zeta_dot: np.ndarray) -> None:
-        """Write v (damping), tanh(v / v_f) (Coulomb) and zeta_dot (armature) into ``flat``."""
-        if self.damping_pos.size:
-            flat[self.damping_pos] = v[self.damping_src]
-        if self.coulomb_pos.size:
-            flat[self.coulomb_pos] = np.tanh(v[self.coulomb_src] * self.coulomb_inv_vf)
-        if self.armature_pos.size:
-            flat[self.armature_pos] = zeta_dot[self.armature_src]
-
-
-class Robot:
+class Robot(RobotParameters):
     """A fixed-base, fully actuated robot as a Lagrangian system with a linear parameterisation.
 
     Build it with :meth:`from_urdf` or :meth:`from_example_robot_data`.
@@ -258,6 +120,7 @@ class Robot:
         base: BaseParameters | None = None,
         nominal_full_parameters: np.ndarray | None = None,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> None:
         """Wrap a reduced Pinocchio model (use the ``from_*`` constructors instead)."""
         self.name = name
@@ -273,6 +136,7 @@ class Robot:
         self._set_structural_zeros(structural_zeros)
         self._set_parameterisation(parameterization, base, nominal_full_parameters)
         self._set_layout()
+        self._set_basis(basis)
 
     # ------------------------------------------------------------------ construction steps
     def _set_models(
@@ -363,122 +227,6 @@ class Robot:
         self.armature = _read_only(np.array(self.model.armature, dtype=float))
         self._has_friction = bool(np.any(self.damping != 0.0) or np.any(coulomb != 0.0))
 
-    def _set_full_parameterisation(self, joint_terms: str) -> None:
-        """Full parameters: 10 per body, then the joint terms; their names and work buffers."""
-        everywhere = joint_terms == "all"
-        m = self.dof
-        coulomb = self.coulomb_friction
-        rows = np.arange(m)
-        self._damping_rows = rows[(self.damping != 0.0) | everywhere]
-        self._coulomb_rows = rows[(coulomb != 0.0) | everywhere]
-        self._armature_rows = rows[(self.armature != 0.0) | everywhere]
-        self._n_body = 10 * (self.model.njoints - 1)
-        names = [f"{link}.{p}" for link in self.link_names for p in BODY_PARAMETER_NAMES]
-        names += [f"{self.joint_names[k]}.damping" for k in self._damping_rows]
-        names += [f"{self.joint_names[k]}.coulomb" for k in self._coulomb_rows]
-        names += [f"{self.joint_names[k]}.armature" for k in self._armature_rows]
-        self.full_parameter_names = tuple(names)
-        p_full = len(names)
-        start = self._n_body
-        flat: list[np.ndarray] = []
-        for term_rows in (self._damping_rows, self._coulomb_rows, self._armature_rows):
-            cols = start + np.arange(term_rows.size)
-            flat.append(term_rows * p_full + cols)
-            start += term_rows.size
-        self._damping_flat, self._coulomb_flat, self._armature_flat = flat
-        self._joint_terms = JointTermColumns.stacked(
-            [
-                (
-                    _TermIndices(
-                        self._damping_rows,
-                        self._damping_flat,
-                        self._coulomb_rows,
-                        self._coulomb_flat,
-                        self._armature_rows,
-                        self._armature_flat,
-                        float(self.friction_velocity),
-                    ),
-                    0,
-                    0,
-                )
-            ]
-        )
-        self._full = np.zeros((m, p_full))
-        self._full_flat = self._full.reshape(-1)
-        self._full_body = self._full[:, : self._n_body]
-        self._has_terms = p_full > self._n_body
-        self._half_sum = np.zeros(m)
-        self._half_diff = np.zeros(m)
-        self._zeros = np.zeros(m)
-        self._tau = np.zeros(m)
-
-    def _set_structural_zeros(self, structural_zeros: Sequence[str]) -> None:
-        """Check the full parameters declared zero by construction: known names, value 0."""
-        with blame("structural_zeros"):
-            if isinstance(structural_zeros, str) or not all(
-                isinstance(z, str) for z in structural_zeros
-            ):
-                raise InvalidArgumentError(
-                    f"{self.name}: structural_zeros={structural_zeros!r} is not a list of "
-                    "full parameter names",
-                    value=structural_zeros,
-                    valid=f"names from {list(self.full_parameter_names)}",
-                )
-            values = dict(zip(self.full_parameter_names, self._current_full_parameters()))
-            for z in structural_zeros:
-                if z not in values:
-                    raise InvalidArgumentError(
-                        f"{self.name}: structural_zeros names {z!r}, not a full parameter",
-                        value=z,
-                        valid=f"names from {list(self.full_parameter_names)}",
-                    )
-                if abs(values[z]) > 1e-12:
-                    raise InvalidArgumentError(
-                        f"{self.name}: {z} = {values[z]:.6g} in the model, so it is not a "
-                        "structural zero (e.g. a centre of mass off the link's axis)",
-                        value=z,
-                        valid="parameters whose value in the model is 0",
-                    )
-        #: Full parameters declared zero by construction (dropped from the base set).
-        self.structural_zeros = tuple(structural_zeros)
-
-    def _set_parameterisation(
-        self,
-        parameterization: str,
-        base: BaseParameters | None,
-        nominal_full_parameters: np.ndarray | None,
-    ) -> None:
-        """The parameterisation used ("base" or "full"), its columns and the parameter values."""
-        full_parameters = self._current_full_parameters()
-        if nominal_full_parameters is None:
-            nominal_full_parameters = full_parameters
-        p_full = len(self.full_parameter_names)
-        m = self.dof
-        if parameterization == "base":
-            if base is None:
-                base = find_base_parameters(
-                    self._sample_full_regressors(),
-                    self.full_parameter_names,
-                    structural_zeros=self.structural_zeros,
-                )
-            self._base: BaseParameters | None = base
-            self._columns = np.ascontiguousarray(base.columns)
-            self.full_to_base = base.full_to_base
-            self.parameter_names = base.names
-        else:
-            self._base = None
-            self._columns = np.arange(p_full)
-            self.full_to_base = _read_only(np.eye(p_full))
-            self.parameter_names = self.full_parameter_names
-        self.n_parameters = len(self.parameter_names)
-        self.full_parameters = _read_only(full_parameters)
-        self.parameters = _read_only(self.full_to_base @ full_parameters)
-        self.nominal_full_parameters = _read_only(np.array(nominal_full_parameters))
-        self.nominal_parameters = _read_only(self.full_to_base @ nominal_full_parameters)
-        self._take_columns = parameterization == "base"
-        self._shape = (m, self.n_parameters)
-        self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
-
     def _set_layout(self) -> None:
         """The regressor's assembly (:class:`RegressorLayout`), for batched evaluation."""
         idx = {
@@ -514,6 +262,7 @@ class Robot:
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> Robot:
         """Load a robot from a URDF file or URDF text.
 
@@ -558,6 +307,15 @@ class Robot:
             ``"link2.mcy"``) that are zero by construction, e.g. a link's centre
             of mass on its axis: the base set drops them (``theta_base`` does not
             estimate them). Each must be 0 in the model, or the load is refused.
+        basis:
+            The basis an adaptive gain Gamma is written in
+            (:class:`lagcons.models.basis.ParameterBasis`, or a name of
+            :data:`lagcons.models.basis.BASES` such as ``"slotine_li"``); checked to
+            span the identifiable parameters (else the load is refused naming the row
+            at fault). The robot still simulates in its base parameters:
+            :attr:`basis` maps between them and :func:`lagcons.models.basis.gains_in_base`
+            gives the gain the controllers take. Default None: Gamma is in the base
+            parameters.
         """
         _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
         _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
@@ -568,90 +326,16 @@ class Robot:
             friction_velocity = positive_number(
                 friction_velocity, "friction_velocity", unit="rad/s or m/s"
             )
-        source = read_urdf(path_or_xml)
-        where = str(source.path) if source.path is not None else "the URDF string"
-        if not any(joint.type != "fixed" for joint in source.joints.values()):
-            raise RobotModelError(
-                f"{where} has no movable joint "
-                f"({plural(len(source.joints), 'joint')}, all fixed); lagcons needs a "
-                "fixed-base arm with at least one revolute/prismatic/continuous joint",
-                value=where,
-                valid="a URDF with at least one revolute, prismatic or continuous joint",
-            )
-        try:
-            if source.path is not None:
-                full_model = pin.buildModelFromUrdf(str(source.path))
-            else:
-                full_model = pin.buildModelFromXML(source.xml)
-        except Exception as exc:  # pinocchio raises bare RuntimeError/ValueError
-            raise URDFParseError(
-                f"Pinocchio cannot build a model from {where}: {exc}",
-                value=str(exc),
-                valid="a valid URDF",
-            ) from None
-        if package_dirs is None:
-            dirs = [] if source.path is None else [str(p) for p in source.path.parents[:3]]
-        else:
-            dirs = [str(Path(p).expanduser()) for p in package_dirs]
-        names = list(full_model.names[1:])
-        with blame("locked_joints"):
-            locked = cls._locked_positions(full_model, locked_joints, names)
-            if locked and len(locked) == len(names):
-                raise InvalidArgumentError(
-                    f"locked_joints locks every joint of {where} ({', '.join(names)}); leave at "
-                    "least one free",
-                    value=sorted(locked),
-                    valid=f"a proper subset of {names}",
-                )
-        for joint_name in names:
-            if source.joints[joint_name].mimic and joint_name not in locked:
-                raise UnsupportedJointError(
-                    f"joint '{joint_name}' in {where} is a mimic joint; lagcons needs every joint "
-                    "independently actuated: lock it with locked_joints (or remove its <mimic>)",
-                    value=joint_name,
-                    valid="joints without <mimic>, or mimic joints listed in locked_joints",
-                )
-        visual, collision = None, None
-        if load_geometry:
-            visual, collision = cls._load_geometry(full_model, source, dirs, where)
-        if locked:
-            reference = pin.neutral(full_model)
-            for joint_name, position in locked.items():
-                joint = full_model.joints[full_model.getJointId(joint_name)]
-                if joint.nq == 2:
-                    reference[joint.idx_q : joint.idx_q + 2] = (
-                        math.cos(position),
-                        math.sin(position),
-                    )
-                else:
-                    reference[joint.idx_q] = position
-            ids = [full_model.getJointId(n) for n in locked]
-            if visual is not None and collision is not None:
-                model, (visual, collision) = pin.buildReducedModel(
-                    full_model, [visual, collision], ids, reference
-                )
-            else:
-                model = pin.buildReducedModel(full_model, ids, reference)
-        else:
-            model = full_model
-        model.gravity.linear = gravity_vector
-        joints = [source.joints[n] for n in model.names[1:]]
-        if armature is not None:
-            with blame("armature"):
-                rotor = _finite_vector(
-                    armature,
-                    "armature",
-                    model.nv,
-                    "kg m^2",
-                    f": one rotor inertia per joint ({', '.join(model.names[1:])}), or a scalar",
-                )
-                if np.any(rotor < 0):
-                    raise InvalidArgumentError(
-                        f"armature={rotor.tolist()} has negative entries",
-                        value=rotor,
-                        valid=">= 0 [kg m^2]",
-                    )
-            model.armature = rotor
+        loaded = load_reduced_model(
+            path_or_xml,
+            package_dirs=package_dirs,
+            locked_joints=locked_joints,
+            gravity=gravity_vector,
+            armature=armature,
+            geometry=load_geometry,
+        )
+        model, visual, collision = loaded.model, loaded.visual, loaded.collision
+        joints, dirs, source = loaded.joints, loaded.package_dirs, loaded.source
         return cls(
             model=model,
             visual_model=visual,
@@ -665,6 +349,7 @@ class Robot:
             friction_velocity=friction_velocity,
             joint_terms=joint_terms,
             structural_zeros=structural_zeros,
+            basis=basis,
         )
 
     @classmethod
@@ -682,6 +367,7 @@ class Robot:
         joint_terms: Literal["present", "all"] = "present",
         load_geometry: bool = True,
         structural_zeros: Sequence[str] = (),
+        basis: ParameterBasis | str | None = None,
     ) -> Robot:
         """Load a model of the example-robot-data package by name (ur5, panda, kinova, ...).
 
@@ -703,70 +389,8 @@ class Robot:
             joint_terms=joint_terms,
             load_geometry=load_geometry,
             structural_zeros=structural_zeros,
+            basis=basis,
         )
-
-    @staticmethod
-    def _load_geometry(
-        model: pin.Model, source: UrdfSource, dirs: list[str], where: str
-    ) -> tuple[pin.GeometryModel | None, pin.GeometryModel | None]:
-        models = []
-        try:
-            for kind in (pin.GeometryType.VISUAL, pin.GeometryType.COLLISION):
-                if source.path is not None:
-                    models.append(
-                        pin.buildGeomFromUrdf(model, str(source.path), kind, package_dirs=dirs)
-                    )
-                else:
-                    models.append(
-                        pin.buildGeomFromUrdfString(model, source.xml, kind, package_dirs=dirs)
-                    )
-        except Exception as exc:  # a missing mesh: dynamics stay usable
-            warnings.warn(
-                f"{where}: geometry not loaded ({exc}); visual_model and collision_model are "
-                f"None. Pass package_dirs (searched: {dirs}) to draw the robot.",
-                UserWarning,
-                stacklevel=4,
-            )
-            return None, None
-        return models[0], models[1]
-
-    @staticmethod
-    def _locked_positions(
-        model: pin.Model, locked_joints: Sequence[str] | Mapping[str, float], names: list[str]
-    ) -> dict[str, float]:
-        if isinstance(locked_joints, str):
-            locked_joints = (locked_joints,)
-        if isinstance(locked_joints, Mapping):
-            items = list(locked_joints.items())
-        else:
-            items = [(n, 0.0) for n in locked_joints]
-        locked: dict[str, float] = {}
-        for joint_name, position in items:
-            if joint_name not in names:
-                raise JointNotFoundError(
-                    f"locked joint '{joint_name}' is not a joint of the model; its joints: "
-                    f"{', '.join(names)}",
-                    value=joint_name,
-                    valid=names,
-                )
-            try:
-                if isinstance(position, (bool, str, bytes)):
-                    raise TypeError(position)
-                value = float(position)
-            except (TypeError, ValueError):
-                raise InvalidArgumentError(
-                    f"locked joint '{joint_name}': position {position!r} is not a number",
-                    value=position,
-                    valid="a position in rad or m",
-                ) from None
-            if not math.isfinite(value):
-                raise InvalidArgumentError(
-                    f"locked joint '{joint_name}': position {value} is not finite",
-                    value=value,
-                    valid="a finite position in rad or m",
-                )
-            locked[joint_name] = value
-        return locked
 
     def with_parameters_scaled(
         self,
@@ -838,7 +462,16 @@ class Robot:
             base=self._base,
             nominal_full_parameters=self.nominal_full_parameters,
             structural_zeros=self.structural_zeros,
+            basis=None if self.basis is None else self.basis.basis,
         )
+
+    def with_basis(self, basis: ParameterBasis | str | None) -> Robot:
+        """The same robot with another :attr:`basis` (checked, as in :meth:`from_urdf`)."""
+        import copy
+
+        out = copy.copy(self)
+        out._set_basis(basis)
+        return out
 
     def with_frame(
         self,
@@ -892,6 +525,7 @@ class Robot:
             base=self._base,
             nominal_full_parameters=self.nominal_full_parameters,
             structural_zeros=self.structural_zeros,
+            basis=None if self.basis is None else self.basis.basis,
         )
 
     # ------------------------------------------------------------------ properties
@@ -1060,106 +694,3 @@ class Robot:
         np.subtract(r_g, r_0, out=self._full_body)
         self._joint_terms.fill(self._full_flat, v, zeta_dot)
         return self._full
-
-    # ------------------------------------------------------------------ checks and samples
-    def mass_matrix_min_eigenvalue(self, n_samples: int = 64, seed: int = 0) -> float:
-        """Smallest eigenvalue of M(q) [kg m^2] over ``n_samples`` random q in the joint range.
-
-        q is uniform within the joint limits (clipped to [-pi, pi] rad for
-        revolute joints, [-1, 1] m for unbounded prismatic ones); the neutral
-        q = 0 is included. An estimate (an upper bound of the true minimum).
-        """
-        if not (
-            isinstance(n_samples, (int, np.integer))
-            and not isinstance(n_samples, bool)
-            and n_samples >= 1
-        ):
-            raise InvalidArgumentError(
-                f"n_samples={n_samples!r} must be a positive integer", value=n_samples, valid=">= 1"
-            )
-        rng = np.random.default_rng(seed)
-        smallest = math.inf
-        for q in self._sample_positions(rng, n_samples):
-            smallest = min(smallest, float(np.linalg.eigvalsh(self.mass_matrix(q))[0]))
-        return smallest
-
-    def _position_box(self) -> tuple[np.ndarray, np.ndarray]:
-        prismatic = np.array(
-            [
-                self.model.joints[j].shortname().startswith("JointModelP")
-                for j in range(1, self.model.njoints)
-            ]
-        )
-        reach = np.where(prismatic, 1.0, math.pi)
-        low = np.clip(self.lower_limits, -reach, reach)
-        high = np.clip(self.upper_limits, -reach, reach)
-        return low, np.maximum(high, low)
-
-    def _sample_positions(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        low, high = self._position_box()
-        samples = rng.uniform(low, high, size=(n, self.dof))
-        samples[0] = np.clip(0.0, low, high)
-        return samples
-
-    def _sample_full_regressors(self) -> np.ndarray:
-        """Full regressors at random states, stacked: shape (N m, p_full)."""
-        rng = np.random.default_rng(20240611)
-        n = max(30, math.ceil(4 * self._full.shape[1] / self.dof))
-        blocks = []
-        for q in self._sample_positions(rng, n):
-            v, zeta, zeta_dot = rng.standard_normal((3, self.dof))
-            blocks.append(np.array(self._full_regressor(q, v, zeta, zeta_dot)))
-        return np.vstack(blocks)
-
-    def _current_full_parameters(self) -> np.ndarray:
-        body = [self.model.inertias[j].toDynamicParameters() for j in range(1, self.model.njoints)]
-        return np.concatenate(
-            [
-                *body,
-                self.damping[self._damping_rows],
-                self.coulomb_friction[self._coulomb_rows],
-                self.armature[self._armature_rows],
-            ]
-        )
-
-    def _check_inertias(self) -> None:
-        """Refuse a link whose inertia is unphysical or makes M singular (name the link)."""
-        for j in range(1, self.model.njoints):
-            inertia = self.model.inertias[j]
-            link = self.link_names[j - 1]
-            rotational = np.asarray(inertia.inertia)
-            eigenvalues = np.linalg.eigvalsh(0.5 * (rotational + rotational.T))
-            scale = max(1e-12, float(np.max(np.abs(eigenvalues))))
-            problem = None
-            if not inertia.mass >= 0.0:
-                problem = f"mass {inertia.mass:g} kg is negative"
-            elif eigenvalues[0] < -1e-9 * scale:
-                problem = (
-                    f"rotational inertia has a negative eigenvalue ({eigenvalues[0]:.3g} kg m^2)"
-                )
-            elif eigenvalues[2] > eigenvalues[0] + eigenvalues[1] + 1e-9 * scale:
-                problem = (
-                    "principal moments violate the triangle inequality "
-                    f"({', '.join(f'{e:.3g}' for e in eigenvalues)} kg m^2)"
-                )
-            if problem:
-                raise InertiaError(
-                    f"{self.name}: link '{link}' (with the links fixed to it): {problem}",
-                    value=link,
-                    valid="mass >= 0 and a physically consistent, positive semi-definite inertia",
-                )
-        rng = np.random.default_rng(7)
-        for q in self._sample_positions(rng, 8):
-            mass = self.mass_matrix(q)
-            eigenvalues, vectors = np.linalg.eigh(mass)
-            if not eigenvalues[0] > 1e-12 * max(1.0, float(eigenvalues[-1])):
-                k = int(np.argmax(np.abs(vectors[:, 0])))
-                link = self.link_names[k]
-                raise InertiaError(
-                    f"{self.name}: the mass matrix is singular or not positive definite "
-                    f"(smallest eigenvalue {eigenvalues[0]:.3g} at q={np.round(q, 3).tolist()}); "
-                    f"link '{link}' moved by joint '{self.joint_names[k]}' has (nearly) no mass or "
-                    "inertia about the joint axis",
-                    value=link,
-                    valid="links whose inertia makes M positive definite",
-                )
