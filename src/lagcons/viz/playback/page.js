@@ -94,8 +94,11 @@
     return lo;
   };
   const now = () => animator.actions.reduce((m, a) => Math.max(m, a.time), 0);
+  // labelled nodes: the robots, then the marks (the leader's sphere or ghost, issue 21)
+  const marks = manifest.marks || [];
   const robotNodes = manifest.robots.map(r =>
-    viewer.scene_tree.find(["lagcons", "robots", r.id]).object);
+    viewer.scene_tree.find(["lagcons", "robots", r.id]).object).concat(
+    marks.map(m => viewer.scene_tree.find(m.path).object));
   const edgeNodes = manifest.edges.map(([i, j]) =>
     viewer.scene_tree.find(["lagcons", "edges", i + "_" + j]).object);
   const graphSets = manifest.graph_edges.map(list => new Set(list.map(([i, j]) => i + "_" + j)));
@@ -111,7 +114,15 @@
     el.innerHTML = `<b style="color:${r.colour}">${i}</b> ${escape(r.name)}`;
     stage.appendChild(el);
     return el;
-  });
+  }).concat(marks.map((m, k) => {
+    const el = document.createElement("div");
+    el.className = "lagcons-label";
+    el.id = "lagcons-mark-" + k;
+    el.style.borderColor = m.colour;
+    el.innerHTML = `<b style="color:${m.colour}">${escape(m.tag)}</b> ${escape(m.text)}`;
+    stage.appendChild(el);
+    return el;
+  }));
   function canvasRect() { return viewer.renderer.domElement.getBoundingClientRect(); }
   function placeLabels() {
     // above each robot on screen (centred on its projected box, at the box's top edge); a
@@ -370,6 +381,17 @@
       return on;
     });
     const f = frameAt(t);
+    // the marks (the leader): where the node is drawn and its label
+    const n = manifest.robots.length;
+    const markState = marks.map((m, k) => {
+      const p = new THREE.Vector3();
+      robotNodes[n + k].getWorldPosition(p);
+      const v = p.project(viewer.camera), lr = labels[n + k].getBoundingClientRect();
+      return {text: labels[n + k].textContent,
+              screen: [(v.x + 1) / 2 * size.x, (1 - v.y) / 2 * size.y].map(Math.round),
+              label: [lr.left - rect.left, lr.top - rect.top, lr.right - rect.left,
+                      lr.bottom - rect.top].map(Math.round)};
+    });
     // the panel's extent: its element and everything drawn inside it (collapsed: the button)
     let panel = viewer.gui.domElement.getBoundingClientRect();
     for (const el of [viewer.gui.domElement, ...viewer.gui.domElement.querySelectorAll("*")]) {
@@ -383,6 +405,7 @@
     }
     return {time: t, frame: f, graph: manifest.frame_graph[f],
             graph_name: "G" + (manifest.frame_graph[f] + 1), robots: robots, edges: edges,
+            marks: markState,
             size: [size.x, size.y], overlay: overlay.textContent, view: currentView,
             camera: viewer.camera.type, source: manifest.source,
             panel: [panel.left - rect.left, panel.top - rect.top, panel.right - rect.left,

@@ -33,6 +33,8 @@ drawn with a dark outline. The state::
                  "screen_box": [x0, y0, x1, y1],           # pixels, origin top left
                  "label": {"text": "0 arm", "box": [x0, y0, x1, y1]}}, ...],
      "edges": [[i, j], ...],                               # edges drawn at that time
+     "marks": [{"text": "L leader", "screen": [x, y],      # the leader (issue 21): where
+                "label": [x0, y0, x1, y1]}],               #   drawn, and its label
      "overlay": "... t = 3.20 s graph G2 ...", "view": "iso",
      "camera": "PerspectiveCamera",                        # or "OrthographicCamera"
      "source": "embedded",                                 # "websocket": the live page
@@ -163,15 +165,17 @@ body.lagcons-loading #lagcons-legend { visibility: hidden; }
 """
 
 
-def _controls_html(fps: float) -> str:
-    """The legend and the control bar (play, a full-width time slider, speeds, loop, views)."""
+def _controls_html(fps: float, legend: Sequence[str] = ()) -> str:
+    """The legend (with ``legend``'s lines: the leader, trails, targets) and the control bar
+    (play, a full-width time slider, speeds, loop, views)."""
+    extra = "".join(f"<br>{line}" for line in legend)
     speeds = "".join(
         f'<option value="{v}"{" selected" if v == 1 else ""}>{v:g}x</option>'
         for v in (0.25, 0.5, 1, 2, 4)
     )
     views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS if v != "auto")
     return f"""<div id="lagcons-legend">arrow <b>j &rarr; i</b>: robot i receives from robot j,
-in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
+in j's colour<br>arrows shown: the edges of the active graph (bottom left){extra}</div>
 <div id="lagcons-bar"><button id="lagcons-play" title="play / pause">&#9654;</button>
 <input id="lagcons-time" type="range" min="0" value="0" step="{1 / fps:g}" title="time [s]">
 <span id="lagcons-clock"></span>
@@ -261,7 +265,7 @@ def _page(
 <div id="lagcons-stage"><div id="meshcat-pane"></div>
 <div id="lagcons-overlay"></div>
 <div id="lagcons-status" role="status">loading the scene &hellip;</div>
-{_controls_html(float(scene.manifest["fps"]))}</div>
+{_controls_html(float(scene.manifest["fps"]), scene.manifest.get("legend", ()))}</div>
 <pre id="lagcons-state" hidden></pre>
 <script type="application/json" id="lagcons-manifest">{manifest_json}</script>
 {data}

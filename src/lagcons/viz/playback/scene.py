@@ -40,6 +40,7 @@ from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
 from ...models.placement import default_base_placements, kinematic_reach
 from ..palette import robot_colours
 from .meshes import _indexed_geometry, _MeshCache, _rgb_int
+from .objective import LEADER_COLOUR, objective_scene
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -92,13 +93,15 @@ def _check_inputs(
             "trajectory.t is not finite and non-decreasing", value=t, valid="sorted times [s]"
         )
     for i, robot in enumerate(robots):
-        if int(robot.dof) != q.shape[2]:
+        # robots of different dof share a padded q (lagcons.Fleet): robot i's first m_i
+        if int(robot.dof) > q.shape[2] or (int(robot.dof) < q.shape[2] and _uniform(robots)):
             raise DofMismatchError(
                 f"robot {i} ({robot.name!r}) has {robot.dof} joints, trajectory.q has {q.shape[2]}",
                 value=int(robot.dof),
                 valid=q.shape[2],
             )
-    if adj.ndim != 3 or adj.shape[1:] != (n, n):
+    # n robots, then the leaders' vertices (lagcons.network.leader): (K, n + L, n + L)
+    if adj.ndim != 3 or adj.shape[1] != adj.shape[2] or adj.shape[1] < n:
         raise ShapeError(
             f"trajectory.graph_adjacency has shape {adj.shape}", value=adj.shape, valid=("K", n, n)
         )
@@ -115,6 +118,11 @@ def _check_inputs(
             valid=f"0..{adj.shape[0] - 1}",
         )
     return t, q, gi.astype(int), adj
+
+
+def _uniform(robots: Sequence[Robot]) -> bool:
+    """Whether every robot has the same dof (then q has exactly that many columns)."""
+    return len({int(r.dof) for r in robots}) == 1
 
 
 def frame_times(t: np.ndarray, fps: float, events: npt.ArrayLike | None = None) -> np.ndarray:
@@ -514,7 +522,7 @@ def _build_scene(
         ee_frame = len(model.frames) - 1
         ee = np.empty((n_frames, 3))
         for f, s in enumerate(samples):
-            qp = np.asarray(robot.to_pinocchio_q(q[s, i]), dtype=float)
+            qp = np.asarray(robot.to_pinocchio_q(q[s, i, : robot.dof]), dtype=float)
             pin.forwardKinematics(model, data, qp)
             for k in range(model.njoints):
                 poses[f, k] = data.oMi[k].homogeneous
@@ -552,8 +560,20 @@ def _build_scene(
     # arrow sizes follow the typical robot (the median reach), so one large arm in a
     # fleet of small ones does not make the arrows dwarf the others
     typical = float(np.median([kinematic_reach(r.model) for r in robots]))
+    # the leader, end-effector trails and formation targets (issue 21: objective.py)
+    goal = objective_scene(trajectory, robots, bases, centre, palette, samples, keys, typical)
+    commands.extend(goal.commands)
+    commands.append({"__animations__": goal.animations})
+    leaders = goal.anchors.shape[0]
     edges, edge_commands, edge_animations = _edge_scene(
-        adj, gi[samples], anchors, palette, reach, edge_height, keys, size=typical
+        adj,
+        gi[samples],
+        np.concatenate([anchors, goal.anchors]) if leaders else anchors,
+        [*palette, *[LEADER_COLOUR] * leaders],
+        reach,
+        edge_height,
+        keys,
+        size=typical,
     )
     commands.extend(edge_commands)
     animations = [a for c in commands if "__animations__" in c for a in c["__animations__"]]
@@ -595,6 +615,11 @@ def _build_scene(
         "edge_lift": edge_anchor == "base",
         "edge_z": float(np.max(anchors[:, :, 2])) + float(edge_height),
         "edge_margin": 0.08 * reach,
+        # issue 21: the leader (None without one), its label, the legend's lines
+        "leader": None,
+        "marks": [],
+        **goal.manifest,
+        "legend": goal.legend,
     }
     return _Scene(commands, manifest)
 
@@ -608,7 +633,7 @@ def _moves_horizontally(robots: Sequence[Robot], bases: np.ndarray, q0: np.ndarr
     for i, robot in enumerate(robots):
         model = robot.model
         data = model.createData()
-        jac = pin.computeJointJacobians(model, data, robot.to_pinocchio_q(q0[i]))
+        jac = pin.computeJointJacobians(model, data, robot.to_pinocchio_q(q0[i, : robot.dof]))
         rot = bases[i][:3, :3]
         for k in range(jac.shape[1]):
             linear, angular = rot @ jac[:3, k], rot @ jac[3:, k]
