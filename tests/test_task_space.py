@@ -293,3 +293,38 @@ def test_the_fleet_form_on_compiled_physics_equals_the_definition(unlike):
     fast = lagcons.simulate(fleet, law, RING, _unlike_q0(), **kw)
     ref = lagcons.simulate(unlike, law, RING, _unlike_q0(), backend="per_robot", **kw)
     assert_runs_equal(fast, ref)
+
+
+def test_the_run_figures_of_a_task_space_run_are_in_metres(twins, tmp_path):
+    """save_run_figures on a task-space run with a leader: the convergence figure's error is
+    the tips' distance [m] with the tracking error beside it, the positions figure plots
+    p_i - d_i per axis with the leader dashed, the graph figure draws the leader as L."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from lagcons.viz import plots
+
+    topo = lagcons.with_leader(RING, receivers=[0])
+    law = lagcons.TaskSpaceDynamicFeedback(3.0, 30.0, 6.0, "tip")
+    traj = lagcons.simulate(
+        twins,
+        law,
+        topo,
+        Q0,
+        t_final=0.5,
+        dt=0.005,
+        progress=False,
+        leader=lagcons.Leader(Circle([1.2, 0.9, 0.4], 0.1, 4.0)),
+    )
+    fig = plots.plot_convergence(traj)
+    ax = fig.axes[0]
+    assert "[m]" in ax.get_ylabel()
+    labels = [line.get_label() for line in ax.get_lines()]
+    assert "tracking error (from the leader)" in labels and "$10^{-3}$ m" in labels
+    np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), traj.agreement_error())
+    fig = plots.plot_positions(traj)
+    assert [a.get_ylabel() for a in fig.axes[:3]] == [f"${c}$ of $p_i - d_i$ [m]" for c in "xyz"]
+    assert any(line.get_label() == "leader" for line in fig.axes[0].get_lines())
+    fig = plots.plot_graphs(traj)
+    assert "L" in [text.get_text() for text in fig.axes[0].texts]
+    assert len(plots.save_run_figures(traj, tmp_path / "figs")) == 4

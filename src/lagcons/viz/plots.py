@@ -43,6 +43,7 @@ from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Circle, FancyArrowPatch  # noqa: E402
 
 from ..errors import InvalidArgumentError  # noqa: E402
+from ..sim.objective import agreement_coordinates, time_below  # noqa: E402
 from .palette import robot_colours_hex  # noqa: E402
 
 if TYPE_CHECKING:
@@ -74,6 +75,8 @@ PAPER_HORIZON = 20.0
 ZOOM = 1.0
 """[s]: the torque figure's zoom panels show the first ``ZOOM`` s, every switch marked."""
 LEGEND_MAX = 10
+#: The leader's colour in the figures (its vertex, its dashed coordinates), as on the page.
+LEADER_COLOUR = "#222222"
 """Robots up to which a figure lists them in a legend; beyond, a colour bar of the index."""
 _JOINT_STYLES = ("-", "--", ":", "-.")
 
@@ -140,6 +143,20 @@ def node_positions(n: int, base_placements: Any = None) -> np.ndarray:
     return xy / scale if scale > 0 else xy
 
 
+def _leader_positions(adj: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Where the graph figure draws each leader: just outside the robots' circle, toward the
+    robots that hear it (straight up when they stand all around), (L, 2)."""
+    n = xy.shape[0]
+    out = []
+    for vertex in range(n, adj.shape[1]):
+        heard = np.flatnonzero((adj[:, :n, vertex] > 0).any(axis=0))
+        toward = xy[heard].mean(axis=0) if heard.size else np.zeros(2)
+        norm = float(np.linalg.norm(toward))
+        direction = toward / norm if norm > 0.2 else np.array([0.0, 1.0])
+        out.append(1.18 * direction)
+    return np.array(out)
+
+
 def _node_radius(xy: np.ndarray) -> float:
     """Node radius in the figure's units: a third of the closest pair's distance, <= 0.16."""
     if len(xy) < 2:
@@ -150,9 +167,15 @@ def _node_radius(xy: np.ndarray) -> float:
 
 
 def _draw_digraph(
-    ax: Any, adjacency: np.ndarray, title: str, colours: Sequence[Any], xy: np.ndarray
+    ax: Any,
+    adjacency: np.ndarray,
+    title: str,
+    colours: Sequence[Any],
+    xy: np.ndarray,
+    names: Sequence[str] | None = None,
 ) -> None:
-    """Vertices at ``xy`` (n, 2) (the robots seen from above), arrows j -> i for w_ij > 0."""
+    """Vertices at ``xy`` (n, 2) (the robots seen from above), arrows j -> i for w_ij > 0;
+    vertex k is labelled ``names[k]`` (default its index)."""
     n = adjacency.shape[0]
     radius = _node_radius(xy)
     size = radius / 0.16  # 1 for small fleets
@@ -180,7 +203,7 @@ def _draw_digraph(
         ax.add_patch(Circle(xy[k], radius, facecolor=colours[k], edgecolor="black", zorder=2))
         ax.text(
             *xy[k],
-            str(k),
+            str(k) if names is None else names[k],
             ha="center",
             va="center",
             fontsize=max(5.0, 11 * size),
@@ -218,22 +241,29 @@ def plot_graphs(trajectory: Trajectory, *, base_placements: Any = None) -> Figur
     figure and the page's top view agree; nodes shrink as the fleet grows.
     """
     adj = np.asarray(trajectory.graph_adjacency)
-    k_graphs, n = adj.shape[0], adj.shape[1]
+    names = getattr(trajectory, "robot_names", None)
+    k_graphs, n = adj.shape[0], adj.shape[1] if names is None else len(names)
+    leaders = adj.shape[1] - n  # the leaders' vertices (issue 21): drawn "L" at the centre
     cols = k_graphs + 1 if k_graphs > 1 else 1
     side = 2.9 if n <= 12 else 3.6
     fig, axes = plt.subplots(1, cols, figsize=(side * cols, side + 0.7), squeeze=False)
     fig.subplots_adjust(left=0.01, right=0.99, bottom=0.02, top=0.78, wspace=0.05)
-    colours = _colours(n)
+    colours = _colours(n) + [LEADER_COLOUR] * leaders
     xy = node_positions(n, base_placements)
+    if leaders:
+        xy = np.vstack([xy, _leader_positions(adj, xy)])
+    tags = [str(k) for k in range(n)] + ["L"] * leaders
     for k in range(k_graphs):
-        _draw_digraph(axes[0, k], adj[k], f"$G_{{{k + 1}}}$", colours, xy)
+        _draw_digraph(axes[0, k], adj[k], f"$G_{{{k + 1}}}$", colours, xy, tags)
     if k_graphs > 1:
-        _draw_digraph(axes[0, -1], (adj > 0).any(axis=0).astype(float), "union", colours, xy)
+        union = (adj > 0).any(axis=0).astype(float)
+        _draw_digraph(axes[0, -1], union, "union", colours, xy, tags)
     where = "on the 3D page's circle" if base_placements is None else "at their bases"
     fig.suptitle(
         "Interaction graphs: an arrow j \u2192 i means robot i receives from robot j\n"
         f"robots seen from above, {where} (x right, y up); robots 0\u2013{n - 1}, "
-        "the paper's robot k is robot k\u22121",
+        "the paper's robot k is robot k\u22121"
+        + ("; L: the leader (it never listens)" if leaders else ""),
         fontsize=9,
     )
     return fig
@@ -331,9 +361,13 @@ def theorem(trajectory: Trajectory) -> str:
 
 
 def plot_positions(trajectory: Trajectory) -> Figure:
-    """Joint positions per coordinate, every robot (the paper's Figs. 3, 4; with delays 7, 8)."""
+    """Joint positions per coordinate, every robot (the paper's Figs. 3, 4; with delays 7, 8);
+    for a task-space run the agreed coordinates p_i - d_i [m] per axis; a leader's
+    coordinates dashed in black."""
     _check(trajectory)
     note = _horizon_note(trajectory, _horizon(trajectory))
+    if trajectory.agreement_space == "task" or "leader" in trajectory.outputs:
+        return _agreed_positions(trajectory, note)
     return _per_joint(
         trajectory,
         np.asarray(trajectory.q),
@@ -341,6 +375,31 @@ def plot_positions(trajectory: Trajectory) -> Figure:
         f"Joint positions, one panel per coordinate ({_run_label(trajectory)}{note})",
         "rad",
     )
+
+
+def _agreed_positions(trajectory: Trajectory, note: str) -> Figure:
+    """What the law agrees on (q_i - b_i, or p_i - d_i [m]) per coordinate, and the leader."""
+    task = trajectory.agreement_space == "task"
+    x = agreement_coordinates(trajectory)
+    what = "Frame positions $p_i - d_i$" if task else "Joint positions $q_i - b_i$"
+    fig = _per_joint(
+        trajectory,
+        x,
+        "p" if task else "q",
+        f"{what}, one panel per coordinate ({_run_label(trajectory)}{note})",
+        trajectory.error_unit,
+    )
+    if "leader" in trajectory.outputs:
+        end = _horizon(trajectory)
+        lead = np.asarray(trajectory.outputs["leader"])[:end, 0]
+        t = np.asarray(trajectory.t)[:end]
+        for c, ax in enumerate(fig.axes[: lead.shape[1]]):
+            ax.plot(t, lead[:, c], color=LEADER_COLOUR, lw=1.2, ls="--", label="leader")
+        fig.axes[0].legend(loc="upper right", fontsize=7)
+    if task:
+        for c, ax in enumerate(fig.axes[:3]):
+            ax.set_ylabel(f"${'xyz'[c]}$ of $p_i - d_i$ [m]")
+    return fig
 
 
 def plot_torques(trajectory: Trajectory) -> Figure:
@@ -542,7 +601,11 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
     """Beyond the paper: consensus error (log), the switching signal under it, and V_i(t)."""
     _check(trajectory)
     t = np.asarray(trajectory.t)
-    err = np.asarray(trajectory.consensus_error())
+    # what the law agrees on, in its unit (the paper's consensus error in rad; frame
+    # positions in m for a task-space law), and the leader's tracking error with one
+    err = np.asarray(trajectory.agreement_error())
+    unit, task = trajectory.error_unit, trajectory.agreement_space == "task"
+    tracking = trajectory.tracking_error()
     g = np.asarray(trajectory.graph_index)
     # V_i for the adaptive controllers; the speeds |v_i| for the others (no Lyapunov record)
     adaptive = trajectory.has_lyapunov
@@ -553,14 +616,26 @@ def plot_convergence(trajectory: Trajectory) -> Figure:
         3, 1, figsize=(7.0, 7.0), sharex=True, gridspec_kw={"height_ratios": [3, 1, 3]}
     )
     ax = axes[0]
-    ax.semilogy(t, np.maximum(err, 1e-16), color="black", lw=1.2)
-    ax.axhline(1e-3, color="tab:red", lw=0.8, ls="--", label="$10^{-3}$ rad")
-    ttc = trajectory.time_to_consensus(1e-3)
+    named = "consensus error" if tracking is not None else "_error"  # a legend entry beside
+    ax.semilogy(t, np.maximum(err, 1e-16), color="black", lw=1.2, label=named)  # the other
+    if tracking is not None:
+        ax.semilogy(
+            t,
+            np.maximum(tracking, 1e-16),
+            color="tab:blue",
+            lw=1.0,
+            label="tracking error (from the leader)",
+        )
+    ax.axhline(1e-3, color="tab:red", lw=0.8, ls="--", label=f"$10^{{-3}}$ {unit}")
+    ttc = time_below(t, err, 1e-3)
     if ttc is not None:
         ax.axvline(
             ttc, color="tab:red", lw=0.8, ls=":", label=f"below $10^{{-3}}$ from $t$ = {ttc:.2f} s"
         )
-    ax.set_ylabel("$\\max_{i,j,k} |q_{i,k} - q_{j,k}|$ [rad]")
+    if task:
+        ax.set_ylabel("$\\max_{i,j} |(p_i - d_i) - (p_j - d_j)|$ [m]")
+    else:
+        ax.set_ylabel(f"$\\max_{{i,j,k}} |q_{{i,k}} - q_{{j,k}}|$ [{unit}]")
     decade_ticks(ax)
     ax.set_xlim(t[0], t[-1])
     last = "$V_i$" if adaptive else "speeds"
