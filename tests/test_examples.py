@@ -22,6 +22,7 @@ CASES = {
     "user_controller.py": (["--t-final", "0.5"], "your controller vs lagcons.PDConsensus"),
     "controller_comparison.py": (["--t-final", "0.5"], "controller_comparison.png"),
     "decay_rates.py": (["--t-final", "2.0", "--seeds", "1", "--dense", "5"], "fitted l2"),
+    "task_space_formation.py": (["--t-final", "0.2", "--only-file-law"], "formation error"),
 }
 
 
@@ -35,6 +36,7 @@ def test_every_example_is_listed_in_the_readme():
 
 
 SLOW = {
+    "task_space_formation.py",  # ~6 s: loads two UR5 and two panda with their base parameters
     "ur_fleet_consensus.py",  # ~8 s: loads and simulates six UR arms
     "controller_comparison.py",  # ~6 s: twelve runs (most on the per-robot path) and a figure
 }

@@ -96,6 +96,7 @@ class LeaderSignals:
                     value=smooth,
                     valid=f">= {need} continuous derivatives (Sine, SmoothStep, Spline, ...)",
                 )
+        self._trusted = bool(getattr(law, "trusted", False))
         self._t: float | None = None
         self._state: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._y = np.zeros((len(self.leaders), k))
@@ -113,6 +114,8 @@ class LeaderSignals:
         return self._state
 
     def _checked(self, value: Any, what: str) -> np.ndarray:
+        if self._trusted and type(value) is np.ndarray:  # lagcons's own laws, tested
+            return value
         arr = np.asarray(value, dtype=float)
         if arr.shape != (self.k,) or not np.isfinite(arr).all():
             raise ControllerError(

@@ -222,25 +222,28 @@ class Scenario:
         return ScenarioError(message, file=str(self.path), key=key, value=value, valid=valid)
 
     def build_topology(self) -> Topology:
-        """The topology (``FixedTopology``, ``SwitchingTopology`` or ``RandomSwitching``)."""
+        """The topology (``FixedTopology``, ``SwitchingTopology`` or ``RandomSwitching``),
+        with the ``[leader]``'s vertex n appended when the file has one."""
         from ..network.topology import FixedTopology, RandomSwitching, SwitchingTopology
 
         opts = self.topology_options
         try:
             if self.kind == "fixed":
-                return FixedTopology(self.graphs[0])
-            if self.kind == "schedule":
-                return SwitchingTopology(self.graphs, opts["switch_times"], opts["sequence"])
-            dwell = opts.get("dwell")
-            return RandomSwitching(
-                self.graphs,
-                period=opts.get("period", 0.05),
-                seed=opts.get("seed", 0),
-                dwell=None if dwell is None else tuple(dwell),
-            )
+                topology: Topology = FixedTopology(self.graphs[0])
+            elif self.kind == "schedule":
+                topology = SwitchingTopology(self.graphs, opts["switch_times"], opts["sequence"])
+            else:
+                dwell = opts.get("dwell")
+                topology = RandomSwitching(
+                    self.graphs,
+                    period=opts.get("period", 0.05),
+                    seed=opts.get("seed", 0),
+                    dwell=None if dwell is None else tuple(dwell),
+                )
         except LagconsError as exc:
             key = f"topology.{exc.argument}" if exc.argument else "topology"
             raise self._error(exc.message, key, exc.value, exc.valid) from exc
+        return self._leader_vertex(topology)
 
     def _switching_key(self) -> str:
         """The key that sets how often the topology switches."""
@@ -554,7 +557,7 @@ class Scenario:
         if self.leader is None:
             return topology
         from ..motions import MOTION_KINDS
-        from ..network.leader import Leader, with_leader
+        from ..network.leader import Leader
 
         lead = self.leader
         params = {k: lead[k] for k in _MOTION_PARAMS[lead["motion"]] if k in lead}
@@ -563,6 +566,16 @@ class Scenario:
             kwargs["leader"] = Leader(motion, name=lead.get("name", "leader"))
         except LagconsError as exc:
             raise self._error(exc.message, "leader", exc.value, exc.valid) from exc
+        return topology
+
+    def _leader_vertex(self, topology: Topology) -> Topology:
+        """``topology`` with the ``[leader]``'s vertex n and its receivers' edges (as is
+        without a leader)."""
+        if self.leader is None:
+            return topology
+        from ..network.leader import with_leader
+
+        lead = self.leader
         try:
             return with_leader(  # type: ignore[no-any-return]
                 topology,
