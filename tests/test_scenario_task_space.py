@@ -57,6 +57,7 @@ def write(tmp_path, text, name="s.toml"):
     return path
 
 
+@pytest.mark.slow
 def test_the_example_scenario_builds_unlike_robots_a_leader_and_the_placements():
     """task_space_formation.toml: robots of 6, 7 and 2 joints, the leader as vertex 6, the
     law's frames and offsets, and simulate's leader and base placements."""
@@ -145,6 +146,7 @@ def test_bad_issue21_keys_are_one_line_naming_the_key(tmp_path, case):
     assert "\n" not in str(info.value)
 
 
+@pytest.mark.slow
 def test_a_task_space_scenario_names_a_missing_or_unknown_frame(tmp_path):
     """A task kind without a frame, or a frame the robot lacks, names robots[k].frame."""
     text = EXAMPLE.read_text()

@@ -63,6 +63,7 @@ Q0 = np.array([[0.5, 1.0], [-0.5, 0.8], [0.0, 1.2]])
 LAWS = {"dynamic": lambda: lagcons.TaskSpaceDynamicFeedback(3.0, 30.0, 6.0, "tip")}
 
 
+@pytest.mark.slow
 def test_identical_arms_that_agree_on_their_tips_agree_on_their_joints(twins):
     """Identical arms on one base with the same elbow sign have one-to-one kinematics: the
     adaptive task-space law brings the tips together, hence the joints too (to 1e-6 rad),
@@ -114,6 +115,7 @@ def test_task_offsets_with_shifted_bases_give_the_shifted_run(twins):
     np.testing.assert_allclose(shifted.agreement_error(), plain.agreement_error(), atol=1e-12)
 
 
+@pytest.mark.slow
 def test_a_task_space_leader_at_rest_is_reached(twins):
     """A leader at rest at p_0 (in the arms' plane) brings every tip to p_0 + d_i."""
     p0 = np.array([1.2, 0.9, 0.4])
@@ -138,6 +140,7 @@ def test_a_task_space_leader_at_rest_is_reached(twins):
     assert "final tracking error (leader: rest)" in lagcons.format_summary(summary)
 
 
+@pytest.mark.slow
 def test_the_task_space_tracking_law_follows_a_constant_velocity_leader_exactly(twins):
     """A leader moving at constant velocity in the arms' plane: the task-space tracking law
     (known model) converges to zero error, the task-space dynamic feedback settles at a lag."""
@@ -295,6 +298,7 @@ def test_the_fleet_form_on_compiled_physics_equals_the_definition(unlike):
     assert_runs_equal(fast, ref)
 
 
+@pytest.mark.slow
 def test_the_run_figures_of_a_task_space_run_are_in_metres(twins, tmp_path):
     """save_run_figures on a task-space run with a leader: the convergence figure's error is
     the tips' distance [m] with the tracking error beside it, the positions figure plots
