@@ -26,6 +26,7 @@ CASES = {
         ["--only", "loss_pd", "--t-final", "0.3", "--seeds", "1", "--workers", "1"],
         "## loss_pd",
     ),
+    "task_space_formation.py": (["--t-final", "0.2", "--only-file-law"], "formation error"),
 }
 
 
@@ -39,6 +40,7 @@ def test_every_example_is_listed_in_the_readme():
 
 
 SLOW = {
+    "task_space_formation.py",  # ~6 s: loads two UR5 and two panda with their base parameters
     "ur_fleet_consensus.py",  # ~8 s: loads and simulates six UR arms
     "controller_comparison.py",  # ~6 s: twelve runs (most on the per-robot path) and a figure
     "network_limits.py",  # ~15 s: a study of 25 short runs on a local Dask cluster

@@ -197,7 +197,7 @@ def test_bernoulli_loss_probability_is_a_study_key(tmp_path):
         ("", '[delays.edges]\n"1,0" = -0.1\n', "delays.edges.1,0", "negative"),
         ("", '[delays.edges]\n"0,1" = 0.1\n', "delays", "no graph of the topology has"),
         ("", '[delays.edges]\n"1,0" = 0.001\n', "delays", "shorter than dt"),
-        ("delays = [[0, 1], [1, 0]]", "", "delays", "2 x 2 matrix"),
+        ("delays = [[0, 1], [1, 0]]", "", "delays", "2 x 2 matrix for 3 robots"),
         ("", "[communication]\njitter = 0.01\n", "communication.period", "needs a period"),
         ("", "[communication]\nperiod = 0.02\njitter = 0.03\n", "communication", "jitter"),
         ("", "[communication]\nperiod = 0.001\n", "communication", "less than the step"),
@@ -324,6 +324,9 @@ def test_summary_figures_and_page_name_the_network(tmp_path):
     assert how == "recorded" and held.shape == traj.t.shape
     fig = plot_link(traj)
     assert len(fig.axes) == 2 and "lost" in fig.axes[0].get_title()
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
     with pytest.raises(lagcons.LagconsError, match="not an edge of the run's graphs"):
         plot_link(traj, (0, 1))
     # a continuous constant delay: y_j(t - T) read from the record, exactly the shifted

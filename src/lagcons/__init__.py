@@ -157,3 +157,24 @@ __all__ += [
 from .study import load_run_trajectory, load_study, read_study, run_study  # noqa: E402
 
 __all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]
+# --- leaders, formations, task space (issue 21) ---
+from . import motions  # noqa: E402
+from .control.formation import Offsets  # noqa: E402
+from .control.task_pd import TaskSpacePD  # noqa: E402
+from .control.task_space import TaskSpaceDynamicFeedback  # noqa: E402
+from .control.task_tracking import TaskSpaceTracking  # noqa: E402
+from .control.tracking import DistributedTracking  # noqa: E402
+from .errors import AssumptionWarning  # noqa: E402
+from .network.leader import Leader, with_leader  # noqa: E402
+
+__all__ += [
+    "AssumptionWarning",
+    "motions",
+    "Leader",
+    "with_leader",
+    "Offsets",
+    "DistributedTracking",
+    "TaskSpaceDynamicFeedback",
+    "TaskSpacePD",
+    "TaskSpaceTracking",
+]

@@ -155,6 +155,8 @@ class LoopSpec:
     ``control_period`` the sampled-data controller's period h [s] (None: continuous);
     ``t_final`` the horizon [s]; ``external_torque`` and ``initial_history`` (see
     :func:`lagcons.simulate`); ``threads`` the compiled kernel's (None: the cores).
+    ``leaders`` the leader vertices (:class:`lagcons.Leader`, vertices n, n + 1, ... of
+    every graph and of ``delays``, which are then (n + L, n + L)).
     """
 
     fleet: Fleet
@@ -168,6 +170,7 @@ class LoopSpec:
     events: Any = None
     control_period: float | None = None
     t_final: float = 0.0
+    leaders: tuple[Any, ...] = ()
 
 
 @runtime_checkable

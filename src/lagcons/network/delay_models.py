@@ -362,12 +362,9 @@ def delay_model_from_dict(doc: Mapping[str, Any]) -> DelayModel:
         p for p, v in params.items() if v.default is inspect.Parameter.empty and p not in doc
     ]
     if unknown or missing:
-        what = (
-            f"does not take {', '.join(unknown)}" if unknown else f"needs {', '.join(missing)}"
-        )
+        what = f"does not take {', '.join(unknown)}" if unknown else f"needs {', '.join(missing)}"
         raise DelayError(
-            f"a {kind} delay {what} (its settings: {', '.join(takes)}); see lagcons."
-            f"{cls.__name__}",
+            f"a {kind} delay {what} (its settings: {', '.join(takes)}); see lagcons.{cls.__name__}",
             value=unknown or sorted(doc),
             valid=takes,
         )

@@ -98,10 +98,12 @@ class NetworkSettings:
     control_period: float | None = None
 
 
-def parse_network(r: _Reader, doc: Mapping[str, Any], vertices: int) -> NetworkSettings:
+def parse_network(
+    r: _Reader, doc: Mapping[str, Any], vertices: int, *, leader: bool = False
+) -> NetworkSettings:
     """Read the network keys of a scenario ``doc`` whose graphs have ``vertices`` vertices
-    (the robots, and a leader when there is one)."""
-    delays = _parse_delays(r, doc["delays"], vertices) if "delays" in doc else None
+    (the robots, and with ``leader`` the leader, vertex n)."""
+    delays = _parse_delays(r, doc["delays"], vertices, leader) if "delays" in doc else None
     communication = (
         _parse_communication(r, doc["communication"], vertices) if "communication" in doc else None
     )
@@ -111,12 +113,13 @@ def parse_network(r: _Reader, doc: Mapping[str, Any], vertices: int) -> NetworkS
     return NetworkSettings(delays, communication, control_period)
 
 
-def _parse_delays(r: _Reader, d: Any, n: int) -> Any:
+def _parse_delays(r: _Reader, d: Any, n: int, leader: bool) -> Any:
     if isinstance(d, list):
         rows = r.matrix(d, "delays")
         if len(rows) != n or len(rows[0]) != n:
+            whom = f"{n - 1} robots and the leader (vertex n)" if leader else f"{n} robots"
             r.error(
-                f"a {len(rows)} x {len(rows[0])} matrix for {n} graph vertices",
+                f"a {len(rows)} x {len(rows[0])} matrix for {whom}",
                 "delays",
                 d,
                 f"an {n} x {n} matrix",

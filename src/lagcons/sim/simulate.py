@@ -33,6 +33,7 @@ from ..loops.messages import Events, build_events
 from ..loops.protocol import ClosedLoop, ExternalTorque, InitialHistory, LoopSpec
 from ..network.communication import MAX_MESSAGES, Communication, MessagePlan
 from ..network.delay_models import EdgeDelays, edge_delays
+from ..network.leader import Leader, check_leaders, leader_tuple
 from . import budget
 from .integrator import integrate
 from .progress import Progress, progress_callback
@@ -73,6 +74,8 @@ def simulate(
     communication: Communication | None = None,
     control_period: float | None = None,
     batched: bool | None = None,
+    leader: Leader | Sequence[Leader] | None = None,
+    base_placements: npt.ArrayLike | None = None,
 ) -> Trajectory:
     """Simulate the fleet under a consensus law on a switching, delayed network.
 
@@ -146,6 +149,15 @@ def simulate(
         implementation: zero-order hold, forward Euler for the controller state).
     batched:
         Deprecated: ``batched=False`` is ``backend="per_robot"``.
+    leader:
+        A :class:`lagcons.Leader` (a prescribed motion that never listens), vertex n of
+        the topology (whose graphs then have n + 1 vertices, ``lagcons.with_leader``) and
+        of ``delays``; every robot must hear it through the union of the graphs. Runs on
+        the numpy paths; the trajectory records its coordinates as output ``"leader"``.
+    base_placements:
+        (n, 4, 4) where the robots' bases stand in the world [m] (the frames of a
+        task-space law are in the world); default every base at the origin. A
+        :class:`lagcons.Fleet` carries its own (giving both is an error).
 
     Returns
     -------
@@ -160,10 +172,12 @@ def simulate(
         When the state becomes non-finite or explodes; names the time and robot.
     """
     backend = _deprecated_batched(batched, backend)
-    fleet = robots if isinstance(robots, Fleet) else Fleet(_robot_list(robots))
+    fleet = _fleet(robots, base_placements)
     _check_controller(controller, fleet)
     n = fleet.n
-    topology = _as_topology(topology, n)
+    leaders = leader_tuple(leader)  # leader vertices n, n + 1, ... (network/leader.py)
+    topology = _as_topology(topology, n, counted=not leaders)
+    check_leaders(topology, n, leaders)
     t_final = positive_number(t_final, "t_final", unit="s")
     dt = positive_number(dt, "dt", unit="s")
     _check_options(record_every, step_check, threads)
@@ -192,6 +206,7 @@ def simulate(
         events=events,
         control_period=period,
         t_final=t_final,
+        leaders=leaders,
     )
     loop = build_loop(controller, spec, backend)
     limits = check_step_size(list(fleet.robots), loop.stiffness(), dt, step_check)
@@ -245,6 +260,7 @@ def simulate(
         "communication": None if plan is None else _communication_record(communication, plan, n),
         "control_period": period,
         "robots": list(fleet.names),
+        "leaders": [lead.to_dict() for lead in leaders],
         "step_limit": float(limits.min()),
         "theta_hat0": (
             theta_hat0 if isinstance(theta_hat0, str) or theta_hat0 is None else "given"
@@ -273,6 +289,20 @@ def _deprecated_batched(batched: bool | None, backend: Any) -> Any:
             valid="backend='per_robot' (or 'auto') with batched=False",
         )
     return "per_robot"
+
+
+def _fleet(robots: Any, base_placements: Any) -> Fleet:
+    """``robots`` as a Fleet (with ``base_placements``; a Fleet keeps its own)."""
+    if not isinstance(robots, Fleet):
+        return Fleet(_robot_list(robots), base_placements=base_placements)
+    if base_placements is not None:
+        raise InvalidArgumentError(
+            "base_placements given with a lagcons.Fleet, which has its own: give the robots "
+            "as a list, or build the Fleet with base_placements",
+            value="base_placements",
+            valid="base_placements=None with a Fleet",
+        )
+    return robots
 
 
 def _robot_list(robots: Any) -> list[Any]:
@@ -332,7 +362,9 @@ def _check_options(record_every: Any, step_check: Any, threads: Any) -> None:
         )
 
 
-def _as_topology(topology: Any, n: int) -> Topology:
+def _as_topology(topology: Any, n: int, counted: bool = True) -> Topology:
+    """``topology`` as a Topology (a Digraph becomes a FixedTopology) on n vertices (its
+    vertex count is checked elsewhere when not ``counted``: with leaders)."""
     from ..network.graph import Digraph
     from ..network.topology import FixedTopology
 
@@ -345,7 +377,7 @@ def _as_topology(topology: Any, n: int) -> Topology:
             value=topology,
             valid="a lagcons topology",
         )
-    if topology.n != n:
+    if counted and topology.n != n:
         raise TopologyError(
             f"the topology has {plural(topology.n, 'vertex', 'vertices')} but the fleet has "
             f"{plural(n, 'robot')}",

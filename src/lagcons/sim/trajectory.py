@@ -44,8 +44,9 @@ class Trajectory:
         controller has ``("z", (m,) * n)`` then ``("theta_hat", (p_i, ...))``.
         :meth:`state` returns a part by name.
     graph_index: (N,) index of the graph active on [t_k, next switch).
-    graph_adjacency: (K, n, n) adjacency matrices of the topology's graphs;
-        w_ij > 0 means robot i receives from robot j.
+    graph_adjacency: (K, n + L, n + L) adjacency matrices of the topology's graphs
+        (L leader vertices last, :attr:`n_leaders`); w_ij > 0 means robot i receives
+        from vertex j.
     robot_names: (n,) names.
     outputs: other per-robot quantities the controller recorded, by name,
         each (N, n, ...): the adaptive controllers record ``"s"`` (N, n, m)
@@ -104,7 +105,14 @@ class Trajectory:
         R = sum(sum(sizes) for _, sizes in self.state_layout)
         _shape("x", self.x, (N, R), "N R")
         _shape("graph_index", self.graph_index, (N,), "N")
-        _shape("graph_adjacency", self.graph_adjacency, (None, n, n), "K n n")
+        adj = _shape("graph_adjacency", self.graph_adjacency, (None, None, None), "K V V")
+        if adj[1] != adj[2] or adj[1] < n:
+            raise ShapeError(
+                f"graph_adjacency has shape {adj}, expected (K, V, V) with V = n + L >= n = {n} "
+                "(the robots, then the leaders)",
+                value=adj,
+                valid=(None, n, n),
+            )
         for name, a in self.outputs.items():
             if a.ndim < 2 or a.shape[:2] != (N, n):
                 raise ShapeError(
@@ -132,6 +140,11 @@ class Trajectory:
     def n_robots(self) -> int:
         """n."""
         return int(self.q.shape[1])
+
+    @property
+    def n_leaders(self) -> int:
+        """L, the leader vertices of the network (the last ones of ``graph_adjacency``)."""
+        return int(self.graph_adjacency.shape[1]) - self.n_robots
 
     @property
     def dof(self) -> int:
@@ -267,13 +280,39 @@ class Trajectory:
 
         ``None`` when it is not below ``tol`` at the end.
         """
-        err = self.consensus_error()
-        above = np.flatnonzero(err >= tol)
-        if above.size == 0:
-            return float(self.t[0])
-        if above[-1] == err.size - 1:
-            return None
-        return float(self.t[above[-1] + 1])
+        from .objective import time_below
+
+        return time_below(self.t, self.consensus_error(), tol)
+
+    # -- what the run agrees on: leaders, formations, task space (sim/objective.py) ------
+    @property
+    def agreement_space(self) -> str:
+        """``"joint"`` (the law agrees on q_i - b_i) or ``"task"`` (on frame positions)."""
+        from .objective import agreement_space
+
+        return agreement_space(self)[0]
+
+    @property
+    def error_unit(self) -> str:
+        """The unit of :meth:`agreement_error` and :meth:`tracking_error`: "rad" or "m"."""
+        from .objective import agreement_space
+
+        return agreement_space(self)[1]
+
+    def agreement_error(self) -> np.ndarray:
+        """(N,) how far the robots are from agreement on what the law agrees on [rad or m]:
+        :meth:`consensus_error` for a joint-space run without offsets; on q_i - b_i with
+        offsets; the largest distance between the x_i = p_i - d_i in task space."""
+        from .objective import agreement_error
+
+        return agreement_error(self)
+
+    def tracking_error(self) -> np.ndarray | None:
+        """(N,) the largest distance of a robot's x_i from the leader [rad or m], or None
+        when the run has no leader."""
+        from .objective import tracking_error
+
+        return tracking_error(self)
 
     @property
     def has_lyapunov(self) -> bool:
