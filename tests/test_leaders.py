@@ -37,7 +37,8 @@ MOTIONS = [
 @pytest.mark.parametrize("motion", MOTIONS, ids=lambda m: m.kind)
 def test_a_motion_returns_its_own_derivatives(motion):
     """x' and x'' of every shipped motion are the central differences of x and x' (to
-    1e-8), and the declared acceleration bound is the largest |x''| on a fine grid."""
+    1e-8), the declared acceleration bound is the largest |x''| on a fine grid, and
+    at_times (the compiled kernel's stage times at once) gives what at gives at each."""
     h = 1e-5
     for t in (0.05, 0.31, 1.1, 2.7, 3.7, 5.0):
         x, v, a = motion.at(t)
@@ -51,6 +52,12 @@ def test_a_motion_returns_its_own_derivatives(motion):
     assert np.all(bound >= peak - 1e-12) and np.allclose(bound, peak, rtol=1e-5, atol=1e-12)
     np.testing.assert_allclose(motion.sample(grid[::4000]), [motion.at(t)[0] for t in grid[::4000]])
     assert motion_from_dict(motion.to_dict()).to_dict() == motion.to_dict()
+    times = np.array([-0.5, 0.0, 0.3, 1.0, 2.5, 4.0, 7.0])  # before, at and past the ends
+    at_once = motion.at_times(times)
+    for part in range(3):
+        each = np.array([motion.at(float(t))[part] for t in times])
+        assert at_once[part].shape == each.shape
+        np.testing.assert_allclose(at_once[part], each, rtol=1e-15, atol=1e-15)
 
 
 def test_the_spline_passes_through_its_samples_and_rests_at_both_ends():

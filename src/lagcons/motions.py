@@ -97,6 +97,16 @@ class Motion(ABC):
         """x at each time, (N, d)."""
         return np.array([self.at(float(t))[0] for t in np.asarray(times, dtype=float)])
 
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(x, x', x'') at each of N times [s], each (N, d): what :meth:`at` gives at each
+        (the shipped motions evaluate all the times at once; the compiled kernel asks for
+        the stage times of a chunk of steps)."""
+        t = np.asarray(times, dtype=float).reshape(-1)
+        out = np.empty((3, t.size, self.dim))
+        for row, tk in enumerate(t.tolist()):
+            out[:, row] = self.at(tk)
+        return out[0], out[1], out[2]
+
     def acceleration_bound(self) -> np.ndarray | None:
         """sup over t >= 0 of |x''_c(t)| for each coordinate c, (d,), or None when the
         motion cannot say."""
@@ -132,6 +142,11 @@ class Hold(Motion):
         zero = np.zeros(self.dim)
         return self.position.copy(), zero, zero.copy()
 
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        count = np.asarray(times, dtype=float).size
+        zero = np.zeros((count, self.dim))
+        return np.tile(self.position, (count, 1)), zero, zero.copy()
+
     def acceleration_bound(self) -> np.ndarray:
         return np.zeros(self.dim)
 
@@ -161,6 +176,11 @@ class ConstantVelocity(Motion):
     def sample(self, times: npt.ArrayLike) -> np.ndarray:
         t = np.asarray(times, dtype=float)[:, None]
         return self.start + self.velocity * t
+
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(times, dtype=float).reshape(-1, 1)
+        x = self.start + self.velocity * t
+        return x, np.tile(self.velocity, (t.shape[0], 1)), np.zeros_like(x)
 
     def acceleration_bound(self) -> np.ndarray:
         return np.zeros(self.dim)
@@ -203,6 +223,12 @@ class Sine(Motion):
         t = np.asarray(times, dtype=float)[:, None]
         return self.center + self.amplitude * np.sin(self._w * t + self.phase)
 
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        arg = self._w * np.asarray(times, dtype=float).reshape(-1, 1) + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        a = self.amplitude
+        return self.center + a * s, a * self._w * c, -a * self._w**2 * s
+
     def acceleration_bound(self) -> np.ndarray:
         return np.abs(self.amplitude) * self._w**2
 
@@ -241,6 +267,15 @@ class SmoothStep(Motion):
 
     def at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         u = min(max((t - self.t0) / self.duration, 0.0), 1.0)
+        s = u**3 * (10.0 + u * (-15.0 + 6.0 * u))
+        ds = 30.0 * u**2 * (1.0 - u) ** 2 / self.duration
+        dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / self.duration**2
+        delta = self.stop - self.start
+        return self.start + s * delta, ds * delta, dds * delta
+
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(times, dtype=float).reshape(-1, 1)
+        u = np.minimum(np.maximum((t - self.t0) / self.duration, 0.0), 1.0)
         s = u**3 * (10.0 + u * (-15.0 + 6.0 * u))
         ds = 30.0 * u**2 * (1.0 - u) ** 2 / self.duration
         dds = 60.0 * u * (1.0 - u) * (1.0 - 2.0 * u) / self.duration**2
@@ -395,6 +430,17 @@ class Spline(Motion):
             np.asarray(self._d1(t), dtype=float),
             np.asarray(self._d2(t), dtype=float),
         )
+
+    def at_times(self, times: npt.ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        t = np.asarray(times, dtype=float).reshape(-1)
+        x = np.asarray(self._spline(t), dtype=float).reshape(t.size, self.dim)
+        dx = np.asarray(self._d1(t), dtype=float).reshape(t.size, self.dim)
+        ddx = np.asarray(self._d2(t), dtype=float).reshape(t.size, self.dim)
+        before, after = t <= self.times[0], t >= self.times[-1]
+        x[before], x[after] = self.positions[0], self.positions[-1]
+        dx[before | after] = 0.0
+        ddx[before | after] = 0.0
+        return x, dx, ddx
 
     def acceleration_bound(self) -> np.ndarray:
         """Exact: |x''| peaks at a knot or where x''' = 0 inside a piece (a quadratic)."""
