@@ -357,8 +357,9 @@ def test_a_leader_on_time_varying_delays_and_sampled_control_agrees_on_its_paths
     fleet, paper_topology
 ):
     """A leader behind sinusoidal delays (its edges' too), and under a sampled-data
-    controller: the fleet form equals the per-robot definition to 1e-12; a leader with
-    sampled communication is refused in one line."""
+    controller: the fleet form equals the per-robot definition to 1e-12 and records
+    q_0(t) at every sample's t; a leader with sampled communication is refused in one
+    line."""
     topo = lagcons.with_leader(paper_topology, receivers=[0, 4])
     leader = lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 1.5))
     ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
@@ -371,6 +372,9 @@ def test_a_leader_on_time_varying_delays_and_sampled_control_agrees_on_its_paths
         fast = lagcons.simulate(fleet, ctrl, topo, q0, **kw)
         ref = lagcons.simulate(fleet, ctrl, topo, q0, backend="per_robot", **kw)
         assert_runs_equal(fast, ref)
+        # the leader is recorded where the sample is (not at the held controller's sample)
+        q_0 = np.array([leader.at(t)[0] for t in ref.t])
+        np.testing.assert_allclose(ref.outputs["leader"][:, 0], q_0, rtol=0, atol=1e-15)
     sampled = lagcons.Communication(lagcons.Transmission(0.01))
     with pytest.raises(lagcons.LagconsError, match="sampled communication") as info:
         lagcons.simulate(

@@ -16,7 +16,14 @@ robots', so a delayed leader is read exactly like a delayed robot. Before t = 0 
 leader's history is its signal at t = 0 (as a robot's is y(0) by default).
 
 The law's output ``"leader"`` (n, d) records the leader's coordinates q_0(t) on every
-robot's row (the target of robot i is q_0(t) plus its formation offset).
+robot's row at the time of the last stage (the target of robot i is q_0(t) plus its
+formation offset).
+
+The compiled kernel runs the same network for the shipped joint-space laws
+(:class:`~lagcons.loops.compiled.CompiledLoop`): the motions are evaluated here, in
+Python, at the stage times of each chunk of steps, and the law's leader signal in C++.
+Both refuse a leader with sampled communication (:func:`refuse_sampled_communication`)
+and check its motion against the law (:func:`check_leader_motions`).
 """
 
 from __future__ import annotations
@@ -39,7 +46,14 @@ if TYPE_CHECKING:  # pragma: no cover
     from ..control.batched import FleetController
     from ..fleet import Fleet
 
-__all__ = ["LeaderLoop", "LeaderSignals", "numpy_loop", "robots_only"]
+__all__ = [
+    "LeaderLoop",
+    "LeaderSignals",
+    "check_leader_motions",
+    "numpy_loop",
+    "refuse_sampled_communication",
+    "robots_only",
+]
 
 
 def numpy_loop(spec: LoopSpec, law: FleetController, backend: str = "numpy") -> NumpyLoop:
@@ -61,41 +75,55 @@ def robots_only(spec: LoopSpec) -> LoopSpec:
     )
 
 
-class LeaderSignals:
-    """The leaders' motions and what the law makes of them at time t, cached by t.
+def refuse_sampled_communication(spec: LoopSpec) -> None:
+    """A leader with sampled communication is not built: one line (every backend)."""
+    if spec.leaders and spec.messages is not None:
+        raise InvalidArgumentError(
+            "a leader with sampled communication (simulate(communication=...)) is not "
+            "built yet: leaders send continuously (constant or time-varying delays)",
+            value="communication",
+            valid="communication=None with a leader",
+        )
 
-    Checks each leader against the law: its motion has the coordinates the law reads
+
+def check_leader_motions(law: FleetController, fleet: Fleet, leaders: Sequence[Any]) -> None:
+    """Check each leader against the law: its motion has the coordinates the law reads
     (``law.leader_size``) and is smooth enough (``law.leader_smoothness`` continuous
-    derivatives); one line naming the leader, the law and both values otherwise.
-    """
+    derivatives); one line naming the leader, the law and both values otherwise."""
+    # the law's own name (a shipped law's fleet form keeps it as .law, a per-robot
+    # law adapted as .controller)
+    name = type(getattr(law, "law", getattr(law, "controller", law))).__name__
+    size = int(law.leader_size(fleet))
+    need = int(getattr(law, "leader_smoothness", 2))
+    for leader in leaders:
+        motion = leader.motion
+        if motion.dim != size:
+            raise ControllerError(
+                f"leader {leader.name!r} moves {plural(motion.dim, 'coordinate')} but "
+                f"{name} reads {size}: "
+                + ("the joint positions [rad]" if law.space == "joint" else "a position [m]"),
+                value=motion.dim,
+                valid=size,
+            )
+        smooth = motion.continuous_derivatives
+        if smooth < need:
+            shown = "all" if smooth == math.inf else int(smooth)
+            raise ControllerError(
+                f"leader {leader.name!r} ({motion.describe()}) has {shown} continuous "
+                f"derivatives; {name} needs {need} (its signal reads q_0' and the delay "
+                "history and reference accelerations its rate): not smooth enough",
+                value=smooth,
+                valid=f">= {need} continuous derivatives (Sine, SmoothStep, Spline, ...)",
+            )
+
+
+class LeaderSignals:
+    """The leaders' motions and what the law makes of them at time t, cached by t
+    (the leaders checked against the law: :func:`check_leader_motions`)."""
 
     def __init__(self, law: FleetController, fleet: Fleet, leaders: Sequence[Any], k: int) -> None:
         self.law, self.fleet, self.leaders, self.k = law, fleet, tuple(leaders), k
-        # the law's own name (a shipped law's fleet form keeps it as .law, a per-robot
-        # law adapted as .controller)
-        name = type(getattr(law, "law", getattr(law, "controller", law))).__name__
-        size = int(law.leader_size(fleet))
-        need = int(getattr(law, "leader_smoothness", 2))
-        for leader in self.leaders:
-            motion = leader.motion
-            if motion.dim != size:
-                raise ControllerError(
-                    f"leader {leader.name!r} moves {plural(motion.dim, 'coordinate')} but "
-                    f"{name} reads {size}: "
-                    + ("the joint positions [rad]" if law.space == "joint" else "a position [m]"),
-                    value=motion.dim,
-                    valid=size,
-                )
-            smooth = motion.continuous_derivatives
-            if smooth < need:
-                shown = "all" if smooth == math.inf else int(smooth)
-                raise ControllerError(
-                    f"leader {leader.name!r} ({motion.describe()}) has {shown} continuous "
-                    f"derivatives; {name} needs {need} (its signal reads q_0' and the delay "
-                    "history and reference accelerations its rate): not smooth enough",
-                    value=smooth,
-                    valid=f">= {need} continuous derivatives (Sine, SmoothStep, Spline, ...)",
-                )
+        check_leader_motions(law, fleet, self.leaders)
         self._trusted = bool(getattr(law, "trusted", False))
         self._t: float | None = None
         self._state: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
@@ -204,14 +232,9 @@ class LeaderLoop(NumpyLoop):
     """The numpy loop of ``law`` on a network with leader vertices (module docstring)."""
 
     def __init__(self, spec: LoopSpec, law: FleetController, backend: str = "numpy") -> None:
-        if spec.messages is not None:
-            raise InvalidArgumentError(
-                "a leader with sampled communication (simulate(communication=...)) is not "
-                "built yet: leaders send continuously (constant or time-varying delays)",
-                value="communication",
-                valid="communication=None with a leader",
-            )
+        refuse_sampled_communication(spec)
         super().__init__(robots_only(spec), law, backend)
+        self._stage_t = 0.0
         self.spec = spec
         fleet = spec.fleet
         n, n_leaders = fleet.n, len(spec.leaders)
@@ -240,9 +263,14 @@ class LeaderLoop(NumpyLoop):
 
         return full
 
+    def _stage(self, t: float, graph: int, views: tuple[np.ndarray, ...]) -> None:
+        self._stage_t = t
+        super()._stage(t, graph, views)
+
     def outputs(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """The law's outputs and ``"leader"``: q_0(t) (n, d) on every robot's row."""
+        """The law's outputs and ``"leader"``: q_0(t) (n, d) on every robot's row, t the
+        last stage's time (a sampled-data controller's outputs are those of its sample)."""
         out = super().outputs(x)
-        q0 = self.leader_signals.coordinates(self._t)[0]
+        q0 = self.leader_signals.coordinates(self._stage_t)[0]
         out["leader"] = np.broadcast_to(q0, (self.fleet.n, q0.size)).copy()
         return out
