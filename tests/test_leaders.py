@@ -20,7 +20,7 @@ from lagcons.motions import (
     Spline,
     motion_from_dict,
 )
-from law_scenarios import assert_runs_equal
+from law_scenarios import assert_relative, assert_runs_equal
 
 needs_kernel = pytest.mark.skipif(not kernel.available(), reason=kernel.missing() or "built")
 
@@ -276,7 +276,7 @@ LAWS = {
 def test_every_law_with_a_leader_agrees_on_its_paths(fleet, paper_topology, law, delays):
     """With a sine leader on the paper's switching graphs (and delays of several sizes,
     the leader's edges delayed too), the fleet form and the per-robot definition record
-    the same run to 1e-12 relative; auto runs it on numpy."""
+    the same run to 1e-12 relative."""
     topo = lagcons.with_leader(paper_topology, receivers=[0, 4], graphs=[0, 2])
     d = None
     if delays:
@@ -286,35 +286,118 @@ def test_every_law_with_a_leader_agrees_on_its_paths(fleet, paper_topology, law,
         t_final=0.4, dt=0.001 if law == "static" else 0.005, delays=d, leader=leader, progress=False
     )
     ctrl = LAWS[law](fleet)
-    fast = lagcons.simulate(fleet, ctrl, topo, lagcons.paper_initial_positions(), **kw)
-    ref = lagcons.simulate(
-        fleet, ctrl, topo, lagcons.paper_initial_positions(), backend="per_robot", **kw
-    )
+    q0 = lagcons.paper_initial_positions()
+    fast = lagcons.simulate(fleet, ctrl, topo, q0, backend="numpy", **kw)
+    ref = lagcons.simulate(fleet, ctrl, topo, q0, backend="per_robot", **kw)
     assert fast.settings["backend"] == "numpy" and fast.n_leaders == 1
     assert_runs_equal(fast, ref)
     assert fast.settings["leaders"][0]["motion"]["kind"] == "sine"
 
 
+#: the leader's motions of the compiled comparisons
+COMPILED_MOTIONS = {
+    "rest": Hold([0.3, -0.2]),
+    "constant-velocity": ConstantVelocity([0.3, -0.2], [0.1, -0.05]),
+    "sine": Sine([0.2, -0.1], [0.3, 0.2], 1.5, phase=[0.0, 0.7]),
+}
+
+
+def _delay_matrix():
+    d = np.random.default_rng(0).choice([0.0, 0.02, 0.05], size=(7, 7))
+    d[0, 6], d[3, 6] = 0.02, 0.0
+    return d
+
+
+#: the networks of the compiled comparisons (simulate keywords)
+COMPILED_NETWORKS = {
+    "undelayed": {},
+    # delays of several sizes and zero; robot 0 hears the leader 20 ms late, robot 3 at once
+    "delays": {"delays": _delay_matrix()},
+    "varying-delays": {"delays": lagcons.SinusoidalDelay(0.04, 0.02, 0.3, phase=0.4)},
+    "control-period": {"control_period": 0.004},
+    "control-period-delays": {"control_period": 0.004, "delays": 0.02},
+}
+
+
 @needs_kernel
-def test_the_compiled_kernel_refuses_a_leader_in_one_line(fleet, paper_topology):
-    """backend='compiled' with a leader is one line saying the kernel has no leader
-    vertices yet."""
+@pytest.mark.parametrize("network", list(COMPILED_NETWORKS))
+@pytest.mark.parametrize("motion", list(COMPILED_MOTIONS))
+@pytest.mark.parametrize("law", list(LAWS))
+def test_compiled_with_a_leader_equals_numpy(fleet, paper_topology, law, motion, network):
+    """backend='compiled' with a leader (at rest, at constant velocity, on a sine; heard in
+    two of the three switching graphs) records the numpy run (LeaderLoop) to 1e-12
+    relative, leader output included: undelayed, behind constant delays of several sizes,
+    behind sinusoidal delays, and under a sampled-data controller (with and without
+    delays); auto runs it compiled."""
+    topo = lagcons.with_leader(paper_topology, receivers=[0, 3], graphs=[0, 2])
+    kw = dict(COMPILED_NETWORKS[network])
+    dt = 0.001 if law == "static" else 0.002
+    if "control_period" in kw and law == "static":  # held torques need a short period
+        kw["control_period"] = 0.001
+    kw.update(t_final=0.3, dt=dt, leader=lagcons.Leader(COMPILED_MOTIONS[motion]))
+    ctrl = LAWS[law](fleet)
+    q0 = lagcons.paper_initial_positions()
+    fast = lagcons.simulate(fleet, ctrl, topo, q0, progress=False, **kw)
+    ref = lagcons.simulate(fleet, ctrl, topo, q0, backend="numpy", progress=False, **kw)
+    assert (fast.settings["backend"], ref.settings["backend"]) == ("compiled", "numpy")
+    assert_runs_equal(fast, ref)
+    q_0 = np.array([COMPILED_MOTIONS[motion].at(t)[0] for t in fast.t])
+    np.testing.assert_allclose(fast.outputs["leader"], np.repeat(q_0[:, None], 6, axis=1))
+    assert np.abs(fast.q[-1] - fast.q[0]).max() > 1e-3  # the robots did move
+
+
+@needs_kernel
+@pytest.mark.parametrize("law", list(LAWS))
+def test_a_compiled_stage_and_step_with_a_leader_equal_numpy(fleet, law):
+    """One derivative, its outputs, the history's sample and one public rk4_step of the
+    compiled loop with a delayed leader equal the numpy LeaderLoop's at a random state."""
+    from lagcons.sim.integrator import rk4_step
+    from lagcons.testing import closed_loop
+
+    graphs = [lagcons.with_leader(g, receivers=[0, 4]) for g in lagcons.paper_graphs()]
+    leader = lagcons.Leader(Sine([0.2, -0.1], [0.3, 0.2], 1.5))
+    delays = np.full((7, 7), 0.03)
+    delays[:, 6] = 0.01  # the leader's edges their own delay
+    loops = [
+        closed_loop(fleet, LAWS[law](fleet), graphs, backend=b, delays=delays, leader=leader)
+        for b in ("compiled", "numpy")
+    ]
+    x = np.random.default_rng(7).standard_normal(loops[1].layout.size) * 0.5
+    for loop in loops:
+        loop.start_network(loop.signal_of(x))
+    for t in (0.0, 0.02, 0.04):  # three samples, then the stage reads the delayed leader
+        dx = [loop.derivative(t, x, 0) for loop in loops]
+        for loop, d in zip(loops, dx):
+            loop.push_history(t, x, d, None)
+    for g in range(3):
+        fast, ref = (loop.derivative(0.05, x, g) for loop in loops)
+        assert_relative(fast, ref, what="x'")
+        for name, value in loops[1].outputs(x).items():
+            assert_relative(loops[0].outputs(x)[name], value, what=name)
+        steps = [rk4_step(loop, 0.05, x, 0.004, g) for loop in loops]
+        assert_relative(steps[0], steps[1], what="rk4")
+
+
+@pytest.mark.parametrize("backend", ["auto", "compiled", "numpy"])
+def test_a_leader_with_sampled_communication_is_refused_in_one_line(fleet, paper_topology, backend):
+    """Sampled communication with a leader is not built: one line saying so, on the
+    compiled kernel as on numpy."""
+    if backend == "compiled" and not kernel.available():
+        pytest.skip(kernel.missing())
     topo = lagcons.with_leader(paper_topology, receivers=[0])
-    ctrl = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
-    with pytest.raises(
-        lagcons.InvalidArgumentError, match="the compiled kernel has no leader vertices yet"
-    ) as info:
+    with pytest.raises(lagcons.InvalidArgumentError, match="sampled communication") as info:
         lagcons.simulate(
             fleet,
-            ctrl,
+            lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0),
             topo,
             lagcons.paper_initial_positions(),
-            t_final=0.01,
+            t_final=0.02,
             leader=lagcons.Leader(Hold([0, 0])),
-            backend="compiled",
+            communication=lagcons.Communication(lagcons.Transmission(0.01)),
+            backend=backend,
             **KW,
         )
-    assert "\n" not in str(info.value)
+    assert "\n" not in str(info.value) and "not built yet" in str(info.value)
 
 
 class FleetPD(lagcons.FleetController):

@@ -55,7 +55,18 @@ inline void bind_loop(py::module_& mod) {
             c.set_threads(slots);
           },
           py::arg("threads"))
-      .def("set_delays", &ClosedLoop::set_delays, py::arg("values"), py::arg("robots"),
+      .def(
+          "set_leaders",
+          [](ClosedLoop& c, long count, long dim, const In& at_zero) {
+            if (count < 0 || dim < 0) throw std::invalid_argument("set_leaders: negative sizes");
+            c.set_leaders(count, dim, in_ptr(at_zero, count * 3 * dim, "at_zero"));
+          },
+          py::arg("count"), py::arg("dim"), py::arg("at_zero"),
+          "L leaders reading d coordinates; at_zero: their states (L, 3, d) = (q0, q0', q0'') "
+          "at t = 0. Before set_delays and add_graph")
+      .def_readonly("n_leaders", &ClosedLoop::n_leaders)
+      .def_readonly("leader_dim", &ClosedLoop::leader_dim)
+      .def("set_delays", &ClosedLoop::set_delays, py::arg("values"), py::arg("senders"),
            py::arg("max_delay"))
       .def(
           "add_graph",
@@ -89,14 +100,17 @@ inline void bind_loop(py::module_& mod) {
               return;
             }
             const long width = c.n * c.k;
-            c.history.before_zero = [phi, width](double t, double* out) {
+            const ClosedLoop* loop = &c;  // the hook lives in c
+            c.history.before_zero = [phi, width, loop](double t, double* out) {
               py::gil_scoped_acquire acquire;
               In got = phi(t).cast<In>();
               const double* p = in_ptr(got, width, "initial_history");
               std::copy(p, p + width, out);
+              // a leader's past is its signal at t = 0
+              std::copy(loop->leader_y0().begin(), loop->leader_y0().end(), out + width);
             };
           },
-          py::arg("phi"), "phi(t) -> (n k,) the signal before t = 0, or None")
+          py::arg("phi"), "phi(t) -> (n k,) the robots' signal before t = 0, or None")
       .def(
           "set_delay_table",
           [](ClosedLoop& c, std::vector<double> constant, std::vector<long> slots,
@@ -147,6 +161,8 @@ inline void bind_loop(py::module_& mod) {
           [](ClosedLoop& c, std::vector<long> edge_receiver, std::vector<long> edge_sender,
              std::vector<long> edge, std::vector<long> source, std::vector<double> send,
              std::vector<bool> lost, py::list graphs) {
+            if (c.n_leaders)
+              throw std::invalid_argument("set_messages: leaders with sampled communication are not built");
             Messages& mg = c.messages;
             mg.n = c.n, mg.k = c.k, mg.E = static_cast<long>(edge_sender.size());
             if (edge_receiver.size() != edge_sender.size() || edge.size() != source.size() ||
@@ -203,35 +219,41 @@ inline void bind_loop(py::module_& mod) {
           py::arg("y0"))
       .def(
           "handle_events",
-          [](ClosedLoop& c, const In& x, double t, int graph, long lo, long hi) {
+          [](ClosedLoop& c, const In& x, double t, int graph, long lo, long hi,
+             std::optional<In> leader) {
             c.coupling.check_graph(graph);
             if (lo < 0 || hi < lo || hi > static_cast<long>(c.ev_kind.size()))
               throw std::invalid_argument("handle_events: lo, hi out of range");
             const double* px = in_ptr(x, c.size, "x");
+            const double* pl = leader_ptr(c, leader, 1, "leader");
             py::gil_scoped_release release;
+            if (pl) c.set_leader_state(pl);
             c.handle_events(px, t, graph, lo, hi);
           },
-          py::arg("x"), py::arg("t"), py::arg("graph"), py::arg("lo"), py::arg("hi"))
+          py::arg("x"), py::arg("t"), py::arg("graph"), py::arg("lo"), py::arg("hi"),
+          py::arg("leader") = py::none())
       .def(
           "history_start",
-          [](ClosedLoop& c, const In& y0) {
-            c.history.start(in_ptr(y0, c.n * c.k, "y0"));
-            c.restart();
-          },
-          py::arg("y0"))
+          [](ClosedLoop& c, const In& y0) { c.start_history(in_ptr(y0, c.n * c.k, "y0")); },
+          py::arg("y0"), "the robots' y(0) (n k,); the leaders' signals at t = 0 are appended")
       .def_property_readonly("history_count",
                              [](const ClosedLoop& c) { return static_cast<long>(c.history.count()); })
       .def_property_readonly("history_bytes", [](const ClosedLoop& c) { return c.history.bytes(); })
       .def_property_readonly("delayed", [](const ClosedLoop& c) { return c.coupling.delayed(); })
       .def(
           "derivative",
-          [](ClosedLoop& c, const In& x, double t, int graph, py::array dx) {
+          [](ClosedLoop& c, const In& x, double t, int graph, py::array dx,
+             std::optional<In> leader) {
             const double* px = in_ptr(x, c.size, "x");
             double* pd = out_ptr(dx, c.size, "dx");
+            const double* pl = leader_ptr(c, leader, 1, "leader");
             py::gil_scoped_release release;
+            if (pl) c.set_leader_state(pl);
             c.derivative(px, t, graph, pd);
           },
-          py::arg("x"), py::arg("t"), py::arg("graph"), py::arg("dx"))
+          py::arg("x"), py::arg("t"), py::arg("graph"), py::arg("dx"),
+          py::arg("leader") = py::none(),
+          "x' at time t; with leaders, `leader` their states (L, 3, d) at t")
       .def(
           "last_stage",
           [](const ClosedLoop& c, py::array tau, py::array y) {
@@ -242,8 +264,7 @@ inline void bind_loop(py::module_& mod) {
       .def(
           "outputs",
           [](ClosedLoop& c, std::vector<py::array> out) {
-            std::vector<long> widths = c.law()->output_widths;
-            if (c.messages.active()) widths.push_back(c.messages.max_in * c.k);  // 'received'
+            const std::vector<long> widths = c.output_widths();
             if (out.size() != widths.size())
               throw std::invalid_argument("outputs: expected " + std::to_string(widths.size()) +
                                           " arrays");
@@ -257,22 +278,29 @@ inline void bind_loop(py::module_& mod) {
       .def(
           "rk4",
           [](ClosedLoop& c, const In& x, const In& k1, double t, double h, int graph,
-             py::array out) {
+             py::array out, std::optional<In> leader) {
             const double *px = in_ptr(x, c.size, "x"), *pk = in_ptr(k1, c.size, "k1");
             double* po = out_ptr(out, c.size, "out");
+            const double* pl = leader_ptr(c, leader, 3, "leader");
             c.coupling.check_graph(graph);
             py::gil_scoped_release release;
-            c.step(px, pk, t, h, graph, po);
+            c.step(px, pk, t, h, graph, po, pl);
+            if (pl) c.set_leader_state(pl + 2 * c.leader_width());  // kept: the array is the caller's
           },
           py::arg("x"), py::arg("k1"), py::arg("t"), py::arg("h"), py::arg("graph"),
-          py::arg("out"))
+          py::arg("out"), py::arg("leader") = py::none(),
+          "one RK4 step; with leaders, `leader` their states (3, L, 3, d) at t, t + h/2, t + h")
       .def(
           "push_history",
-          [](ClosedLoop& c, double t, const In& dx, std::optional<In> left) {
+          [](ClosedLoop& c, double t, const In& dx, std::optional<In> left,
+             std::optional<In> leader) {
+            const double* pl = leader_ptr(c, leader, 1, "leader");
+            if (pl) c.set_leader_state(pl);
             c.push_history(t, in_ptr(dx, c.size, "dx"),
                            left ? in_ptr(*left, c.size, "dx_left") : nullptr);
           },
-          py::arg("t"), py::arg("dx"), py::arg("dx_left") = py::none())
+          py::arg("t"), py::arg("dx"), py::arg("dx_left") = py::none(),
+          py::arg("leader") = py::none())
       .def(
           "record",
           [](const ClosedLoop& c, py::array t, py::array q, py::array v, py::array tau,
@@ -286,9 +314,10 @@ inline void bind_loop(py::module_& mod) {
           "run",
           [](ClosedLoop& c, py::array x, const In& a, const In& b, const InInt& g,
              const InInt& flags, const InInt& ev_lo, const InInt& ev_hi,
-             std::shared_ptr<RecordArrays> record) {
+             std::shared_ptr<RecordArrays> record, std::optional<In> leader) {
             const py::ssize_t count = a.size();
             double* px = out_ptr(x, c.size, "x");
+            const double* pl = leader_ptr(c, leader, 3 * count, "leader");
             const double *pa = in_ptr(a, count, "a"), *pb = in_ptr(b, count, "b");
             if (g.size() != count || flags.size() != count || ev_lo.size() != count ||
                 ev_hi.size() != count)
@@ -308,7 +337,7 @@ inline void bind_loop(py::module_& mod) {
             {
               py::gil_scoped_release release;
               done = c.run(px, pa, pb, pg, pf, plo, phi, static_cast<long>(count),
-                           record ? &record->rec : nullptr);
+                           record ? &record->rec : nullptr, pl);
             }
             c.interrupted = nullptr;
             if (done < 0) throw py::error_already_set();  // the signal handler's exception
@@ -316,8 +345,10 @@ inline void bind_loop(py::module_& mod) {
           },
           py::arg("x"), py::arg("a"), py::arg("b"), py::arg("g"), py::arg("flags"),
           py::arg("ev_lo"), py::arg("ev_hi"), py::arg("record") = nullptr,
+          py::arg("leader") = py::none(),
           "run the schedule's intervals in place on x: (intervals done, the recorder's next "
-          "sample)");
+          "sample); with leaders, `leader` their states (intervals, 3, L, 3, d) at each "
+          "interval's t, t + h/2, t + h");
 }
 
 }  // namespace lagcons

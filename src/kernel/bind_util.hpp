@@ -30,6 +30,18 @@ inline const double* in_ptr(const In& a, py::ssize_t size, const char* name) {
   return a.data();
 }
 
+// the leaders' states of a call (`states` of them, ClosedLoop::leader_width() values each),
+// or null without leaders (then `leader` must be None)
+inline const double* leader_ptr(const ClosedLoop& c, const std::optional<In>& leader,
+                                py::ssize_t states, const char* name) {
+  if (c.n_leaders == 0) {
+    if (leader) throw std::invalid_argument(std::string(name) + ": the loop has no leaders");
+    return nullptr;
+  }
+  if (!leader) throw std::invalid_argument(std::string(name) + ": the leaders' states are missing");
+  return in_ptr(*leader, states * c.leader_width(), name);
+}
+
 // a float64, C-contiguous, writeable array of `size` values (written in place)
 inline double* out_ptr(py::array& a, py::ssize_t size, const char* name) {
   if (!a.dtype().is(py::dtype::of<double>()) || !(a.flags() & py::array::c_style) ||
@@ -75,8 +87,7 @@ inline std::shared_ptr<RecordArrays> make_record(const ClosedLoop& loop, py::arr
   if (!g.dtype().is(py::dtype::of<long long>()) || !g.writeable() || g.size() != cap)
     throw std::invalid_argument("g: expected a writeable int64 array of the recorder's capacity");
   r->rec.g = static_cast<long long*>(g.mutable_data());
-  std::vector<long> widths = loop.law()->output_widths;
-  if (loop.messages.active()) widths.push_back(loop.messages.max_in * loop.k);  // 'received'
+  const std::vector<long> widths = loop.output_widths();  // the law's, 'received', 'leader'
   if (outputs.size() != widths.size())
     throw std::invalid_argument("outputs: expected " + std::to_string(widths.size()) + " arrays");
   for (size_t o = 0; o < outputs.size(); ++o)

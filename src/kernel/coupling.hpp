@@ -1,8 +1,10 @@
 // The network's coupling: e_i = sum_j w_ij(t) [y_i(t) - y_j(t - T_ij)] for every robot, as
-// lagcons.loops.coupling.Coupling evaluates it. Each graph is CSR over the sources
-// [y (n rows); delayed sources], k values a row: a delayed source p is y_{source[p]} at
-// t - value[p] (constant delays, located once per distinct delay at each stage) or at
-// t - T_slot[p](t) (delays that vary in time: slot[p] >= 0 in the DelayTable).
+// lagcons.loops.coupling.Coupling evaluates it. The network has nv >= n vertices: the n
+// robots, then the leaders (lagcons.network.leader: they send, never listen, so only the
+// robots' rows are kept). Each graph is CSR (n rows) over the sources [y (nv rows: the
+// robots', then the leaders'); delayed sources], k values a row: a delayed source p is
+// y_{source[p]} at t - value[p] (constant delays, located once per distinct delay at each
+// stage) or at t - T_slot[p](t) (delays that vary in time: slot[p] >= 0 in the DelayTable).
 #pragma once
 
 #include <stdexcept>
@@ -22,25 +24,26 @@ struct Graph {
 
 class Coupling {
  public:
-  long n = 0, k = 0;
+  long n = 0, nv = 0, k = 0;       // robots, vertices (robots and leaders), signal size
   std::vector<Graph> graphs;
   std::vector<double> delay_value;  // per delayed source [s], sorted by value
-  std::vector<long> delay_source;   // its robot
+  std::vector<long> delay_source;   // its vertex
   std::vector<long> delay_slot;     // its slot in `table` (-1: the constant delay_value)
   DelayTable table;                 // delays that vary in time
-  std::vector<double> sources;      // (n + P) k: y, then the delayed sources
+  std::vector<double> sources;      // (nv + P) k: y, then the delayed sources
 
-  void setup(long n_, long k_, std::vector<double> values, std::vector<long> robots) {
+  void setup(long n_, long nv_, long k_, std::vector<double> values, std::vector<long> senders) {
     n = n_;
+    nv = nv_;
     k = k_;
-    if (values.size() != robots.size())
+    if (values.size() != senders.size())
       throw std::invalid_argument("delays: values and sources differ in length");
-    for (long j : robots)
-      if (j < 0 || j >= n) throw std::invalid_argument("delays: source robot out of range");
+    for (long j : senders)
+      if (j < 0 || j >= nv) throw std::invalid_argument("delays: source vertex out of range");
     delay_value = std::move(values);
-    delay_source = std::move(robots);
+    delay_source = std::move(senders);
     delay_slot.assign(delay_value.size(), -1);
-    sources.assign(static_cast<size_t>((n + static_cast<long>(delay_value.size())) * k), 0.0);
+    sources.assign(static_cast<size_t>((nv + static_cast<long>(delay_value.size())) * k), 0.0);
   }
 
   bool delayed() const { return !delay_value.empty(); }
@@ -50,11 +53,11 @@ class Coupling {
       throw std::invalid_argument("graph: indptr must have n + 1 entries");
     if (indices.size() != values.size() || indptr.back() != static_cast<long>(indices.size()))
       throw std::invalid_argument("graph: indices and values must have indptr[n] entries");
-    const long n_sources = n + static_cast<long>(delay_value.size());
+    const long n_sources = nv + static_cast<long>(delay_value.size());
     std::vector<bool> used(delay_value.size(), false);
     for (long c : indices) {
       if (c < 0 || c >= n_sources) throw std::invalid_argument("graph: column out of range");
-      if (c >= n) used[static_cast<size_t>(c - n)] = true;
+      if (c >= nv) used[static_cast<size_t>(c - nv)] = true;
     }
     Graph g{std::move(indptr), std::move(indices), std::move(values), {}};
     for (size_t p = 0; p < used.size(); ++p)
@@ -68,7 +71,7 @@ class Coupling {
                                   std::to_string(graphs.size()) + ")");
   }
 
-  // e (n k) at time t with graph `graph`, the signals y (n k) already in sources[0, n k)
+  // e (n k) at time t with graph `graph`, the signals y (nv k) already in sources[0, nv k)
   void disagreement(double t, int graph, History& history, double* e) {
     const Graph& g = graphs[static_cast<size_t>(graph)];
     double* src = sources.data();
@@ -85,7 +88,7 @@ class Coupling {
         at_when = when;
         located = true;
       }
-      history.read(at, delay_source[static_cast<size_t>(p)] * k, k, src + (n + p) * k);
+      history.read(at, delay_source[static_cast<size_t>(p)] * k, k, src + (nv + p) * k);
     }
     for (long i = 0; i < n; ++i) {
       double* out = e + i * k;

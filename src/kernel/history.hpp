@@ -1,5 +1,5 @@
-// The Hermite history of the sent signal y (n robots x k values), as
-// lagcons.loops.history.SignalHistory keeps it: at every step boundary t_k the rows
+// The Hermite history of the sent signal y (every vertex's k values: the robots', then the
+// leaders'), as lagcons.loops.history.SignalHistory keeps it: at every step boundary t_k the rows
 // [y'(t_k-), y(t_k), y'(t_k+)]; samples older than the largest delay (plus one interval)
 // are dropped. Pure numerics: the signal before t = 0 comes from a hook.
 #pragma once
@@ -13,7 +13,7 @@ namespace lagcons {
 
 class History {
  public:
-  long width = 0;          // n k values per row
+  long width = 0;          // nv k values per row (nv vertices)
   double max_delay = 0.0;  // the largest delay queried [s]
   // y(t) for t < 0 into out (width values); empty: the constant y(0)
   std::function<void(double, double*)> before_zero;
@@ -21,7 +21,7 @@ class History {
   // Where y(when) comes from: a row of `width` values (before the first sample, or a
   // single sample), or the Hermite weights on the interval that holds `when`.
   struct Located {
-    const double* row = nullptr;  // y of every robot, or null: Hermite from r0
+    const double* row = nullptr;  // y of every vertex, or null: Hermite from r0
     const double* r0 = nullptr;   // rows y_k, d_right_k, d_left_{k+1}, y_{k+1}, width apart
     double w0 = 0, w1 = 0, w2 = 0, w3 = 0;
   };

@@ -6,6 +6,8 @@
 // lagcons/loops/laws/*.py operation by operation; the tests hold them equal to 1e-12.
 // Arrays: q, v, a, tau are robot i's rows (m values, padded past its dof); y, e its k
 // values; xc and dxc the whole controller block (a law knows where robot i's entries are).
+// A leader (a vertex that sends a prescribed motion q0(t), lagcons.network.leader) sends
+// what leader_signal makes of (q0, q0', q0''), leader_size() values each (0: no leaders).
 #pragma once
 
 #include <memory>
@@ -53,6 +55,17 @@ class Law {
                            const double* a, const double* dxc, double* out) const = 0;
   virtual void control(long i, int tid, double t, const double* q, const double* v,
                        const double* xc, const double* e, double* tau, double* dxc) = 0;
+  // the coordinates of a leader's motion this law reads (0: it takes no leader)
+  virtual long leader_size() const { return 0; }
+  // y0 (k) of a leader at (q0, q0', q0''), and its rate dy0/dt (the delay history keeps it)
+  virtual void leader_signal(const double* q0, const double* v0, const double* a0,
+                             double* y) const {
+    throw std::logic_error("this law has no leader signal");
+  }
+  virtual void leader_signal_rate(const double* q0, const double* v0, const double* a0,
+                                  double* out) const {
+    throw std::logic_error("this law has no leader signal");
+  }
   // output o of robot i into out[o] + i * output_widths[o]
   virtual void outputs(long i, int tid, const double* q, const double* v, const double* xc,
                        const double* e, double* const* out) {}
@@ -140,6 +153,15 @@ class DynamicFeedback : public AdaptiveLaw {
                    const double* dxc, double* out) const override {
     for (long c = 0; c < k; ++c) out[c] = a[c] + alpha_ * v[c];
   }
+  long leader_size() const override { return fleet_->m; }
+  void leader_signal(const double* q0, const double* v0, const double* a0,
+                     double* y) const override {
+    for (long c = 0; c < k; ++c) y[c] = v0[c] + alpha_ * q0[c];  // xi_0 = q0' + alpha q0
+  }
+  void leader_signal_rate(const double* q0, const double* v0, const double* a0,
+                          double* out) const override {
+    for (long c = 0; c < k; ++c) out[c] = a0[c] + alpha_ * v0[c];
+  }
   void control(long i, int tid, double t, const double* q, const double* v, const double* xc,
                const double* e, double* tau, double* dxc) override {
     const FleetModel& f = *fleet_;
@@ -187,6 +209,19 @@ class StaticFeedback : public AdaptiveLaw {
     std::copy(v, v + m, out);
     std::copy(a, a + m, out + m);
   }
+  long leader_size() const override { return fleet_->m; }
+  void leader_signal(const double* q0, const double* v0, const double* a0,
+                     double* y) const override {
+    const long m = fleet_->m;  // (q0, q0')
+    std::copy(q0, q0 + m, y);
+    std::copy(v0, v0 + m, y + m);
+  }
+  void leader_signal_rate(const double* q0, const double* v0, const double* a0,
+                          double* out) const override {
+    const long m = fleet_->m;
+    std::copy(v0, v0 + m, out);
+    std::copy(a0, a0 + m, out + m);
+  }
   void control(long i, int tid, double t, const double* q, const double* v, const double* xc,
                const double* e, double* tau, double* dxc) override {
     const FleetModel& f = *fleet_;
@@ -231,6 +266,15 @@ class PD : public Law {
   void signal_rate(long i, const double* q, const double* v, const double* xc, const double* a,
                    const double* dxc, double* out) const override {
     std::copy(v, v + k, out);
+  }
+  long leader_size() const override { return fleet_->m; }
+  void leader_signal(const double* q0, const double* v0, const double* a0,
+                     double* y) const override {
+    std::copy(q0, q0 + k, y);  // q0
+  }
+  void leader_signal_rate(const double* q0, const double* v0, const double* a0,
+                          double* out) const override {
+    std::copy(v0, v0 + k, out);
   }
   void control(long i, int tid, double t, const double* q, const double* v, const double* xc,
                const double* e, double* tau, double* dxc) override {

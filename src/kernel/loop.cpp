@@ -20,8 +20,54 @@ ClosedLoop::ClosedLoop(std::shared_ptr<FleetModel> fleet, std::shared_ptr<Law> l
   held_tau_.assign(static_cast<size_t>(nm), 0.0);
   held_rates_.assign(static_cast<size_t>(size - 2 * nm), 0.0);
   scratch_.assign(static_cast<size_t>(size), 0.0);
-  coupling.setup(n, k, {}, {});
-  history.width = n * k;
+  nv = n;
+  coupling.setup(n, nv, k, {}, {});
+  history.width = nv * k;
+}
+
+void ClosedLoop::set_leaders(long count, long dim, const double* at_zero) {
+  if (!coupling.graphs.empty() || coupling.delayed())
+    throw std::logic_error("set_leaders: call it before set_delays and add_graph");
+  if (messages.active())
+    throw std::invalid_argument("set_leaders: leaders with sampled communication are not built");
+  if (count < 0) throw std::invalid_argument("set_leaders: a negative count");
+  if (count > 0 && dim != law_->leader_size())
+    throw std::invalid_argument("set_leaders: the law reads " +
+                                std::to_string(law_->leader_size()) +
+                                " coordinates of a leader's motion, not " + std::to_string(dim));
+  n_leaders = count;
+  leader_dim = count > 0 ? dim : 0;
+  nv = n + n_leaders;
+  coupling.setup(n, nv, k, {}, {});
+  history.width = nv * k;
+  leader_y0_.assign(static_cast<size_t>(n_leaders * k), 0.0);
+  leader_call_.assign(static_cast<size_t>(leader_width()), 0.0);
+  if (n_leaders) {
+    set_leader_state(at_zero);
+    leader_signals(leader_y0_.data());
+  }
+}
+
+void ClosedLoop::set_leader_state(const double* state) {
+  if (!n_leaders) return;
+  std::copy(state, state + leader_width(), leader_call_.begin());
+  leader_now_ = leader_call_.data();
+}
+
+void ClosedLoop::leader_signals(double* y) const {
+  const long d = leader_dim;
+  for (long l = 0; l < n_leaders; ++l) {
+    const double* s = leader_now_ + l * 3 * d;
+    law_->leader_signal(s, s + d, s + 2 * d, y + l * k);
+  }
+}
+
+void ClosedLoop::start_history(const double* y0) {
+  std::vector<double> full(static_cast<size_t>(nv * k));
+  std::copy(y0, y0 + n * k, full.begin());
+  std::copy(leader_y0_.begin(), leader_y0_.end(), full.begin() + n * k);
+  history.start(full.data());
+  restart();
 }
 
 void ClosedLoop::set_threads(int slots) {
@@ -29,9 +75,9 @@ void ClosedLoop::set_threads(int slots) {
   law_->set_threads(slots);
 }
 
-void ClosedLoop::set_delays(std::vector<double> values, std::vector<long> robots, double max_delay) {
+void ClosedLoop::set_delays(std::vector<double> values, std::vector<long> senders, double max_delay) {
   if (!coupling.graphs.empty()) throw std::logic_error("set_delays: call it before add_graph");
-  coupling.setup(n, k, std::move(values), std::move(robots));
+  coupling.setup(n, nv, k, std::move(values), std::move(senders));
   history.max_delay = max_delay;
 }
 
@@ -42,6 +88,7 @@ void ClosedLoop::evaluate(double t, int graph, double* dx) {
   double* src = coupling.sources.data();
   for (long i = 0; i < n; ++i) law_->signal(i, q + i * m, v + i * m, xc, src + i * k);
   std::copy(src, src + n * k, y_.begin());
+  if (n_leaders) leader_signals(src + n * k);  // the leaders' rows of the sources
   held_stage_ = sampled_control && !sampling_;
   if (held_stage_) {  // a sampled-data controller between samples: its outputs are held
     if (!held_valid_) sample(t, graph);  // the first stage of a run: the sample at t = 0
@@ -131,12 +178,17 @@ void ClosedLoop::derivative(const double* x, double t, int graph, double* dx) {
 }
 
 void ClosedLoop::step(const double* x, const double* k1, double t, double h, int graph,
-                      double* out) {
+                      double* out, const double* leader) {
   const double half = 0.5 * h;
+  const long LW = leader_width();
+  if (n_leaders && leader == nullptr)
+    throw std::invalid_argument("step: the leaders' states are missing");
+  if (n_leaders) leader_now_ = leader + LW;  // at t + h/2
   for (long c = 0; c < size; ++c) X_[c] = k1[c] * half + x[c];
   evaluate(t + half, graph, k2_.data());
   for (long c = 0; c < size; ++c) X_[c] = k2_[c] * half + x[c];
   evaluate(t + half, graph, k3_.data());
+  if (n_leaders) leader_now_ = leader + 2 * LW;  // at t + h
   for (long c = 0; c < size; ++c) X_[c] = k3_[c] * h + x[c];
   evaluate(t + h, graph, k4_.data());
   const double sixth = h / 6.0;
@@ -152,7 +204,8 @@ void ClosedLoop::step(const double* x, const double* k1, double t, double h, int
 void ClosedLoop::push_history(double t, const double* dx, const double* dx_left) {
   if (!coupling.delayed() || messages.active())
     throw std::logic_error("push_history: the loop keeps no history");
-  const long W = n * k;
+  // rows [d_left, y, d_right] of W values each: the robots' n k, then the leaders' L k
+  const long W = history.width, R = n * k;
   double* rows = history.push(t);
   std::copy(y_.begin(), y_.end(), rows + W);
   const double* q = X_.data();
@@ -162,11 +215,20 @@ void ClosedLoop::push_history(double t, const double* dx, const double* dx_left)
     law_->signal_rate(i, q + i * m, v + i * m, xc, dx + nm + i * m, dx + 2 * nm,
                       rows + 2 * W + i * k);
   if (dx_left == nullptr) {
-    std::copy(rows + 2 * W, rows + 3 * W, rows);
+    std::copy(rows + 2 * W, rows + 2 * W + R, rows);
   } else {
     for (long i = 0; i < n; ++i)
       law_->signal_rate(i, q + i * m, v + i * m, xc, dx_left + nm + i * m, dx_left + 2 * nm,
                         rows + i * k);
+  }
+  if (n_leaders) {  // a leader's motion is smooth: no switch changes its rate
+    leader_signals(rows + W + R);
+    const long d = leader_dim;
+    for (long l = 0; l < n_leaders; ++l) {
+      const double* s = leader_now_ + l * 3 * d;
+      law_->leader_signal_rate(s, s + d, s + 2 * d, rows + 2 * W + R + l * k);
+    }
+    std::copy(rows + 2 * W + R, rows + 3 * W, rows + R);
   }
 }
 
@@ -181,8 +243,21 @@ struct OutputsJob {
 };
 }  // namespace
 
+std::vector<long> ClosedLoop::output_widths() const {
+  std::vector<long> widths = law_->output_widths;
+  if (messages.active()) widths.push_back(messages.max_in * k);  // 'received'
+  if (n_leaders) widths.push_back(leader_dim);                   // 'leader'
+  return widths;
+}
+
 void ClosedLoop::outputs(double* const* out) {
-  if (messages.active()) messages.received(out[law_->output_widths.size()]);
+  size_t extra = law_->output_widths.size();
+  if (messages.active()) messages.received(out[extra++]);
+  if (n_leaders) {  // q0 of the first leader on every robot's row
+    for (long i = 0; i < n; ++i)
+      std::copy(leader_now_, leader_now_ + leader_dim, out[extra] + i * leader_dim);
+    ++extra;
+  }
   if (law_->output_widths.empty()) return;
   OutputsJob job{this, law_.get(), X_.data(), e_.data(), out, m, nm, k};
   fleet_->for_robots(
@@ -206,10 +281,9 @@ void ClosedLoop::record(Record* rec, double t, int graph) {
   std::copy(X_.begin() + 2 * nm, X_.end(), rec->x + kk * (size - 2 * nm));
   rec->g[kk] = graph;
   if (!rec->outputs.empty()) {
+    const std::vector<long> widths = output_widths();
     std::vector<double*> rows(rec->outputs.size());
-    const size_t L = law_->output_widths.size();
-    for (size_t o = 0; o < L; ++o) rows[o] = rec->outputs[o] + kk * n * law_->output_widths[o];
-    if (rows.size() > L) rows[L] = rec->outputs[L] + kk * n * messages.max_in * k;
+    for (size_t o = 0; o < rows.size(); ++o) rows[o] = rec->outputs[o] + kk * n * widths[o];
     outputs(rows.data());
   }
   rec->k = kk + 1;
@@ -217,13 +291,26 @@ void ClosedLoop::record(Record* rec, double t, int graph) {
 
 long ClosedLoop::run(double* x, const double* a, const double* b, const long long* g,
                      const long long* flags, const long long* ev_lo, const long long* ev_hi,
-                     long count, Record* rec) {
+                     long count, Record* rec, const double* leader) {
   const bool delayed = coupling.delayed() && !messages.active();
+  if (n_leaders && leader == nullptr)
+    throw std::invalid_argument("run: the leaders' states are missing");
+  const long LW3 = 3 * leader_width();
+  // the leaders' states are the caller's: the last one used is copied before returning
+  struct Keep {
+    ClosedLoop* loop;
+    ~Keep() {
+      if (loop->n_leaders && loop->leader_now_ != loop->leader_call_.data())
+        loop->set_leader_state(loop->leader_now_);
+    }
+  } keep{this};
   long steps = 0;
   for (long idx = 0; idx < count; ++idx) {
     const double t0 = a[idx];
     const int graph = static_cast<int>(g[idx]);
     const long f = static_cast<long>(flags[idx]);
+    const double* lead = n_leaders ? leader + idx * LW3 : nullptr;  // at t0, t0 + h/2, t0 + h
+    leader_now_ = lead;
     coupling.check_graph(graph);
     std::copy(x, x + size, X_.begin());
     // the dynamics jump here (a switch, a message, a sample): with delays the history
@@ -234,7 +321,7 @@ long ClosedLoop::run(double* x, const double* a, const double* b, const long lon
     evaluate(t0, graph, k1_.data());
     if (f & kRecord) record(rec, t0, graph);
     if (delayed) push_history(t0, k1_.data(), switched ? left_.data() : nullptr);
-    step(x, k1_.data(), t0, b[idx] - t0, graph, next_.data());
+    step(x, k1_.data(), t0, b[idx] - t0, graph, next_.data(), lead);
     std::copy(next_.begin(), next_.end(), x);
     prev_graph_ = graph;
     if (f & kEnd) {

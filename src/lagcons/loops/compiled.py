@@ -9,6 +9,13 @@ switches included (:meth:`CompiledLoop.run_steps`); a user's external torque and
 initial history stay Python callables, called from C++ (with the GIL) exactly where the
 numpy loop calls them. Robots are split across the fleet's thread pool inside each
 stage; results are bit-identical for any thread count.
+
+Leaders (:mod:`lagcons.loops.leaders`) are vertices n .. n + L - 1 of the kernel's
+coupling and history, as in the numpy :class:`~lagcons.loops.leaders.LeaderLoop`: the
+law's C++ form computes what a leader sends (its ``leader_signal`` and rate) from the
+leader's motion, which is evaluated here, once per chunk of the schedule, at every
+interval's three stage times t, t + h/2, t + h (:func:`leader_states`), and handed to the
+kernel as one array: no Python call per stage.
 """
 
 from __future__ import annotations
@@ -23,13 +30,21 @@ from .backends import BackendUnavailable
 from .base import FormLoop
 from .coupling import delayed_sources
 from .history import initial_value
+from .leaders import check_leader_motions, refuse_sampled_communication
 from .numpy_loop import add_external_torque
 from .protocol import LoopSpec
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.batched import FleetController
 
-__all__ = ["CompiledLoop", "compiled_backend", "MIN_ROBOTS_PER_THREAD", "gain_spec"]
+__all__ = [
+    "CompiledLoop",
+    "compiled_backend",
+    "MIN_ROBOTS_PER_THREAD",
+    "gain_spec",
+    "leader_states",
+    "stage_times",
+]
 
 #: A thread takes at least this many robots (fewer: handing out the work costs more than
 #: it saves; benchmarks/simulator_performance.py, section threads).
@@ -40,6 +55,25 @@ def gain_spec(gain: Any) -> Any:
     """The kernel's Gain of a :class:`~lagcons.control.gains.FleetGain`."""
     mode, scalar, values = gain.spec()
     return kernel.module().Gain(mode=mode, scalar=scalar, values=[float(v) for v in values])
+
+
+def leader_states(leaders: Sequence[Any], times: np.ndarray) -> np.ndarray:
+    """The leaders' motion states at each time: (*times.shape, L, 3, d), a leader's
+    (q_0, q_0', q_0'') [rad, rad/s, rad/s^2], C-contiguous (the kernel's layout)."""
+    t = np.asarray(times, dtype=float)
+    flat = t.reshape(-1)
+    out = np.empty((flat.size, len(leaders), 3, leaders[0].motion.dim))
+    for lead, leader in enumerate(leaders):
+        for part, values in enumerate(leader.motion.at_times(flat)):
+            out[:, lead, part] = values
+    return out.reshape(*t.shape, *out.shape[1:])
+
+
+def stage_times(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 3): each RK4 interval's stage times t, t + h/2, t + h (h = b - a), computed as
+    the kernel and :func:`lagcons.loops.numpy_loop.rk4_step` compute them."""
+    h = b - a
+    return np.stack([a, a + 0.5 * h, a + h], axis=1)
 
 
 class _History:
@@ -82,6 +116,7 @@ class CompiledLoop(FormLoop):
         output_names: Sequence[str],
     ) -> None:
         fleet = spec.fleet
+        refuse_sampled_communication(spec)
         form.bind(fleet)
         super().__init__(spec, form, int(form.signal_size(fleet)))
         native_fleet = fleet.native_model()
@@ -92,6 +127,14 @@ class CompiledLoop(FormLoop):
         if len(self.output_names) != len(law.output_widths):
             raise AssertionError("the compiled law's outputs differ from the names given")
         self.native = kernel.module().ClosedLoop(fleet=native_fleet, law=law)
+        self.leaders = tuple(spec.leaders)
+        if self.leaders:  # vertices n .. n + L - 1 (before the network)
+            check_leader_motions(form, fleet, self.leaders)
+            self.native.set_leaders(
+                count=len(self.leaders),
+                dim=self.leaders[0].motion.dim,
+                at_zero=leader_states(self.leaders, np.zeros(())).reshape(-1),
+            )
         self.history: _History | None = None
         self._setup_network()
         if spec.external_torque is not None:
@@ -104,15 +147,20 @@ class CompiledLoop(FormLoop):
         if spec.messages is not None:  # what each robot holds from its in-neighbours
             self.output_names += ("received",)
             self._outputs.append(np.zeros((n, int(self.native.received_width), self.k)))
+        if self.leaders:  # q_0(t) of the last stage on every robot's row
+            self.output_names += ("leader",)
+            self._outputs.append(np.zeros((n, int(self.native.leader_dim))))
 
     def _setup_network(self) -> None:
         """The coupling the kernel evaluates: the graphs as CSR over its sources, the delayed
         sources (constant or varying delays) and the history, or the messages of a sampled
-        network; the events; a sampled-data controller."""
+        network; the events; a sampled-data controller. The sources are the nv = n + L
+        vertices' signals (the leaders' after the robots'), then the delayed ones."""
         spec, n = self.spec, self.fleet.n
+        nv = n + len(self.leaders)
         column: Callable[[int, int, float], int]
         if spec.messages is not None:  # sampled: delays act on the messages, no history
-            self.native.set_delays(values=[], robots=[], max_delay=0.0)
+            self.native.set_delays(values=[], senders=[], max_delay=0.0)
             column, n_sources = (lambda i, j, d: j), 0
         elif spec.varying_delays is not None:
             from ..network.delay_models import DelayTable
@@ -122,19 +170,19 @@ class CompiledLoop(FormLoop):
             table = DelayTable([models[e] for e in edges], spec.t_final)
             self.native.set_delays(
                 values=[models[e].upper for e in edges],
-                robots=[j for _, j in edges],
+                senders=[j for _, j in edges],
                 max_delay=max((models[e].upper for e in edges), default=0.0),
             )
-            slot = {e: n + s for s, e in enumerate(edges)}
+            slot = {e: nv + s for s, e in enumerate(edges)}
             column, n_sources = (lambda i, j, d: slot.get((i, j), j)), len(edges)
         else:
             sources = delayed_sources(spec.graphs, spec.delays)
             self.native.set_delays(
                 values=[d for d, _ in sources],
-                robots=[j for _, j in sources],
+                senders=[j for _, j in sources],
                 max_delay=float(np.max(spec.delays)) if spec.delays is not None else 0.0,
             )
-            pairs = {pair: n + p for p, pair in enumerate(sources)}
+            pairs = {pair: nv + p for p, pair in enumerate(sources)}
             column, n_sources = (lambda i, j, d: pairs[(d, j)] if d > 0 else j), len(sources)
         for g in spec.graphs:
             self._add_graph(g, column, n_sources)
@@ -156,11 +204,13 @@ class CompiledLoop(FormLoop):
         self.native.sampled_control = spec.control_period is not None
 
     def _add_graph(self, graph: Any, column: Callable[[int, int, float], int], extra: int) -> None:
-        """e = [D - A] over the sources [y; the delayed sources], as CSR (``column(i, j, T)``:
-        the source edge (i, j) with constant delay T reads)."""
+        """e = [D - A] over the sources [y of the nv vertices; the delayed sources], as CSR
+        of the robots' n rows (a leader's row has no edge; ``column(i, j, T)``: the source
+        edge (i, j) with constant delay T reads)."""
         from scipy.sparse import csr_matrix
 
         n = self.fleet.n
+        nv = n + len(self.leaders)
         rows, cols, w = (np.asarray(a) for a in graph.edge_arrays())
         w = np.asarray(w, dtype=float)
         deg = np.zeros(n)
@@ -176,7 +226,7 @@ class CompiledLoop(FormLoop):
                     np.array(list(range(n)) + src, dtype=np.int64),
                 ),
             ),
-            shape=(n, n + extra),
+            shape=(n, nv + extra),
         )
         lap.sum_duplicates()
         lap.sort_indices()
@@ -235,18 +285,28 @@ class CompiledLoop(FormLoop):
         add_external_torque(self.spec.external_torque, t, q, v, self.fleet.dofs, out)  # type: ignore[arg-type]
 
     # -- the protocol -------------------------------------------------------------------
+    def _leader_at(self, t: float) -> np.ndarray | None:
+        """The leaders' states at time t (L, 3, d), or None without leaders."""
+        return leader_states(self.leaders, np.array(float(t))) if self.leaders else None
+
     def derivative(
         self, t: float, x: np.ndarray, graph: int, out: np.ndarray | None = None
     ) -> np.ndarray:
         dx = np.empty(self.size) if out is None else out
-        self.native.derivative(x=x, t=float(t), graph=int(graph), dx=dx)
+        self.native.derivative(x=x, t=float(t), graph=int(graph), dx=dx, leader=self._leader_at(t))
         self.native.last_stage(tau=self._tau, y=self._y)
         return dx
 
     def step(
         self, t: float, x: np.ndarray, h: float, graph: int, k1: np.ndarray, out: np.ndarray
     ) -> np.ndarray:
-        self.native.rk4(x=x, k1=k1, t=float(t), h=float(h), graph=int(graph), out=out)
+        leader = None
+        if self.leaders:  # at t, t + h/2, t + h, as the kernel adds them
+            t0, h0 = float(t), float(h)
+            leader = leader_states(self.leaders, np.array([t0, t0 + 0.5 * h0, t0 + h0]))
+        self.native.rk4(
+            x=x, k1=k1, t=float(t), h=float(h), graph=int(graph), out=out, leader=leader
+        )
         return out
 
     def start_network(self, y0: np.ndarray) -> None:
@@ -259,12 +319,14 @@ class CompiledLoop(FormLoop):
         self.native.start_network(y0=np.ascontiguousarray(held0, dtype=float).reshape(-1))
 
     def handle_events(self, t: float, x: np.ndarray, graph: int, lo: int, hi: int) -> None:
-        self.native.handle_events(x=x, t=float(t), graph=int(graph), lo=int(lo), hi=int(hi))
+        self.native.handle_events(
+            x=x, t=float(t), graph=int(graph), lo=int(lo), hi=int(hi), leader=self._leader_at(t)
+        )
 
     def push_history(
         self, t: float, x: np.ndarray, k1: np.ndarray, left: np.ndarray | None
     ) -> None:
-        self.native.push_history(t=float(t), dx=k1, dx_left=left)
+        self.native.push_history(t=float(t), dx=k1, dx_left=left, leader=self._leader_at(t))
 
     def outputs(self, x: np.ndarray) -> dict[str, np.ndarray]:
         self.native.outputs(out=self._outputs)
@@ -283,6 +345,9 @@ class CompiledLoop(FormLoop):
             outputs=[recorder.outputs[name] for name in self.output_names],
             k=recorder.k,
         )
+        leader = None
+        if self.leaders:  # the motions at every stage of the chunk, at once
+            leader = leader_states(self.leaders, stage_times(schedule.a, schedule.b))
         done, k = self.native.run(
             x=x,
             a=schedule.a,
@@ -292,6 +357,7 @@ class CompiledLoop(FormLoop):
             ev_lo=schedule.ev_lo,
             ev_hi=schedule.ev_hi,
             record=record,
+            leader=leader,
         )
         recorder.k = int(k)
         # the last stage evaluated is inside the step: tau and y are those of x only after
@@ -312,10 +378,6 @@ def compiled_backend(
     def build(spec: LoopSpec) -> CompiledLoop:
         if not kernel.available():
             raise BackendUnavailable(kernel.missing(), kernel_missing=True)
-        if spec.leaders:
-            raise BackendUnavailable(
-                "the compiled kernel has no leader vertices yet (leaders run on numpy)"
-            )
         reason = refuse(spec) if refuse is not None else None
         if reason:
             raise BackendUnavailable(reason)

@@ -152,8 +152,9 @@ def simulate(
     leader:
         A :class:`lagcons.Leader` (a prescribed motion that never listens), vertex n of
         the topology (whose graphs then have n + 1 vertices, ``lagcons.with_leader``) and
-        of ``delays``; every robot must hear it through the union of the graphs. Runs on
-        the numpy paths; the trajectory records its coordinates as output ``"leader"``.
+        of ``delays``; every robot must hear it through the union of the graphs. The
+        shipped joint-space laws run it compiled, the others on numpy; not with sampled
+        ``communication``. The trajectory records its coordinates as output ``"leader"``.
     base_placements:
         (n, 4, 4) where the robots' bases stand in the world [m] (the frames of a
         task-space law are in the world); default every base at the origin. A

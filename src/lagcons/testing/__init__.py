@@ -20,20 +20,26 @@ def closed_loop(
     external_torque: Any = None,
     initial_history: Any = None,
     threads: int | None = 1,
+    leader: Any = None,
 ) -> Any:
     """The closed loop ``simulate`` would run (:class:`lagcons.loops.ClosedLoop`), on its
     own: ``robots`` (a list, or a Fleet), a law, graphs, the backend and the fleet's
     physics ("numpy": Pinocchio's Python bindings, the reference) asked for; delays a
-    scalar or (n, n) matrix [s]. For tests that check one stage or one step."""
+    scalar or (n, n) matrix [s]; ``leader`` a :class:`lagcons.Leader` (vertex n of the
+    graphs, which then have n + 1 vertices, and of the delays). For tests that check one
+    stage or one step."""
     import numpy as np
 
     from ..fleet import Fleet
     from ..loops.backends import build_loop
     from ..loops.protocol import LoopSpec
     from ..network.delays import validate_delays
+    from ..network.leader import leader_tuple
 
     fleet = robots if isinstance(robots, Fleet) else Fleet(robots, physics=physics)  # type: ignore[arg-type]
-    matrix = None if delays is None else np.array(validate_delays(delays, fleet.n), dtype=float)
+    leaders = leader_tuple(leader)
+    size = fleet.n + len(leaders)
+    matrix = None if delays is None else np.array(validate_delays(delays, size), dtype=float)
     spec = LoopSpec(
         fleet=fleet,
         graphs=tuple(graphs),
@@ -41,5 +47,6 @@ def closed_loop(
         external_torque=external_torque,
         initial_history=initial_history,
         threads=threads,
+        leaders=leaders,
     )
     return build_loop(controller, spec, backend)
