@@ -107,6 +107,19 @@ def test_check_reports_connectivity_and_failure(tmp_path, capsys):
     assert "FAILS" in capsys.readouterr().out
 
 
+def test_check_counts_the_leader_apart_from_the_robots(tmp_path, capsys):
+    """`lagcons check` on a scenario with a [leader]: '3 robots and a leader' (not 4 robots),
+    and the tree it asks for is rooted at the leader."""
+    led = SHORT.replace(
+        "[topology]",
+        '[leader]\nmotion = "rest"\nposition = [0.1, 0.2]\nreceivers = [0]\n[topology]',
+    )
+    assert main(["check", str(scenario(tmp_path, led))]) == 0
+    printed = capsys.readouterr().out
+    assert "on 3 robots and a leader every 0.05 s" in printed and "4 robots" not in printed
+    assert "spanning tree rooted at the leader" in printed
+
+
 @pytest.mark.slow
 def test_demo_at_reduced_horizon(tmp_path, capsys):
     """`lagcons demo --t-final` writes both paper simulations' figures, summaries and pages."""

@@ -104,7 +104,8 @@ def chain(n):
 
 def test_with_leader_appends_the_leader_vertex_to_every_graph(paper_topology):
     """with_leader keeps the topology's kind and schedule, adds vertex n, and the edges
-    (i, n) of its receivers in the graphs chosen."""
+    (i, n) of its receivers in the graphs chosen; the topology counts the leader apart
+    from the robots (describe, the connectivity report, to_dict)."""
     topo = lagcons.with_leader(paper_topology, receivers=[2], graphs=[1])
     assert topo.n == 7 and type(topo) is type(paper_topology)
     assert [topo.index_at(t) for t in (0.0, 0.3, 1.7)] == [
@@ -114,6 +115,15 @@ def test_with_leader_appends_the_leader_vertex_to_every_graph(paper_topology):
     np.testing.assert_array_equal(
         topo.graphs[0].adjacency[:6, :6], paper_topology.graphs[0].adjacency
     )
+    # it knows its last vertex is the leader: described apart, kept through to_dict
+    assert (topo.leaders, paper_topology.leaders) == (1, 0)
+    assert "on 6 robots and a leader every 0.05 s" in topo.describe()
+    back = lagcons.topology_from_dict(topo.to_dict())
+    assert back.leaders == 1 and back.describe() == topo.describe()
+    assert "leaders" not in paper_topology.to_dict()  # robots only: described as before
+    robots = lagcons.Digraph.from_edges(3, [(1, 0), (2, 1)])
+    fixed = lagcons.with_leader(lagcons.FixedTopology(robots), [0])
+    assert fixed.describe().startswith("fixed graph on 3 robots and a leader, ")
 
 
 def test_joint_connectivity_with_a_leader_asks_for_a_tree_rooted_at_it(paper_topology):
@@ -121,6 +131,10 @@ def test_joint_connectivity_with_a_leader_asks_for_a_tree_rooted_at_it(paper_top
     through the union; fails, naming the deaf group, when a robot's group never hears it."""
     ok = lagcons.check_joint_connectivity(lagcons.with_leader(paper_topology, [0]), 5.0, leaders=1)
     assert ok.ok and "rooted at the leader" in str(ok)
+    # with_leader's topology says it has a leader: the same check by default
+    assert str(
+        lagcons.check_joint_connectivity(lagcons.with_leader(paper_topology, [0]), 5.0)
+    ) == str(ok)
     # robots 0 and 1 listen only to each other: the leader (heard by 2) never reaches them
     g = lagcons.Digraph.from_edges(4, [(0, 1), (1, 0), (2, 3)])
     bad = lagcons.check_joint_connectivity(lagcons.FixedTopology(g), 5.0, leaders=1)

@@ -126,7 +126,7 @@ class ConnectivityReport:
 
 
 def check_joint_connectivity(
-    topology: Topology, t_end: float, *, leaders: int = 0
+    topology: Topology, t_end: float, *, leaders: int | None = None
 ) -> ConnectivityReport:
     """Check the paper's joint-connectivity condition of ``topology`` on ``[0, t_end)``.
 
@@ -140,6 +140,8 @@ def check_joint_connectivity(
         L >= 0, how many of the last vertices are leaders (:mod:`lagcons.network.leader`):
         each interval's union must then have a spanning tree rooted at a leader, i.e.
         every robot has a directed path to a leader (its closed groups are leaders only).
+        Default: the topology's own count (:attr:`Topology.leaders`, which
+        :func:`lagcons.with_leader` sets).
 
     Returns
     -------
@@ -164,6 +166,8 @@ def check_joint_connectivity(
             valid="FixedTopology, SwitchingTopology or RandomSwitching",
         )
     t_end = positive_number(t_end, "t_end", unit="s")
+    if leaders is None:
+        leaders = topology.leaders
     if not is_integer(leaders, 0) or leaders >= topology.n:
         raise InvalidArgumentError(
             f"leaders = {leaders!r} for a topology of {topology.n} vertices",

@@ -32,7 +32,7 @@ from .._validation import is_integer, plural, positive_number
 from ..errors import InvalidArgumentError, TopologyError
 from ..motions import Motion
 from .graph import Digraph, union
-from .topology import FixedTopology, Topology, topology_from_dict
+from .topology import Topology, topology_from_dict
 
 __all__ = ["Leader", "with_leader", "check_leaders", "leader_tuple", "MAX_LEADERS"]
 
@@ -127,7 +127,8 @@ def with_leader(
     graphs: Sequence[int] | None = None,
 ) -> Any:
     """The same network with one leader appended as vertex n (a Digraph for a Digraph,
-    a topology of the same kind and schedule for a topology).
+    a topology of the same kind and schedule for a topology, whose :attr:`leaders` then
+    counts it: its description says "6 robots and a leader").
 
     Parameters
     ----------
@@ -174,9 +175,9 @@ def with_leader(
             new.append(_graph_with_leader(g, recv, w))
         else:
             new.append(_graph_with_leader(g, [], w))
-    if isinstance(topology, FixedTopology):
-        return FixedTopology(new[0])
+    # the topology knows its last vertex is a leader (its description counts it apart)
     described["graphs"] = [g.to_dict() for g in new]
+    described["leaders"] = topology.leaders + 1
     return topology_from_dict(described)
 
 

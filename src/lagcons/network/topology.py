@@ -18,7 +18,9 @@ instants: beyond that, a :class:`~lagcons.errors.TopologyError` gives the count
 and a horizon that would do, instead of minutes of work and gigabytes.
 
 Graph conventions (edge ``(i, j)``: robot ``i`` receives from ``j``, 0-based)
-are those of :mod:`lagcons.network.graph`.
+are those of :mod:`lagcons.network.graph`. A topology made by
+:func:`lagcons.with_leader` knows that its last vertices are leaders
+(:attr:`Topology.leaders`): its description counts robots and leaders apart.
 """
 
 from __future__ import annotations
@@ -94,6 +96,9 @@ class Topology(ABC):
     generate the schedule (the defaults here do).
     """
 
+    #: L, how many of the last vertices are leaders (see :attr:`leaders`).
+    _leaders: int = 0
+
     def __init__(self, graphs: Sequence[Digraph]) -> None:
         self._graphs = same_size_graphs(graphs, TopologyError)
 
@@ -104,8 +109,36 @@ class Topology(ABC):
 
     @property
     def n(self) -> int:
-        """Number of vertices (robots) of every graph."""
+        """Number of vertices of every graph (the robots, then the leaders)."""
         return self._graphs[0].n
+
+    @property
+    def leaders(self) -> int:
+        """L, how many of the last vertices are leaders (:mod:`lagcons.network.leader`;
+        set by :func:`lagcons.with_leader`); 0 for robots only."""
+        return self._leaders
+
+    def _set_leaders(self, count: int) -> None:
+        """Mark the last ``count`` vertices as leaders (made by with_leader, or read back)."""
+        if not is_integer(count, 0) or count >= self.n:
+            raise TopologyError(
+                f"leaders = {count!r} for a topology of {plural(self.n, 'vertex', 'vertices')}",
+                value=count,
+                valid=f"an integer 0..{self.n - 1}",
+            )
+        self._leaders = int(count)
+
+    def _vertices(self) -> str:
+        """'6 robots', or '6 robots and a leader' (for the descriptions)."""
+        robots = plural(self.n - self._leaders, "robot")
+        if not self._leaders:
+            return robots
+        return robots + (" and a leader" if self._leaders == 1 else f" and {self._leaders} leaders")
+
+    def _leaders_dict(self) -> dict[str, Any]:
+        """``{"leaders": L}`` for :meth:`to_dict` when there are leaders (else nothing, so
+        a topology of robots only is described as before)."""
+        return {"leaders": self._leaders} if self._leaders else {}
 
     @cached_property
     def union_graph(self) -> Digraph:
@@ -203,12 +236,12 @@ class FixedTopology(Topology):
         g = self.graph
         tree = "has a" if g.has_spanning_tree() else "has no"
         return (
-            f"fixed graph on {plural(g.n, 'robot')}, {plural(len(g.edges), 'edge')} "
+            f"fixed graph on {self._vertices()}, {plural(len(g.edges), 'edge')} "
             f"({tree} directed spanning tree)"
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": "fixed", "graphs": self._graphs_dict()}
+        return {"kind": "fixed", "graphs": self._graphs_dict(), **self._leaders_dict()}
 
 
 class SwitchingTopology(Topology):
@@ -320,7 +353,7 @@ class SwitchingTopology(Topology):
     def describe(self) -> str:
         return (
             f"given schedule among {plural(len(self._graphs), 'graph')} on "
-            f"{plural(self.n, 'robot')}, {plural(self._times.size, 'switch', 'switches')}"
+            f"{self._vertices()}, {plural(self._times.size, 'switch', 'switches')}"
             + (f" up to t = {self._times[-1]:g} s" if self._times.size else "")
         )
 
@@ -330,6 +363,7 @@ class SwitchingTopology(Topology):
             "graphs": self._graphs_dict(),
             "switch_times": self._times.tolist(),
             "sequence": self._seq.tolist(),
+            **self._leaders_dict(),
         }
 
 
@@ -527,7 +561,7 @@ class RandomSwitching(Topology):
         )
         return (
             f"random switching among {plural(len(self._graphs), 'graph')} on "
-            f"{plural(self.n, 'robot')} {every} (uniform, seed {self._seed})"
+            f"{self._vertices()} {every} (uniform, seed {self._seed})"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -537,6 +571,7 @@ class RandomSwitching(Topology):
             "period": self._period,
             "seed": self._seed,
             "dwell": list(self._dwell) if self._dwell is not None else None,
+            **self._leaders_dict(),
         }
 
 
@@ -548,18 +583,22 @@ def topology_from_dict(d: dict[str, Any]) -> Topology:
         raise TopologyError(f"unknown topology kind {kind!r}", value=kind, valid=kinds)
     graphs = [Digraph.from_dict(g) for g in d.get("graphs", [])]
     try:
+        topology: Topology
         if kind == "fixed":
             (graph,) = graphs
-            return FixedTopology(graph)
-        if kind == "schedule":
-            return SwitchingTopology(graphs, d["switch_times"], d["sequence"])
-        dwell = d.get("dwell")
-        return RandomSwitching(
-            graphs,
-            period=d["period"] if dwell is None else 0.05,
-            seed=d["seed"],
-            dwell=None if dwell is None else (dwell[0], dwell[1]),
-        )
+            topology = FixedTopology(graph)
+        elif kind == "schedule":
+            topology = SwitchingTopology(graphs, d["switch_times"], d["sequence"])
+        else:
+            dwell = d.get("dwell")
+            topology = RandomSwitching(
+                graphs,
+                period=d["period"] if dwell is None else 0.05,
+                seed=d["seed"],
+                dwell=None if dwell is None else (dwell[0], dwell[1]),
+            )
+        topology._set_leaders(d.get("leaders", 0))
+        return topology
     except (KeyError, ValueError) as exc:
         if isinstance(exc, TopologyError):
             raise

@@ -371,6 +371,8 @@ def _as_topology(topology: Any, n: int, counted: bool = True) -> Topology:
 
     if isinstance(topology, Digraph):
         topology = FixedTopology(topology)
+        if not counted and topology.n > n:  # its last vertices are the leaders
+            topology._set_leaders(topology.n - n)
     if not hasattr(topology, "index_at") or not hasattr(topology, "graphs"):
         raise TopologyError(
             f"topology must be a Digraph or a topology (FixedTopology, SwitchingTopology, "
