@@ -1,12 +1,18 @@
-"""Per-step cost of the laws of issue 21 (leaders, tracking, task space), numpy-only for now,
-against the compiled paper law on the same fleet.
+"""Per-step cost of the laws of issue 21 (leaders, tracking, task space) against the compiled
+paper law on the same fleet: the shipped joint-space laws with and without a leader,
+compiled and on numpy, and the numpy-only laws (tracking, task space).
 
-Run: python benchmarks/leaders_task_space.py [--quick]
+Run: python benchmarks/leaders_task_space.py [--quick] [--joint-only] [--cpu]
 
 Each case simulates N and 2N RK4 steps (recording one sample in 50), the fastest of three
 runs each; the table gives (T(2N) - T(N)) / N, the wall time per RK4 step [ms] without the
 set-up, and its ratio to the
 compiled paper law (``DynamicFeedbackConsensus`` without a leader) on the same robots.
+The compiled runs take ten times the steps (N = 10 000; at ~0.03 ms a step, 1000 steps
+are within the noise of a shared machine; ``--cpu`` times the process's CPU time instead of
+the wall clock, which other processes disturb less: these fleets run on one thread). The
+static design runs at dt 1 ms (it needs
+it), the others at 2 ms; a leader's "20 ms delays" are on every edge, its own too.
 The fleets: the paper's six 2-link arms (with a tip frame for the task laws; the paper's
 random switching, with the leader heard by robots 0 and 3) and the example's mixed fleet
 (2 UR5, 2 panda, 2 planar arms; ``examples/task_space_formation.toml``). Numbers vary with
@@ -30,6 +36,11 @@ sys.path.insert(0, str(ROOT / "src"))
 import lagcons  # noqa: E402
 from lagcons.motions import Circle, Sine  # noqa: E402
 
+#: Compiled runs take this many times the steps of the others.
+COMPILED_STEPS = 10
+#: The clock (--cpu: the process's CPU time)
+CLOCK = time.perf_counter
+
 
 def per_step(
     robots: Any, law: Any, topology: Any, q0: Any, steps: int, dt: float, **kw: Any
@@ -42,7 +53,7 @@ def per_step(
         for _ in range(3):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", lagcons.AssumptionWarning)
-                t0 = time.perf_counter()
+                t0 = CLOCK()
                 lagcons.simulate(
                     robots,
                     law,
@@ -54,14 +65,43 @@ def per_step(
                     progress=False,
                     **kw,
                 )
-                best = min(best, time.perf_counter() - t0)
+                best = min(best, CLOCK() - t0)
         return best
 
     return 1e3 * (fastest(2 * steps) - fastest(steps)) / steps
 
 
+def joint_cases(steps: int) -> list[tuple[str, float, str]]:
+    """The six paper arms: the shipped joint-space laws without and with a leader (and the
+    paper law's leader behind delays), compiled and on numpy; the compiled paper law first."""
+    arms = lagcons.load_paper_fleet(plane="horizontal")
+    switching = lagcons.RandomSwitching(lagcons.paper_graphs(), period=0.05, seed=0)
+    led = lagcons.with_leader(switching, receivers=[0, 3])
+    q0 = lagcons.paper_initial_positions()
+    joint = lagcons.Leader(Sine([0.3, -0.2], [0.3, 0.2], 8.0))
+    laws = [
+        ("paper law", lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0), 0.002),
+        ("static feedback", lagcons.StaticFeedbackConsensus(3.0, 30.0, 6.0), 0.001),
+        ("PD", lagcons.PDConsensus(90.0, 30.0), 0.002),
+    ]
+    networks: list[tuple[str, Any, dict[str, Any]]] = [
+        ("no leader", switching, {}),
+        ("+ leader", led, {"leader": joint}),
+    ]
+    rows = []
+    for name, law, dt in laws:
+        cases = networks + ([("+ leader, 20 ms delays", led, {"leader": joint, "delays": 0.02})]
+                            if name == "paper law" else [])  # fmt: skip
+        for case, topology, kw in cases:
+            for backend in ("compiled", "numpy"):
+                n = steps * COMPILED_STEPS if backend == "compiled" else steps
+                ms = per_step(arms, law, topology, q0, n, dt, backend=backend, **kw)
+                rows.append((f"{name}, {case}", ms, backend))
+    return rows
+
+
 def paper_cases(steps: int) -> list[tuple[str, float, str]]:
-    """The six paper arms: the compiled paper law, then each law of issue 21 on numpy."""
+    """The six paper arms: the compiled paper law, then each numpy-only law of issue 21."""
     arms = [
         r.with_frame("tip", "link2", [1.0, 0, 0])
         for r in lagcons.load_paper_fleet(plane="horizontal")
@@ -74,13 +114,11 @@ def paper_cases(steps: int) -> list[tuple[str, float, str]]:
     dt = 0.002
     paper = lagcons.DynamicFeedbackConsensus(3.0, 30.0, 6.0)
     rows = [
-        ("paper law, no leader", per_step(arms, paper, switching, q0, steps, dt), "compiled"),
         (
             "paper law, no leader",
-            per_step(arms, paper, switching, q0, steps, dt, backend="numpy"),
-            "numpy",
+            per_step(arms, paper, switching, q0, steps * COMPILED_STEPS, dt),
+            "compiled",
         ),
-        ("paper law + leader", per_step(arms, paper, led, q0, steps, dt, leader=joint), "numpy"),
         (
             "DistributedTracking + leader",
             per_step(
@@ -147,7 +185,7 @@ def mixed_cases(steps: int) -> list[tuple[str, float, str]]:
     rows = [
         (
             "paper law on 6 UR5, no leader",
-            per_step([ur5] * 6, paper, ring, q_ur5, steps, dt),
+            per_step([ur5] * 6, paper, ring, q_ur5, steps * COMPILED_STEPS, dt),
             "compiled",
         ),
         (
@@ -206,8 +244,22 @@ def show(title: str, rows: list[tuple[str, float, str]]) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps (a smoke run)")
+    parser.add_argument(
+        "--joint-only", action="store_true", help="only the shipped joint-space laws"
+    )
+    parser.add_argument("--cpu", action="store_true", help="time CPU, not the wall clock")
     args = parser.parse_args()
+    if args.cpu:
+        global CLOCK
+        CLOCK = time.process_time
     steps = 100 if args.quick else 1000
+    show(
+        "six paper arms, the shipped joint-space laws (paper switching, leader heard by "
+        "robots 0 and 3)",
+        joint_cases(steps),
+    )
+    if args.joint_only:
+        return
     show(
         "six paper arms (dt 2 ms, paper switching, leader heard by robots 0 and 3)",
         paper_cases(steps),
