@@ -15,6 +15,7 @@ from lagcons.motions import (
     ConstantVelocity,
     FunctionMotion,
     Hold,
+    Motion,
     Sine,
     SmoothStep,
     Spline,
@@ -390,6 +391,50 @@ def test_a_compiled_stage_and_step_with_a_leader_equal_numpy(fleet, law):
             assert_relative(loops[0].outputs(x)[name], value, what=name)
         steps = [rk4_step(loop, 0.05, x, 0.004, g) for loop in loops]
         assert_relative(steps[0], steps[1], what="rk4")
+
+
+class _BadMotion(Motion):
+    """A user's motion: x has the wrong size (shape), or x_0 is NaN after 50 ms (nan)."""
+
+    kind = "bad"
+    dim = 2
+
+    def __init__(self, fault):
+        self.fault = fault
+
+    def at(self, t):
+        x = np.zeros(3 if self.fault == "shape" else 2)
+        x[0] = np.nan if self.fault == "nan" and t > 0.05 else 0.0
+        return x, np.zeros(2), np.zeros(2)
+
+    def to_dict(self):
+        return {"kind": "bad"}
+
+
+@needs_kernel
+@pytest.mark.parametrize(
+    ("fault", "message"),
+    [
+        ("shape", r"_BadMotion.at\(t=0\) gave shapes \[\(3,\), \(2,\), \(2,\)\]"),
+        ("nan", r"leader 'leader' \(bad motion of 2 coordinates\) is not finite at t = 0.05"),
+    ],
+)
+def test_a_bad_motion_of_a_compiled_leader_is_one_line(fleet, paper_topology, fault, message):
+    """A user's motion that gives the wrong shapes, or NaN, is one line naming the motion
+    (and the time) on the compiled path, before the kernel runs."""
+    topo = lagcons.with_leader(paper_topology, receivers=[0])
+    with pytest.raises(lagcons.LagconsError, match=message) as info:
+        lagcons.simulate(
+            fleet,
+            lagcons.PDConsensus(90.0, 30.0),
+            topo,
+            lagcons.paper_initial_positions(),
+            t_final=0.1,
+            leader=lagcons.Leader(_BadMotion(fault)),
+            backend="compiled",
+            **KW,
+        )
+    assert "\n" not in str(info.value)
 
 
 @pytest.mark.parametrize("backend", ["auto", "compiled", "numpy"])

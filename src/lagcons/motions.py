@@ -104,7 +104,16 @@ class Motion(ABC):
         t = np.asarray(times, dtype=float).reshape(-1)
         out = np.empty((3, t.size, self.dim))
         for row, tk in enumerate(t.tolist()):
-            out[:, row] = self.at(tk)
+            got = [np.asarray(part, dtype=float) for part in self.at(tk)]
+            if len(got) != 3 or any(part.shape != (self.dim,) for part in got):
+                raise InvalidArgumentError(
+                    f"{type(self).__name__}.at(t={tk:.6g}) gave shapes "
+                    f"{[part.shape for part in got]}; expected (x, x', x''), each "
+                    f"({self.dim},)",
+                    value=[part.shape for part in got],
+                    valid=f"three ({self.dim},) arrays",
+                )
+            out[:, row] = got
         return out[0], out[1], out[2]
 
     def acceleration_bound(self) -> np.ndarray | None:

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from .. import kernel
+from ..errors import ControllerError
 from .backends import BackendUnavailable
 from .base import FormLoop
 from .coupling import delayed_sources
@@ -66,6 +67,15 @@ def leader_states(leaders: Sequence[Any], times: np.ndarray) -> np.ndarray:
     for lead, leader in enumerate(leaders):
         for part, values in enumerate(leader.motion.at_times(flat)):
             out[:, lead, part] = values
+        finite = np.isfinite(out[:, lead]).all(axis=(1, 2))
+        if not finite.all():
+            when = float(flat[np.argmin(finite)])
+            raise ControllerError(
+                f"leader {leader.name!r} ({leader.motion.describe()}) is not finite at "
+                f"t = {when:.6g} s",
+                value=when,
+                valid="a motion with finite x, x', x'' at every t",
+            )
     return out.reshape(*t.shape, *out.shape[1:])
 
 
