@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
@@ -36,6 +36,7 @@ from ..errors import InvalidArgumentError
 if TYPE_CHECKING:  # pragma: no cover
     from ..control.protocol import Controller
     from ..models.robot import Robot
+    from ..network.communication import Communication
     from ..network.graph import Digraph
     from ..network.topology import Topology
     from .trajectory import Trajectory
@@ -250,15 +251,27 @@ def check_step(
     trajectory: Trajectory | None = None,
     tolerance: float = STEP_TOLERANCE,
     warn: bool = True,
+    v0: npt.ArrayLike | None = None,
+    delays: Any = None,
     record_every: int = 1,
+    external_torque: Callable[..., np.ndarray] | None = None,
+    z0: npt.ArrayLike | None = None,
+    theta_hat0: str | Sequence[npt.ArrayLike] | None = None,
+    initial_history: Callable[[float], np.ndarray] | None = None,
+    step_check: Literal["error", "warn", "off"] = "error",
+    backend: str = "auto",
+    threads: int | None = None,
+    communication: Communication | None = None,
+    control_period: float | None = None,
+    leader: Any = None,
+    base_placements: npt.ArrayLike | None = None,
     progress: Any = False,
-    **options: Any,
 ) -> StepCheck:
     """Run the same simulation at dt / 2 and compare it with the run at dt.
 
-    ``record_every``, ``progress`` and the other keyword ``options`` are
-    :func:`lagcons.simulate`'s (``v0``, ``delays``, ``communication``, ...), as for the
-    run being checked: both runs take them, with only the step changed. ``window`` [s]
+    The arguments after ``warn`` are :func:`lagcons.simulate`'s, as for the run being
+    checked (its delays, network, leader and placements too): both runs take them, with
+    only the step changed. ``window`` [s]
     (default: the whole run, ``t_final``) limits both runs to [0, window] (cheaper; the
     headline numbers are then those of the window). ``trajectory``, when given, is that
     run at ``dt`` (already simulated with these arguments; only the dt/2 run is made); its
@@ -283,11 +296,23 @@ def check_step(
             controller,
             topology,
             q0,
+            v0=v0,
             t_final=span,
             dt=step,
+            delays=delays,
             record_every=every,
+            external_torque=external_torque,
             progress=progress,
-            **options,
+            z0=z0,
+            theta_hat0=theta_hat0,
+            initial_history=initial_history,
+            step_check=step_check,
+            backend=backend,  # type: ignore[arg-type]
+            threads=threads,
+            communication=communication,
+            control_period=control_period,
+            leader=leader,
+            base_placements=base_placements,
         )
 
     wall0 = time.perf_counter()
