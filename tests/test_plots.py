@@ -103,6 +103,7 @@ def _cvd_min_distance(colours, kind):
 def test_palette_is_colour_blind_safe_and_never_repeats():
     """Up to 8 robots stay apart for deutan and protan viewers (tab10's green/red do not);
     beyond, colours never repeat; figures and the 3D page use the same ones."""
+    from lagcons.viz._plot_common import fleet_colours
     from lagcons.viz.palette import robot_colours
     from lagcons.viz.playback.scene import _robot_colours
 
@@ -113,7 +114,7 @@ def test_palette_is_colour_blind_safe_and_never_repeats():
     for n in (9, 30, 100):
         assert len(set(robot_colours(n))) == n
     assert _robot_colours(None, 30)[0] == robot_colours(30)
-    assert plots._colours(30) == [f"#{c:06x}" for c in robot_colours(30)]
+    assert fleet_colours(30) == [f"#{c:06x}" for c in robot_colours(30)]
 
 
 def test_position_and_torque_figures_plot_every_robot_and_joint(traj):

@@ -21,8 +21,8 @@ import numpy as np
 from ..errors import InvalidArgumentError
 from ..network.delay_models import delay_model_from_dict
 from ..network.record import delay_upper, network_record
+from ._plot_common import Figure, check_trajectory, plt
 from .palette import robot_colours_hex
-from .plots import Figure, _check, plt
 
 if TYPE_CHECKING:
     from ..sim.trajectory import Trajectory
@@ -106,7 +106,7 @@ def plot_link(
 ) -> Figure:
     """Sent and received signal of one edge (i, j) (robot i hears j; default
     :func:`link_of_interest`), and the edge's delay: module docstring."""
-    _check(trajectory)
+    check_trajectory(trajectory)
     n, k = np.asarray(trajectory.y).shape[1:]
     union = _union_edges(trajectory)
     if edge is None:
