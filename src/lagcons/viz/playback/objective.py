@@ -27,6 +27,17 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .commands import (
+    _f32,
+    _material,
+    _pose_tracks,
+    _set_object,
+    _set_transform,
+    _translation,
+    _uuid,
+)
+from .parts import _geometry_parts
+
 if TYPE_CHECKING:
     from ...models.robot import Robot
 
@@ -50,7 +61,6 @@ class ObjectiveScene:
 
 def _line(path: str, points: np.ndarray, colour: int, opacity: float = 1.0) -> dict:
     """A three.js Line through ``points`` (N, 3) [m]."""
-    from .scene import _f32, _uuid
 
     gid, mid = _uuid(path, "g"), _uuid(path, "m")
     position = {
@@ -93,7 +103,6 @@ def _line(path: str, points: np.ndarray, colour: int, opacity: float = 1.0) -> d
 
 
 def _sphere(path: str, radius: float, colour: int, opacity: float) -> dict:
-    from .scene import _material, _set_object
 
     geom = {
         "type": "SphereGeometry",
@@ -106,7 +115,6 @@ def _sphere(path: str, radius: float, colour: int, opacity: float) -> dict:
 
 def _ring(path: str, radius: float, tube: float, colour: int) -> dict:
     """A horizontal ring (a torus about the vertical) of ``radius`` [m]."""
-    from .scene import _material, _set_object
 
     geom = {
         "type": "TorusGeometry",
@@ -134,7 +142,6 @@ def _moving(
     path: str, points: np.ndarray, keys: np.ndarray
 ) -> tuple[list[dict], list[tuple[str, list[dict]]]]:
     """Place ``path`` at points[0] and animate it through ``points`` (F, 3) at ``keys``."""
-    from .scene import _pose_tracks, _set_transform, _translation
 
     poses = np.tile(np.eye(4), (points.shape[0], 1, 1))
     poses[:, :3, 3] = points
@@ -213,7 +220,6 @@ def _ghost(
     import pinocchio as pin
 
     from .meshes import _MeshCache
-    from .scene import _geometry_parts, _material, _pose_tracks, _set_object, _set_transform
 
     root = "/lagcons/leader"
     base = bases[0].copy()

@@ -26,11 +26,9 @@ units, page time x fps), so between frames three.js interpolates the poses.
 
 from __future__ import annotations
 
-import hashlib
-import os
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -39,12 +37,20 @@ import numpy.typing as npt
 from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
 from ...models.placement import default_base_placements, kinematic_reach
 from ..palette import robot_colours
-from .meshes import _indexed_geometry, _MeshCache, _rgb_int
+from .commands import (
+    _material,
+    _pose_tracks,
+    _set_object,
+    _set_property,
+    _set_transform,
+    _translation,
+)
+from .edges import _edge_scene
+from .meshes import _MeshCache
 from .objective import LEADER_COLOUR, objective_scene
+from .parts import _geometry_parts
 
 if TYPE_CHECKING:
-    import pinocchio as pin
-
     from ...models.robot import Robot
     from ...sim.trajectory import Trajectory
 
@@ -225,247 +231,6 @@ def _robot_colours(colors: Colours, n: int) -> tuple[list[int], bool]:
     return [_parse_colour(c, i) for i, c in enumerate(colors)], False
 
 
-def _se3(placement: pin.SE3) -> np.ndarray:
-    return np.array(placement.homogeneous, dtype=float)
-
-
-def _col_major(m: np.ndarray) -> list[float]:
-    """three.js wants 4x4 matrices column-major."""
-    return [float(x) for x in np.asarray(m, dtype=float).T.ravel()]
-
-
-_ROT_X_90 = np.array([[1, 0, 0, 0], [0, 0, -1, 0], [0, 1, 0, 0], [0, 0, 0, 1]], dtype=float)
-
-
-@dataclass
-class _Part:
-    """One drawable piece of a robot, in the frame of Pinocchio joint ``joint``."""
-
-    joint: int
-    placement: np.ndarray  # (4, 4) in the joint frame
-    geometry: dict[str, Any]  # three.js geometry JSON (without uuid)
-    matrix: np.ndarray  # (4, 4) intrinsic transform of the geometry
-    colour: int | None  # own colour 0xRRGGBB, or None
-    opacity: float = 1.0
-    scale: np.ndarray = field(default_factory=lambda: np.ones(3))
-
-
-def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> list[_Part]:
-    """The parts of one robot, from its visual model, else collision, else primitives."""
-    gmodel = getattr(robot, "visual_model", None)
-    if gmodel is None:
-        gmodel = getattr(robot, "collision_model", None)
-    if gmodel is None or len(gmodel.geometryObjects) == 0:
-        return _primitive_parts(robot.model)
-    parts: list[_Part] = []
-    for g in gmodel.geometryObjects:
-        shape = g.geometry
-        kind = type(shape).__name__
-        placement = _se3(g.placement)
-        own = _rgb_int(g.meshColor)
-        opacity = float(np.clip(g.meshColor[3], 0.05, 1.0))
-        mesh_path = str(getattr(g, "meshPath", "") or "")
-        if kind == "Box":
-            w, h, d = (2.0 * np.asarray(shape.halfSide)).tolist()
-            geom = {"type": "BoxGeometry", "width": w, "height": h, "depth": d}
-            parts.append(_Part(g.parentJoint, placement, geom, np.eye(4), own, opacity))
-        elif kind == "Sphere":
-            geom = {
-                "type": "SphereGeometry",
-                "radius": float(shape.radius),
-                "widthSegments": 24,
-                "heightSegments": 16,
-            }
-            parts.append(_Part(g.parentJoint, placement, geom, np.eye(4), own, opacity))
-        elif kind in ("Cylinder", "Cone"):
-            top = 0.0 if kind == "Cone" else float(shape.radius)
-            geom = {
-                "type": "CylinderGeometry",
-                "radiusTop": top,
-                "radiusBottom": float(shape.radius),
-                "height": 2.0 * float(shape.halfLength),
-                "radialSegments": 32,
-            }
-            parts.append(_Part(g.parentJoint, placement, geom, _ROT_X_90, own, opacity))
-        elif kind == "Capsule":
-            import trimesh
-
-            caps = trimesh.creation.capsule(
-                height=2.0 * float(shape.halfLength), radius=float(shape.radius), count=[16, 16]
-            )
-            caps.apply_translation([0, 0, -float(shape.halfLength)])
-            geom, matrix = _indexed_geometry(caps)
-            parts.append(_Part(g.parentJoint, placement, geom, matrix, own, opacity))
-        elif mesh_path and os.path.isfile(mesh_path):
-            pieces = cache.load(mesh_path, per_colour=own_materials and not g.overrideMaterial)
-            scale = np.asarray(g.meshScale, dtype=float).copy()
-            for piece in pieces:
-                c = own if piece.colour is None else piece.colour
-                parts.append(
-                    _Part(g.parentJoint, placement, piece.geometry, piece.matrix, c, opacity, scale)
-                )
-        else:
-            raise InvalidArgumentError(
-                f"robot {robot.name!r}: geometry {g.name!r} of type {kind} cannot be drawn"
-                + (f" (mesh {mesh_path!r} not found)" if mesh_path else ""),
-                value=kind,
-                valid="Box, Sphere, Cylinder, Cone, Capsule or an existing mesh file",
-            )
-    return parts
-
-
-def _primitive_parts(model: pin.Model) -> list[_Part]:
-    """A sphere per joint origin and a cylinder from each joint to its children."""
-    reach = kinematic_reach(model)
-    radius = 0.04 * reach
-    parts: list[_Part] = []
-    sphere = {
-        "type": "SphereGeometry",
-        "radius": 1.6 * radius,
-        "widthSegments": 20,
-        "heightSegments": 12,
-    }
-    links: dict[tuple, tuple[int, np.ndarray]] = {}
-    for k in range(1, model.njoints):
-        parts.append(_Part(k, np.eye(4), dict(sphere), np.eye(4), None))
-        vec = np.asarray(model.jointPlacements[k].translation, dtype=float)
-        # the key built apart: mypy reads d[(a, *b)] as 3.11-only d[a, *b]
-        key = (model.parents[k], *np.round(vec, 9))
-        links[key] = (model.parents[k], vec)
-    # links to frames (tips, tools) too; a frame at a joint origin adds nothing new
-    for frame in model.frames:
-        vec = np.asarray(frame.placement.translation, dtype=float)
-        if frame.parentJoint > 0:
-            key = (frame.parentJoint, *np.round(vec, 9))
-            links[key] = (frame.parentJoint, vec)
-    for joint, vec in links.values():
-        if np.linalg.norm(vec) > 1e-9:
-            parts.append(_link_cylinder(joint, np.zeros(3), vec, radius))
-    return parts
-
-
-def _link_cylinder(joint: int, a: np.ndarray, b: np.ndarray, radius: float) -> _Part:
-    """A cylinder from a to b (in the frame of ``joint``)."""
-    axis = b - a
-    length = float(np.linalg.norm(axis))
-    placement = np.eye(4)
-    placement[:3, :3] = _rotation_y_to(axis[None, :] / length)[0]
-    placement[:3, 3] = (a + b) / 2.0
-    geom = {
-        "type": "CylinderGeometry",
-        "radiusTop": radius,
-        "radiusBottom": radius,
-        "height": length,
-        "radialSegments": 20,
-    }
-    return _Part(joint, placement, geom, np.eye(4), None)
-
-
-def _rotation_y_to(u: np.ndarray) -> np.ndarray:
-    """Rotations (F, 3, 3) taking the y axis onto the unit vectors u (F, 3)."""
-    from scipy.spatial.transform import Rotation
-
-    y = np.array([0.0, 1.0, 0.0])
-    cross = np.cross(y, u)
-    dot = u @ y
-    quat = np.concatenate([cross, (1.0 + dot)[:, None]], axis=1)
-    opposite = dot < -1.0 + 1e-9
-    quat[opposite] = [1.0, 0.0, 0.0, 0.0]
-    quat /= np.linalg.norm(quat, axis=1, keepdims=True)
-    return Rotation.from_quat(quat).as_matrix()
-
-
-def _uuid(*parts: Any) -> str:
-    return hashlib.sha1("/".join(map(str, parts)).encode()).hexdigest()[:32]
-
-
-def _set_object(path: str, geom: dict, material: dict, matrix: np.ndarray) -> dict:
-    gid, mid = _uuid(path, "g"), _uuid(path, "m")
-    return {
-        "type": "set_object",
-        "path": path,
-        "object": {
-            "metadata": {"version": 4.5, "type": "Object"},
-            "geometries": [{**geom, "uuid": gid}],
-            "materials": [{**material, "uuid": mid}],
-            "object": {
-                "uuid": _uuid(path, "o"),
-                "type": "Mesh",
-                "geometry": gid,
-                "material": mid,
-                "matrix": _col_major(matrix),
-            },
-        },
-    }
-
-
-def _set_transform(path: str, matrix: np.ndarray) -> dict:
-    return {"type": "set_transform", "path": path, "matrix": _col_major(matrix)}
-
-
-def _set_property(path: str, prop: str, value: Any) -> dict:
-    return {"type": "set_property", "path": path, "property": prop, "value": value}
-
-
-def _material(colour: int, opacity: float = 1.0, basic: bool = False, side: int = 2) -> dict:
-    """A three.js material; ``side`` 2 draws both faces, 1 only the back ones (an outline)."""
-    return {
-        "type": "MeshBasicMaterial" if basic else "MeshPhongMaterial",
-        "color": int(colour),
-        "side": int(side),
-        "transparent": bool(opacity < 1.0),
-        "opacity": float(opacity),
-        "reflectivity": 0.5,
-    }
-
-
-#: the arrows' outline: a dark shell drawn behind each shaft and head, this much wider
-_OUTLINE = 1.45
-_OUTLINE_COLOUR = 0x111111
-
-
-def _f32(a: np.ndarray) -> Any:
-    """A float32 array as a msgpack extension the viewer decodes to a Float32Array."""
-    import umsgpack
-
-    return umsgpack.Ext(0x17, np.ascontiguousarray(a, dtype="<f4").tobytes())
-
-
-def _pose_tracks(poses: np.ndarray, keys: np.ndarray) -> list[dict]:
-    """position + quaternion tracks for poses (F, 4, 4) at ``keys`` (F,) (frame units)."""
-    from scipy.spatial.transform import Rotation
-
-    frames = keys
-    quat = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # x, y, z, w (three.js order)
-    return [
-        {
-            "name": ".position",
-            "type": "vector3",
-            "times": _f32(frames),
-            "values": _f32(poses[:, :3, 3]),
-        },
-        {"name": ".quaternion", "type": "quaternion", "times": _f32(frames), "values": _f32(quat)},
-    ]
-
-
-def _visible_track(on: np.ndarray, keys: np.ndarray | None = None) -> dict:
-    """A boolean ``visible`` track keyed only where visibility changes (and at both ends).
-
-    ``keys`` (F,): each frame's key time in frame units (default 0, 1, ..., F - 1).
-    """
-    on = np.asarray(on, dtype=bool)
-    at = np.arange(on.size, dtype=float) if keys is None else np.asarray(keys, dtype=float)
-    picks = [0, *(np.flatnonzero(on[1:] != on[:-1]) + 1).tolist()]
-    if picks[-1] != on.size - 1:
-        picks.append(on.size - 1)
-    return {
-        "name": ".visible",
-        "type": "boolean",
-        "times": [float(at[k]) for k in picks],
-        "values": [bool(on[k]) for k in picks],
-    }
-
-
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]", "_", str(name)) or "robot"
 
@@ -643,129 +408,6 @@ def _moves_horizontally(robots: Sequence[Robot], bases: np.ndarray, q0: np.ndarr
             elif abs(float(linear @ up)) > 1e-6 * max(float(np.linalg.norm(linear)), 1e-12):
                 return False  # prismatic out of the plane
     return True
-
-
-def _translation(p: npt.ArrayLike) -> np.ndarray:
-    m = np.eye(4)
-    m[:3, 3] = p
-    return m
-
-
-def _edge_scene(
-    adj: np.ndarray,
-    frame_graph: np.ndarray,
-    anchors: np.ndarray,
-    palette: list[int],
-    reach: float,
-    lift: float,
-    keys: np.ndarray,
-    *,
-    size: float | None = None,
-) -> tuple[list[tuple[int, int]], list[dict], list[tuple[str, list[dict]]]]:
-    """Arrows j -> i for every edge (i, j) present in some graph; visibility per frame.
-
-    ``reach`` [m] sets the end margins, ``size`` [m] (default ``reach``) the
-    shaft and head radii.
-    """
-    size = reach if size is None else size
-    n = adj.shape[1]
-    present = adj > 0
-    present[:, np.arange(n), np.arange(n)] = False
-    union = np.any(present, axis=0)
-    edges = [(int(i), int(j)) for i, j in zip(*np.nonzero(union), strict=False)]
-    shaft_r, head_r = 0.018 * size, 0.05 * size
-    commands: list[dict] = []
-    animations: list[tuple[str, list[dict]]] = []
-    up = np.array([0.0, 0.0, 1.0])
-    for i, j in edges:
-        start = anchors[j] + lift * up  # (F, 3)
-        end = anchors[i] + lift * up
-        vec = end - start
-        length = np.linalg.norm(vec, axis=1)
-        u = np.where(length[:, None] > 1e-9, vec / np.maximum(length, 1e-12)[:, None], [1.0, 0, 0])
-        if union[j, i]:  # a reverse arrow exists: shift both sideways (to their right)
-            side = np.cross(u, up)
-            norm = np.linalg.norm(side, axis=1, keepdims=True)
-            side = np.where(norm > 1e-9, side / np.maximum(norm, 1e-12), [0.0, 1.0, 0.0])
-            start = start + 2.5 * head_r * side
-            end = end + 2.5 * head_r * side
-        margin = np.minimum(0.2 * length, 0.15 * reach)
-        start = start + margin[:, None] * u
-        end = end - margin[:, None] * u
-        eff = np.maximum(length - 2 * margin, 1e-6)
-        head = np.minimum(0.35 * eff, 4.0 * head_r)
-        shaft = np.maximum(eff - head, 1e-6)
-        pose = np.tile(np.eye(4), (length.size, 1, 1))
-        pose[:, :3, :3] = _rotation_y_to(u)
-        pose[:, :3, 3] = end
-        path = f"/lagcons/edges/{i}_{j}"
-        material = _material(palette[j], basic=True)
-        shaft_geom: dict[str, Any] = {
-            "type": "CylinderGeometry",
-            "radiusTop": shaft_r,
-            "radiusBottom": shaft_r,
-            "height": 1.0,
-            "radialSegments": 12,
-        }
-        head_geom: dict[str, Any] = {
-            "type": "CylinderGeometry",
-            "radiusTop": 0.0,
-            "radiusBottom": head_r,
-            "height": 1.0,
-            "radialSegments": 16,
-        }
-        on = present[frame_graph, i, j]
-        tracks = [_visible_track(on, keys)]
-        static = np.ptp(pose.reshape(pose.shape[0], -1), axis=0).max() < 1e-12
-        commands.append(_set_transform(path, pose[0]))
-        # shaft spans y in [-1, 0] before scaling; head tip at y = 0
-        commands.append(_set_transform(f"{path}/shaft", _scaled_y(shaft[0], -head[0])))
-        commands.append(_set_transform(f"{path}/head", _scaled_y(head[0], 0.0)))
-        outline = _material(_OUTLINE_COLOUR, basic=True, side=1)
-        for part, geom in (("shaft", shaft_geom), ("head", head_geom)):
-            centre = _translation([0, -0.5, 0])
-            commands.append(_set_object(f"{path}/{part}", geom, material, centre))
-            # a wider back-face shell around it, in dark grey: an outline on any background
-            wide = {
-                **geom,
-                **{k: _OUTLINE * float(geom[k]) for k in ("radiusTop", "radiusBottom")},
-            }
-            shell = _translation([0, -0.5, 0]) @ np.diag([1.0, 1.02, 1.0, 1.0])
-            commands.append(_set_object(f"{path}/{part}/outline", wide, outline, shell))
-        if not static:
-            tracks.extend(_pose_tracks(pose, keys))
-            frames = _f32(keys)
-            for part, ln, off in (("shaft", shaft, -head), ("head", head, np.zeros_like(head))):
-                scale = np.stack([np.ones_like(ln), ln, np.ones_like(ln)], axis=1)
-                pos = np.stack([np.zeros_like(off), off, np.zeros_like(off)], axis=1)
-                animations.append(
-                    (
-                        f"{path}/{part}",
-                        [
-                            {
-                                "name": ".scale",
-                                "type": "vector3",
-                                "times": frames,
-                                "values": _f32(scale),
-                            },
-                            {
-                                "name": ".position",
-                                "type": "vector3",
-                                "times": frames,
-                                "values": _f32(pos),
-                            },
-                        ],
-                    )
-                )
-        animations.append((path, tracks))
-        commands.append(_set_property(path, "visible", bool(on[0])))
-    return edges, commands, animations
-
-
-def _scaled_y(length: float, offset: float) -> np.ndarray:
-    m = np.diag([1.0, float(length), 1.0, 1.0])
-    m[1, 3] = float(offset)
-    return m
 
 
 def _camera_commands(bases: np.ndarray, centre: np.ndarray, reach: float) -> list[dict]:
