@@ -203,3 +203,83 @@ def test_run_writes_every_output_for_the_baselines(tmp_path, controller):
     traj = lagcons.Trajectory.load(out / "trajectory.npz")
     assert traj.controller_kind == controller.split('"')[1]
     assert traj.has_lyapunov == (traj.controller_kind == "static_feedback")
+
+
+# -- issue 23: every count a scenario sets is bounded, parser limits are one line ----------
+
+TWO_GRAPHS = "[[topology.graphs]]\nedges = [[1, 0], [2, 1]]\n[[topology.graphs]]\nedges = [[0, 2]]"
+
+
+@pytest.mark.parametrize(
+    "old, new, key, words",
+    [
+        (
+            "paper_arm = 0\n",
+            "paper_arm = 0\ncount = 1000000000\n",
+            "robots[0].count",
+            "MAX_ROBOTS = 2,000",
+        ),
+        ("dt = 0.005", "dt = 1e-12", "t_final", "MAX_STEPS = 1e+10"),
+        ("t_final = 1.0", "t_final = 4e7", "record_every", "recorded samples"),
+        ("period = 0.05", "period = 1e-9", "topology.period", "MAX_SWITCHES"),
+        (
+            TWO_GRAPHS,
+            "[[topology.graphs]]\nedges = [[1, 0], [2, 1], [0, 2]]\n" * 1001,
+            "topology.graphs",
+            "1,001 graphs",
+        ),
+        (
+            "seed = 1\n",
+            "seed = 1\n" + "[[pushes]]\nrobot = 0\nstart = 0\nstop = 1\ntorque = [0, 0]\n" * 1001,
+            "pushes",
+            "MAX_PUSHES",
+        ),
+        (
+            "q0 = [0.5, -0.5]",
+            f'q0 = ["{"1+" * 500}1", 0]',
+            "robots[0].q0[0]",
+            "not a number nor an expression",
+        ),
+    ],
+    ids=["count", "steps", "samples", "switches", "graphs", "pushes", "expression"],
+)
+def test_counts_a_scenario_sets_are_bounded(tmp_path, capsys, old, new, key, words):
+    """Every count a scenario sets (robots, steps, recorded samples, switches, graphs, pushes)
+    and an angle expression too long to be one are refused, before anything is loaded, in
+    `run` and in `check`: one line naming the key, the number and the limit."""
+    text = SHORT.replace(old, new, 1)
+    assert text != SHORT
+    path = scenario(tmp_path, text)
+    for argv in (["run", str(path), "--out", str(tmp_path / "o"), "--quiet"], ["check", str(path)]):
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"key '{key}'" in err and words in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_t_final_on_the_command_line_is_bounded_too(tmp_path, capsys):
+    """--t-final that makes more steps than MAX_STEPS is refused like the file's t_final."""
+    argv = ["run", str(scenario(tmp_path)), "--out", str(tmp_path / "o"), "--t-final", "1e9"]
+    assert main([*argv, "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "MAX_STEPS" in err and not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_parser_limits_are_one_line(tmp_path, capsys, command):
+    """A scenario file nested thousands of levels deep, nested past MAX_DEPTH, or larger than
+    MAX_FILE_BYTES is one line (never an internal error), in run and in check."""
+    from lagcons.scenario.parse import MAX_DEPTH, MAX_FILE_BYTES
+
+    cases = {
+        "deep.toml": ("a = " + "[" * 5000 + "]" * 5000, "nested"),
+        "nested.toml": ("a = " + "[" * (MAX_DEPTH + 1) + "]" * (MAX_DEPTH + 1), "nested more than"),
+        "big.toml": ("# " + "x" * MAX_FILE_BYTES, "MiB, more than lagcons reads"),
+    }
+    for name, (text, words) in cases.items():
+        path = tmp_path / name
+        path.write_text(text)
+        argv = [command, str(path)] + (["--out", str(tmp_path / "o")] if command == "run" else [])
+        assert main(argv) == 1
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err and "internal error" not in err, err

@@ -544,3 +544,67 @@ def test_decimate_keeps_the_record_consistent():
     assert traj.decimate(1) is traj
     with pytest.raises(lagcons.InvalidArgumentError, match="every"):
         traj.decimate(0)
+
+
+# -- issue 23: studies refuse the impossible, Dask keeps to itself ---------------------------
+
+
+@pytest.mark.parametrize(
+    "body, key, words",
+    [
+        ('[grid]\n"controller.K" = { range = [1, 100001] }', "grid.controller.K", "100,000 values"),
+        (
+            '[grid]\n"controller.K" = { range = 1001 }\n"controller.alpha" = { range = [1, 1001] }',
+            "grid",
+            "1,001,000 runs (1,001 x 1,000)",
+        ),
+        (
+            '[sample]\ncount = 1000000000\n"controller.K" = { uniform = [1, 2] }',
+            "sample.count",
+            "1,000,000,000 samples",
+        ),
+        (
+            '[repeat]\n"topology.seed" = { range = 1000000000000 }',
+            "repeat.topology.seed",
+            "1,000,000,000,000 values",
+        ),
+        (
+            '[grid]\n"controller.K" = { range = 100 }\n[repeat]\n"topology.seed" = { range = 101 }',
+            "grid",
+            "10,100 runs (100 x 101)",
+        ),
+        ("[grid]\n[grid.controller]", "grid", "has no keys"),
+        ("[repeat]", "repeat", "has no keys"),
+        ('[grid]\n"robots[0].count" = [1000000000]', "grid.robots[0].count", "MAX_ROBOTS"),
+    ],
+    ids=[
+        "axis",
+        "product",
+        "samples",
+        "repeat",
+        "grid-x-repeat",
+        "empty-grid",
+        "empty-repeat",
+        "count",
+    ],
+)
+def test_a_study_that_asks_the_impossible_is_refused_before_it_starts(
+    tmp_path, capsys, body, key, words
+):
+    """A study too big (an axis, the product of the design, samples, repeats: more than
+    MAX_RUNS runs), with no runs (an empty [grid] or [repeat]) or with an impossible scenario
+    is one line naming the key, the number and the limit; no folder, no cluster."""
+    path = write(tmp_path, f'scenario = "paper_switching"\n{body}\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"key '{key}'" in err and words in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_deeply_nested_study_file_is_one_line(tmp_path, capsys):
+    """A study file nested thousands of levels deep is one line, not an internal error."""
+    path = tmp_path / "deep.toml"
+    path.write_text("a = " + "[" * 5000 + "]" * 5000 + "\n")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "nested" in err and "internal error" not in err

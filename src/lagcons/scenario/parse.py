@@ -42,6 +42,7 @@ __all__ = [
     "shipped_scenario",
     "name_problem",
     "name_message",
+    "read_toml",
     "NAME_RULE",
 ]
 
@@ -90,6 +91,19 @@ _PUSH_KEYS = ("robot", "start", "stop", "torque")
 _KINDS = ("fixed", "schedule", "random")
 
 
+#: The most robots a scenario may have (copies counted): a dense n x n graph per graph
+#: of the topology, and ~10 us per robot and RK4 step.
+MAX_ROBOTS = 2_000
+#: The most graphs a topology may list, and the most adjacency entries (graphs x n^2,
+#: 8 bytes each) they may hold.
+MAX_GRAPHS = 1_000
+MAX_GRAPH_ENTRIES = 10**8
+#: The most [[pushes]] (each is looked at for every robot at every RK4 stage).
+MAX_PUSHES = 1_000
+#: The largest scenario or study file [bytes] lagcons reads, and the deepest nesting of
+#: its tables and arrays (a scenario needs 4).
+MAX_FILE_BYTES = 16 * 2**20
+MAX_DEPTH = 32
 #: The longest name [bytes of UTF-8]: a folder's name, its staging folder's
 #: (".NAME.XXXXXXXX.lagcons-tmp") within the usual 255-byte limit.
 MAX_NAME_BYTES = 200
@@ -149,6 +163,114 @@ def name_message(name: str, *, given: bool) -> str | None:
         return None
     stem = "" if given else " (the file's name without .toml; give a name = key)"
     return f"{name!r} {problem}{stem}; a name is {NAME_RULE}"
+
+
+def _counts_problem(
+    t_final: float, dt: float, record_every: int, n: int, kind: str, options: Mapping[str, Any]
+) -> tuple[str, str, Any, str] | None:
+    """The first count of a run that no machine can do (steps, recorded samples, switches),
+    as ``(message, key, value, valid)``, or None. Checked before anything is loaded."""
+    from ..network.topology import MAX_SWITCHES
+    from ..sim.simulator import MAX_RECORD_BYTES, MAX_STEPS
+
+    steps = t_final / dt
+    if not steps <= MAX_STEPS:
+        return (
+            f"t_final / dt = {t_final:g} s / {dt:g} s = {steps:.3g} RK4 steps, more than "
+            f"MAX_STEPS = {MAX_STEPS:.0e}; use t_final <= {MAX_STEPS * dt:.4g} s or a larger dt",
+            "t_final",
+            t_final,
+            f"t_final / dt <= {MAX_STEPS:.0e}",
+        )
+    samples = math.floor(steps / record_every) + 1
+    least = samples * n * 3 * 8  # q, v and tau of one joint per robot, float64
+    if least > MAX_RECORD_BYTES:
+        every = math.ceil(steps * n * 24 / MAX_RECORD_BYTES)
+        return (
+            f"{samples:,} recorded samples of {plural(n, 'robot')} need more than "
+            f"{least / 2**30:.3g} GiB (MAX_RECORD_BYTES = {MAX_RECORD_BYTES / 2**30:g} GiB); "
+            f"use record_every >= {every}",
+            "record_every",
+            record_every,
+            f">= {every}",
+        )
+    if kind == "random":
+        shortest = options.get("period") or (options.get("dwell") or (0.0,))[0]
+        if shortest and t_final / shortest > MAX_SWITCHES:
+            key = "topology.period" if "period" in options else "topology.dwell"
+            return (
+                f"switch instants {shortest:g} s apart over t_final = {t_final:g} s are "
+                f"{t_final / shortest:.3g} switches, more than MAX_SWITCHES = {MAX_SWITCHES:,}; "
+                f"switch at most every {t_final / MAX_SWITCHES:.3g} s or shorten t_final",
+                key,
+                shortest,
+                f">= {t_final / MAX_SWITCHES:.3g} s",
+            )
+    return None
+
+
+def _depth_problem(document: Any) -> str | None:
+    """'nested N levels deep' when ``document``'s tables and arrays nest deeper than
+    MAX_DEPTH (walked without recursion), else None."""
+    stack = [(document, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if depth > MAX_DEPTH:
+            return (
+                f"its tables and arrays are nested more than {MAX_DEPTH} levels deep "
+                "(a scenario needs 4)"
+            )
+        children = node.values() if isinstance(node, dict) else node
+        stack.extend((c, depth + 1) for c in children if isinstance(c, (dict, list)))
+    return None
+
+
+def read_toml(path: Path, reader: Any, what: str = "scenario file") -> tuple[str, dict[str, Any]]:
+    """The text and document of a scenario or study file (``what``), refusing
+    (``reader.error``) a missing file or a folder, a file larger than MAX_FILE_BYTES, not
+    UTF-8, not TOML, or nested deeper than MAX_DEPTH."""
+    file = str(path)
+    if path.is_dir():
+        inside = sorted(f.name for f in path.glob("*.toml"))
+        hint = f"; it holds {', '.join(inside[:5])}" if inside else " (with no .toml file in it)"
+        reader.error(f"is a directory, not a {what}{hint}", None, file, "a .toml file")
+    if not path.is_file():
+        reader.error(f"no such {what}", None, file, "an existing .toml file")
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            reader.error(
+                f"is {size / 2**20:.1f} MiB, more than lagcons reads "
+                f"({MAX_FILE_BYTES // 2**20} MiB)",
+                None,
+                file,
+                f"a file of at most {MAX_FILE_BYTES // 2**20} MiB",
+            )
+        data = path.read_bytes()
+    except OSError as exc:
+        reader.error(f"cannot be read: {exc.strerror or exc}", None, file, "a readable file")
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        reader.error(
+            f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
+            "TOML files are UTF-8",
+            None,
+            file,
+            "a UTF-8 encoded TOML file",
+        )
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        reader.error(f"not valid TOML: {exc}", None, None, "a TOML document")
+    except RecursionError:
+        doc = None
+    deep = _depth_problem(doc) if doc is not None else "it is nested too deeply to read"
+    if deep is not None:
+        valid = f"tables and arrays at most {MAX_DEPTH} levels deep"
+        reader.error(f"{deep}; lagcons reads {valid}", None, None, valid)
+    assert doc is not None
+    return text, doc
 
 
 def scenarios_dir() -> Path:
@@ -271,6 +393,12 @@ class Scenario:
                 t,
                 f">= {self.dt:g}",
             )
+        problem = _counts_problem(
+            t, self.dt, self.record_every, self.n_robots, self.kind, self.topology_options
+        )
+        if problem is not None:
+            message, key, value, valid = problem
+            raise self._error(message, key, value, valid)
         return dataclasses.replace(self, t_final=t, overrides={**self.overrides, "t_final": t})
 
     def record_text(self) -> str:
@@ -652,9 +780,11 @@ _ALLOWED_NODES = (
 
 def _angle_expression(text: str) -> float:
     """Evaluate numbers, ``pi``, + - * / and parentheses (``"-2*pi/3"``); ValueError otherwise."""
+    if len(text) > 200:  # an angle, not a program: also keeps ast and eval shallow
+        raise ValueError(text)
     try:
         tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError:
+    except (SyntaxError, RecursionError, MemoryError):
         raise ValueError(text) from None
     for node in ast.walk(tree):
         if not isinstance(node, _ALLOWED_NODES):
@@ -710,32 +840,7 @@ def load_scenario(path: str | os.PathLike[str], *, base_dir: str | Path | None =
         missing URDF; the message names the file, the key and the value.
     """
     p = Path(path)
-    file = str(p)
-    reader = _Reader(file)
-    if p.is_dir():
-        inside = sorted(f.name for f in p.glob("*.toml"))
-        hint = f"; it holds {', '.join(inside[:5])}" if inside else " (with no .toml file in it)"
-        reader.error(f"is a directory, not a scenario file{hint}", None, file, "a .toml file")
-    if not p.is_file():
-        reader.error("no such scenario file", None, file, "an existing .toml file")
-    try:
-        data = p.read_bytes()
-    except OSError as exc:
-        reader.error(f"cannot be read: {exc.strerror or exc}", None, file, "a readable file")
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        reader.error(
-            f"is not UTF-8 text (byte 0x{data[exc.start]:02x} at offset {exc.start}); "
-            "TOML files are UTF-8",
-            None,
-            file,
-            "a UTF-8 encoded TOML file",
-        )
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        reader.error(f"not valid TOML: {exc}", None, None, "a TOML document")
+    text, doc = read_toml(p, _Reader(str(p)))
     return _parse(doc, p, Path(base_dir) if base_dir is not None else p.parent, text)
 
 
@@ -789,6 +894,9 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str | None) ->
     robots = _parse_robots(r, doc["robots"], base_dir)
     n = len(robots)
     kind, graphs, options = _parse_topology(r, doc["topology"], n)
+    problem = _counts_problem(t_final, dt, record_every, n, kind, options)
+    if problem is not None:
+        r.error(*problem)
 
     delays: Any = None
     if "delays" in doc:
@@ -813,6 +921,13 @@ def _parse(doc: dict[str, Any], path: Path, base_dir: Path, text: str | None) ->
     raw_pushes = doc.get("pushes", [])
     if not isinstance(raw_pushes, list):
         r.error("pushes must be an array of tables [[pushes]]", "pushes", raw_pushes, "[[pushes]]")
+    if len(raw_pushes) > MAX_PUSHES:
+        r.error(
+            f"{len(raw_pushes):,} pushes, more than MAX_PUSHES = {MAX_PUSHES:,}",
+            "pushes",
+            len(raw_pushes),
+            f"at most {MAX_PUSHES:,} [[pushes]]",
+        )
     for k, raw in enumerate(raw_pushes):
         key = f"pushes[{k}]"
         t = r.table(raw, key, _PUSH_KEYS)
@@ -885,6 +1000,13 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
             "robots must be a non-empty array of tables [[robots]]", "robots", raw, "[[robots]]"
         )
     out: list[RobotSpec] = []
+    if len(raw) > MAX_ROBOTS:
+        r.error(
+            f"{len(raw):,} [[robots]] tables, more than MAX_ROBOTS = {MAX_ROBOTS:,}",
+            "robots",
+            len(raw),
+            f"at most {MAX_ROBOTS:,} robots",
+        )
     for k, item in enumerate(raw):
         key = f"robots[{k}]"
         t = r.table(item, key, _ROBOT_KEYS)
@@ -936,6 +1058,14 @@ def _parse_robots(r: _Reader, raw: Any, base_dir: Path) -> list[RobotSpec]:
         if not isinstance(name, str):
             r.error(f"{name!r} is not a string", f"{key}.name", name, "a string")
         count = r.integer(t.get("count", 1), f"{key}.count", 1)
+        if len(out) + count > MAX_ROBOTS:
+            r.error(
+                f"count = {count:,} makes a fleet of {len(out) + count:,} robots, more than "
+                f"MAX_ROBOTS = {MAX_ROBOTS:,}",
+                f"{key}.count",
+                count,
+                f"at most {MAX_ROBOTS - len(out):,} more robots",
+            )
 
         q0s = _per_copy(r, t, key, "q0", count)
         v0s = _per_copy(r, t, key, "v0", count)
@@ -1076,6 +1206,15 @@ def _parse_topology(r: _Reader, raw: Any, n: int) -> tuple[str, tuple[Any, ...],
         raw_graphs = t["graphs"]
         if not isinstance(raw_graphs, list) or not raw_graphs:
             r.error("graphs must be [[topology.graphs]] tables", "topology.graphs", raw_graphs, "")
+        most = min(MAX_GRAPHS, MAX_GRAPH_ENTRIES // max(n * n, 1))
+        if len(raw_graphs) > most:
+            r.error(
+                f"{len(raw_graphs):,} graphs of {plural(n, 'robot')}, more than lagcons holds "
+                f"(MAX_GRAPHS = {MAX_GRAPHS:,}, MAX_GRAPH_ENTRIES = {MAX_GRAPH_ENTRIES:.0e})",
+                "topology.graphs",
+                len(raw_graphs),
+                f"at most {most:,} graphs",
+            )
         gs = []
         for k, g in enumerate(raw_graphs):
             key = f"topology.graphs[{k}]"

@@ -40,7 +40,6 @@ import json
 import math
 import os
 import re
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,12 +50,12 @@ import numpy as np
 from .._validation import is_integer
 from ..errors import ScenarioError
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - exercised on 3.10 only
-    import tomli as tomllib
-
 __all__ = ["Run", "Study", "read_study", "apply_overrides"]
+
+#: The most runs a study may have (its grid points x samples x repeats): each run is
+#: validated before any starts (a millisecond each) and is seconds of cluster time.
+#: Split a larger design into several study files.
+MAX_RUNS = 10_000
 
 #: the keys of a study file that are not scenario overrides
 STUDY_KEYS = ("scenario", "name", "predict_decay", "trajectories", "grid", "repeat", "sample")
@@ -205,13 +204,14 @@ class _StudyReader:
                 )
             r = raw["range"]
             if isinstance(r, int) and not isinstance(r, bool) and r >= 1:
-                return tuple(range(r))
+                return tuple(range(self.count(r, key)))
             if (
                 isinstance(r, list)
                 and len(r) == 2
                 and all(isinstance(x, int) and not isinstance(x, bool) for x in r)
                 and r[0] < r[1]
             ):
+                self.count(r[1] - r[0], key)
                 return tuple(range(r[0], r[1]))
             self.error(
                 f"range = {r!r} is not an integer >= 1 nor [start, stop] with start < stop",
@@ -226,7 +226,20 @@ class _StudyReader:
                 raw,
                 "a list of values, or { range = N }",
             )
+        self.count(len(raw), key)
         return tuple(raw)
+
+    def count(self, number: int, key: str, what: str = "values") -> int:
+        """``number`` (of values, samples, runs) when it is at most MAX_RUNS; else an error."""
+        if number > MAX_RUNS:
+            self.error(
+                f"{number:,} {what}, more than a study may run (MAX_RUNS = {MAX_RUNS:,}); "
+                "split the design into several study files",
+                key,
+                number,
+                f"at most {MAX_RUNS:,} runs",
+            )
+        return number
 
 
 def _relay(
@@ -255,26 +268,13 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         name_message,
         parse_scenario_document,
         read_scenario_document,
+        read_toml,
         shipped_scenario,
     )
 
     p = Path(path)
     r = _StudyReader(p)
-    if not p.is_file():
-        r.error(
-            "no such study file" if not p.exists() else "is not a file",
-            None,
-            str(p),
-            "a .toml file",
-        )
-    try:
-        text = p.read_bytes().decode("utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        r.error(f"cannot be read as UTF-8 text: {exc}", None, str(p), "a UTF-8 TOML file")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        r.error(f"not valid TOML: {exc}", None, None, "a TOML document")
+    text, doc = read_toml(p, r, "study file")
 
     for key in doc:
         if key not in STUDY_KEYS and key.split(".")[0].split("[")[0] not in _TOP_KEYS:
@@ -348,6 +348,14 @@ def read_study(path: str | os.PathLike[str]) -> Study:
                 flat.update({f"{k}.{kk}": vv for kk, vv in _flatten(v).items()})
             else:
                 flat[k] = v
+        if section in doc and not flat:
+            r.error(
+                f"the [{section}] table has no keys: a study of it has no runs; give "
+                f'"key" = [values] in it, or remove it',
+                section,
+                raw,
+                f'"key" = [values] in [{section}], or no [{section}] table',
+            )
         tables[section] = {k: r.values(v, f"{section}.{k}") for k, v in flat.items()}
     sample: dict[str, tuple[str, float, float]] = {}
     count, seed = 0, 0
@@ -363,6 +371,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         if not is_integer(raw_seed, 0):
             r.error(f"seed = {raw_seed!r} is not an integer >= 0", "sample.seed", raw_seed, ">= 0")
         count, seed = int(raw_count), int(raw_seed)  # type: ignore[arg-type]  # checked above
+        r.count(count, "sample.count", "samples")
         for k, spec in raw.items():
             if k in _SAMPLE_KEYS:
                 continue
@@ -399,6 +408,17 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         if not sample:
             r.error("no key to sample", "sample", raw, '"key" = { uniform = [low, high] }')
     grid, repeat = tables["grid"], tables["repeat"]
+    sizes = [
+        *(len(v) for v in grid.values()),
+        *([count] if sample else []),
+        *(len(v) for v in repeat.values()),
+    ]
+    if math.prod(sizes) > MAX_RUNS:
+        r.count(
+            math.prod(sizes),
+            "grid" if grid else "repeat" if repeat else "sample",
+            f"runs ({' x '.join(f'{k:,}' for k in sizes)})",
+        )
     seen: dict[str, str] = {}
     for section, keys in (
         ("top level", overrides),
