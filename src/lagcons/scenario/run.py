@@ -59,6 +59,7 @@ def run_scenario(
     orthographic: bool = False,
     backend: str = "auto",
     threads: int | None = None,
+    allow_outside_meshes: bool = False,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -70,7 +71,10 @@ def run_scenario(
     manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
     ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
     checked before the run); ``backend`` and ``threads`` go to
-    :func:`lagcons.simulate` (the summary says what ran). When the
+    :func:`lagcons.simulate` (the summary says what ran). With ``html``, the
+    mesh files the page will embed are checked before the run (one from outside a
+    robot's folders is refused unless ``allow_outside_meshes``:
+    :mod:`lagcons.viz.playback.meshes`) and listed in the summary. When the
     joint-connectivity condition fails, a warning goes to stderr even with
     ``quiet`` (the run still proceeds: a failing network is a legitimate
     experiment).
@@ -108,6 +112,11 @@ def run_scenario(
     staging = folder.staging()  # claims the folder, proves the location writable
     try:
         built = scenario.build()
+        meshes = None
+        if html:  # before the run: a mesh the page may not carry is refused now
+            from ..viz.playback.meshes import mesh_files
+
+            meshes = mesh_files(built.robots, allow_outside=allow_outside_meshes)
         report = check_joint_connectivity(built.topology, scenario.t_final)
         robots_word = "robot" if scenario.n_robots == 1 else "robots"
         _say(
@@ -140,6 +149,8 @@ def run_scenario(
         summary["connectivity_ok"] = bool(report.ok)
         if scenario.overrides:
             summary["overrides"] = dict(scenario.overrides)
+        if meshes is not None:
+            summary["meshes"] = meshes  # the files the page embeds
         text = format_summary(summary)
 
         _phase.enter("run.write")
@@ -169,6 +180,7 @@ def run_scenario(
                     autoplay=autoplay,
                     view=view,
                     orthographic=orthographic,
+                    allow_outside_meshes=allow_outside_meshes,
                 )
         except OutputError as exc:  # a writer's own error for a file of the staging folder
             if isinstance(exc.__cause__, OSError):

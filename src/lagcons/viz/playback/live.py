@@ -187,6 +187,7 @@ def play(
     orthographic: bool = False,
     open_browser: bool = False,
     viewer: LiveViewer | None = None,
+    allow_outside_meshes: bool = False,
 ) -> LiveViewer:
     """Show the same scene and page as :func:`export_html` in a live MeshCat viewer.
 
@@ -198,7 +199,8 @@ def play(
     it). A browser opened before the page is ready sees a placeholder that
     reloads itself; open browsers reload when a new scene's page arrives. The
     animation starts when a browser connects (the server replays the scene to
-    each new browser). Arguments as for :func:`export_html`. Returns the viewer:
+    each new browser). Arguments as for :func:`export_html` (``allow_outside_meshes``
+    too). Returns the viewer:
     ``close()`` it (or use it as a context manager) to stop the server.
     """
     options = _page_options(loop, autoplay, view, orthographic)
@@ -211,6 +213,7 @@ def play(
         edge_anchor=edge_anchor,
         colors=colors,
         edge_height=edge_height,
+        allow_outside_meshes=allow_outside_meshes,
     )
     page = _page(scene, page_title, options=options, delays=_delays_text(trajectory), live=True)
     live = viewer if viewer is not None else LiveViewer()

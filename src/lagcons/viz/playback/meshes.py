@@ -5,6 +5,14 @@ functions), merged per colour and sent once however many robots use it, as an
 indexed three.js BufferGeometry with int16 positions (see
 :func:`_indexed_geometry`); the viewer computes the normals. A six-UR page
 (UR3/5/10 x 2, 20 s at 50 fps) is about 4.6 MB.
+
+**Files from outside the robot.** A URDF may name any file as a mesh (an absolute
+path, ``file:///...``), and a page carries its meshes to whoever it is shared with.
+A mesh is embedded only when it lies inside one of the robot's folders
+(:func:`mesh_roots`: the URDF's folder and the package directories its ``package://``
+paths are resolved in, the file-system root excepted), unless the caller allows
+outside ones (``allow_outside_meshes=True``, ``--allow-outside-meshes``). The page's
+manifest and a run's summary list the mesh files embedded (:func:`mesh_files`).
 """
 
 from __future__ import annotations
@@ -91,18 +99,90 @@ class _Mesh:
     colour: int | None
 
 
+def mesh_roots(robot: Any) -> tuple[str, ...]:
+    """The folders a robot's mesh files may come from: its URDF's folder and its package
+    directories (resolved, the file-system root excepted)."""
+    folders = [*getattr(robot, "package_dirs", ())]
+    urdf = getattr(robot, "urdf_path", None)
+    if urdf is not None:
+        folders.insert(0, os.path.dirname(os.fspath(urdf)))
+    roots = dict.fromkeys(os.path.realpath(f) for f in folders if f)
+    return tuple(r for r in roots if os.path.dirname(r) != r)
+
+
+def geometry_model(robot: Any) -> Any:
+    """The geometry a robot is drawn with: its visual model, else its collision model."""
+    gmodel = getattr(robot, "visual_model", None)
+    return gmodel if gmodel is not None else getattr(robot, "collision_model", None)
+
+
+def _inside(path: str, roots: tuple[str, ...]) -> bool:
+    real = os.path.realpath(path)
+    return any(os.path.commonpath([real, root]) == root for root in roots)
+
+
+def _outside_error(robot_name: str, path: str, roots: tuple[str, ...]) -> InvalidArgumentError:
+    where = ", ".join(repr(r) for r in roots) or "(none)"
+    return InvalidArgumentError(
+        f"robot {robot_name!r}: the mesh {path!r} is outside the robot's folders ({where}); "
+        "a page carries its meshes to whoever it is shared with, so lagcons embeds it only "
+        "when allowed (--allow-outside-meshes, allow_outside_meshes=True)",
+        value=path,
+        valid=f"a mesh under {where}, or allow_outside_meshes=True",
+    )
+
+
+def mesh_files(robots: Any, *, allow_outside: bool = False) -> list[dict[str, Any]]:
+    """The mesh files a page of ``robots`` embeds, once each: ``{"path", "robots",
+    "outside"}``; a mesh outside its robot's folders (:func:`mesh_roots`) raises
+    :class:`~lagcons.errors.InvalidArgumentError` naming it unless ``allow_outside``."""
+    found: dict[str, dict[str, Any]] = {}
+    for robot in robots:
+        gmodel = geometry_model(robot)
+        roots = mesh_roots(robot)
+        for g in gmodel.geometryObjects if gmodel is not None else ():
+            path = str(getattr(g, "meshPath", "") or "")
+            if not path or not os.path.isfile(path):
+                continue
+            outside = not _inside(path, roots)
+            if outside and not allow_outside:
+                raise _outside_error(str(robot.name), path, roots)
+            entry = found.setdefault(
+                os.path.realpath(path),
+                {"path": os.path.realpath(path), "robots": [], "outside": outside},
+            )
+            if robot.name not in entry["robots"]:
+                entry["robots"].append(str(robot.name))
+    return list(found.values())
+
+
 class _MeshCache:
-    """Loads mesh files once per export: same file -> same geometry, sent once."""
+    """Loads mesh files once per export: same file -> same geometry, sent once. A file
+    outside the folders given (``roots``) is refused unless ``allow_outside``;
+    :attr:`files` lists what was loaded (real path -> whether it is outside)."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, allow_outside: bool = False) -> None:
         self._cache: dict[tuple[str, bool], list[_Mesh]] = {}
+        self.allow_outside = allow_outside
+        self.files: dict[str, bool] = {}
 
-    def load(self, path: str, per_colour: bool) -> list[_Mesh]:
+    def load(
+        self, path: str, per_colour: bool, roots: tuple[str, ...] | None = None, owner: str = ""
+    ) -> list[_Mesh]:
         """The pieces of one mesh file: one piece, or one per material colour."""
-        key = (os.path.realpath(path), per_colour)
+        real = os.path.realpath(path)
+        outside = roots is not None and not _inside(path, roots)
+        if outside and not self.allow_outside:
+            raise _outside_error(owner, path, roots or ())
+        key = (real, per_colour)
         if key not in self._cache:
             self._cache[key] = self._load(path, per_colour)
+        self.files[real] = self.files.get(real, False) or outside
         return self._cache[key]
+
+    def embedded(self) -> list[dict[str, Any]]:
+        """The mesh files loaded: ``{"path", "outside"}`` each, for the page's manifest."""
+        return [{"path": p, "outside": out} for p, out in self.files.items()]
 
     @staticmethod
     def _load(path: str, per_colour: bool) -> list[_Mesh]:

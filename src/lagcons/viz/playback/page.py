@@ -281,6 +281,7 @@ def export_html(
     autoplay: bool = True,
     view: str = "iso",
     orthographic: bool = False,
+    allow_outside_meshes: bool = False,
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
 
@@ -331,6 +332,10 @@ def export_html(
     orthographic:
         Open with an orthographic camera (no perspective: equal robots look the
         same size wherever they stand; a switch on the page too).
+    allow_outside_meshes:
+        Embed mesh files from outside each robot's URDF folder and package
+        directories (refused otherwise, naming the file: the page is shared). The
+        page's manifest lists the mesh files embedded (``"meshes"``).
 
     Returns
     -------
@@ -348,6 +353,7 @@ def export_html(
         edge_anchor=edge_anchor,
         colors=colors,
         edge_height=edge_height,
+        allow_outside_meshes=allow_outside_meshes,
     )
     html = _page(scene, _title(title, robots), options=options, delays=_delays_text(trajectory))
     return atomic_write_text(path, html)

@@ -34,7 +34,7 @@ import numpy.typing as npt
 
 from ...errors import DofMismatchError, InvalidArgumentError, ShapeError
 from ...models.placement import default_base_placements, kinematic_reach
-from .meshes import _indexed_geometry, _MeshCache, _rgb_int
+from .meshes import _indexed_geometry, _MeshCache, _rgb_int, geometry_model, mesh_roots
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -230,9 +230,7 @@ class _Part:
 
 def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> list[_Part]:
     """The parts of one robot, from its visual model, else collision, else primitives."""
-    gmodel = getattr(robot, "visual_model", None)
-    if gmodel is None:
-        gmodel = getattr(robot, "collision_model", None)
+    gmodel = geometry_model(robot)
     if gmodel is None or len(gmodel.geometryObjects) == 0:
         return _primitive_parts(robot.model)
     parts: list[_Part] = []
@@ -275,7 +273,8 @@ def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> lis
             geom, matrix = _indexed_geometry(caps)
             parts.append(_Part(g.parentJoint, placement, geom, matrix, own, opacity))
         elif mesh_path and os.path.isfile(mesh_path):
-            pieces = cache.load(mesh_path, per_colour=own_materials and not g.overrideMaterial)
+            per_colour = own_materials and not g.overrideMaterial
+            pieces = cache.load(mesh_path, per_colour, mesh_roots(robot), str(robot.name))
             scale = np.asarray(g.meshScale, dtype=float).copy()
             for piece in pieces:
                 c = own if piece.colour is None else piece.colour
@@ -453,6 +452,7 @@ def _build_scene(
     edge_anchor: str,
     colors: Colours,
     edge_height: float | None,
+    allow_outside_meshes: bool = False,
 ) -> _Scene:
     import pinocchio as pin
 
@@ -473,7 +473,7 @@ def _build_scene(
     centre[:2] = bases[:, :2, 3].mean(axis=0)
 
     commands: list[dict] = [_set_transform("/lagcons", _translation(-centre))]
-    cache = _MeshCache()
+    cache = _MeshCache(allow_outside=allow_outside_meshes)
     robot_ids, robot_names, anchors = [], [], np.zeros((n, n_frames, 3))
     for i, robot in enumerate(robots):
         rid = f"{i}_{_safe(robot.name)}"
@@ -559,6 +559,7 @@ def _build_scene(
             for a in adj
         ],
         "frame_graph": gi[samples].tolist(),
+        "meshes": cache.embedded(),  # the files embedded, and whether from outside a robot
     }
     return _Scene(commands, manifest)
 
