@@ -7,9 +7,11 @@ the real command in a subprocess.
 from __future__ import annotations
 
 import errno
+import functools
 import hashlib
 import json
 import os
+import re
 import shutil
 import signal
 import socket
@@ -873,3 +875,291 @@ def test_names_and_values_echoed_to_a_terminal_are_escaped(tmp_path):
         assert not any(c in stream.decode() for c in "\x1b\x07\u202e"), stream
         assert b"\r" not in stream.replace(b"\r[", b"")  # the progress bar's own
     assert b"arm\\x1b[31m\\x0d\\u202eevil" in proc.stdout
+
+
+# -- issue 23: signals at every moment, leftovers, concurrent writers, outside meshes -------
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def cli_run(scenario: Path, out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
+    """`lagcons run` of ``scenario`` into ``out`` (t_final 0.3, with the page), a subprocess."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "lagcons.cli", "run", str(scenario), "--out", str(out)]
+        + ["--quiet", "--html", "--t-final", "0.3", *extra],
+        env=env or ENV,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def check_stopped(proc: subprocess.Popen, sig: int, out: Path, before: dict, err: str) -> str:
+    """A stopped run's promises: 128 + signal and one line naming it; the folder untouched
+    or the complete new output, as the line says; nothing left beside it. Which it was."""
+    if proc.returncode == 0:  # it ended before the signal came
+        assert err == "" and t_final_of(out) == 0.3
+        return "done"
+    assert proc.returncode == 128 + sig, err
+    assert err.count("\n") == 1 and "Traceback" not in err and err.startswith("lagcons "), err
+    assert (signal.Signals(sig).name in err) if sig != signal.SIGINT else "interrupted" in err
+    if f"the new output is complete in {str(out)!r}" in err:
+        manifest = json.loads((out / MANIFEST).read_text())
+        assert t_final_of(out) == 0.3 and set(manifest["files"]) == set(OUTPUTS[:-1])
+        for name, info in manifest["files"].items():
+            assert _io._digest(out / name) == info["sha256"], name
+        assert user_entries(state(out)) == user_entries(before)
+        outcome = "new"
+    else:
+        assert "no output folder was changed" in err, err
+        assert state(out) == before
+        outcome = "old"
+    assert lagcons_leftovers(out.parent) == []
+    return outcome
+
+
+RUN_PHASES = [
+    "run.setup",
+    "run.integrate",
+    "run.write",
+    "commit.hash",
+    "commit.check",
+    "commit.carry",
+    "commit.swap",
+    "commit.move",
+    "commit.clean",
+]
+
+
+@pytest.mark.parametrize("phase", RUN_PHASES)
+def test_a_signal_in_every_phase_of_a_run(earlier_run, phase):
+    """A signal (seeded choice of SIGINT/SIGTERM/SIGHUP) while a run into an earlier output
+    is paused at each phase, from its set-up to the move-in and clean-up: the documented code
+    and one line; before the commit's checks the folder is untouched, from them on the move-in
+    finishes first and the new output is complete, as the line says."""
+    scenario, out = earlier_run
+    before = state(out)
+    sig = SIGNALS[RUN_PHASES.index(phase) % 3]
+    flag = out.parent / "paused"
+    proc = cli_run(scenario, out, env={**ENV, "LAGCONS_TEST_HOOK": f"pause:{phase}:{flag}"})
+    wait_for(lambda: flag.exists() or proc.poll() is not None, what=phase)
+    proc.send_signal(sig)
+    time.sleep(0.1)
+    flag.unlink()
+    _, err = proc.communicate(timeout=120)
+    outcome = check_stopped(proc, sig, out, before, err)
+    held = phase.startswith("commit.") and phase != "commit.hash"
+    assert outcome == ("new" if held else "old"), (phase, err)
+
+
+RANDOM_CASES = 4  # in the default suite; the slow one runs 30 more
+
+
+def handles_stop_signals(pid: int) -> bool:
+    """Whether process ``pid`` catches SIGTERM and SIGHUP (SigCgt in /proc): lagcons has
+    begun (lagcons._early, first in the package's imports, installs its handlers)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return True  # gone: it began and ended
+    mask = int(status.split("SigCgt:")[1].split()[0], 16)
+    return all(mask >> (sig - 1) & 1 for sig in (signal.SIGTERM, signal.SIGHUP))
+
+
+def random_signal_cases(tmp_path: Path, template: Path, seed: int, cases: int) -> dict[str, int]:
+    """``cases`` runs into an earlier output, each sent a random stop signal at a random
+    moment over a whole run (seeded); every one checked by :func:`check_stopped`."""
+    rng = np.random.default_rng(seed)
+    scenario = write_scenario(tmp_path)
+    out = tmp_path / "R"
+    t0 = time.monotonic()
+    timing = cli_run(scenario, tmp_path / "timing")
+    timing.communicate(timeout=120)
+    length = time.monotonic() - t0
+    shutil.rmtree(tmp_path / "timing")
+    seen: dict[str, int] = {}
+    for _ in range(cases):
+        shutil.rmtree(out, ignore_errors=True)
+        shutil.copytree(template, out, symlinks=True)
+        before = state(out)
+        sig = SIGNALS[int(rng.integers(3))]
+        proc = cli_run(scenario, out)
+        # from when lagcons handles the signals on: before, the interpreter itself starts
+        # (the first ~0.1 s; lagcons has not run a line yet)
+        wait_for(functools.partial(handles_stop_signals, proc.pid), what="lagcons to begin")
+        time.sleep(float(rng.uniform(0.0, 1.1 * length)))
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=120)
+        outcome = check_stopped(proc, sig, out, before, err)
+        seen[outcome] = seen.get(outcome, 0) + 1
+    return seen
+
+
+def test_signals_at_random_moments(tmp_path, template_run):
+    """A few runs (seeded) stopped at a random moment of their life each keep every promise
+    of :func:`check_stopped` (more in the slow test)."""
+    seen = random_signal_cases(tmp_path, template_run, seed=23, cases=RANDOM_CASES)
+    assert sum(seen.values()) == RANDOM_CASES
+
+
+@pytest.mark.slow
+def test_signals_at_many_random_moments(tmp_path, template_run):
+    """Thirty more runs stopped at random moments (another seed): every promise kept, and
+    both outcomes (the folder untouched, the new output complete) occur."""
+    seen = random_signal_cases(tmp_path, template_run, seed=2023, cases=30)
+    assert sum(seen.values()) == 30 and seen.get("old", 0) > 0
+
+
+@pytest.mark.parametrize(
+    "phase, count, complete",
+    [("run.integrate", 1, 0), ("commit.swap", 2, 2), ("run.integrate", 2, 1)],
+    ids=["first-run", "second-move-in", "second-run"],
+)
+def test_a_signal_in_the_demo(tmp_path, phase, count, complete):
+    """`lagcons demo` stopped in its first simulation, in the move-in of its second, or in
+    the second's simulation: 143 and one line naming the folders complete (0, 2 or 1); the
+    others do not exist; nothing is left."""
+    flag = tmp_path / "paused"
+    out = tmp_path / "demo"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lagcons.cli", "demo", "--out", str(out), "--quiet"]
+        + ["--no-html", "--t-final", "0.2"],
+        env={**ENV, "LAGCONS_TEST_HOOK": f"pause:{phase}@{count}:{flag}"},
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    wait_for(lambda: flag.exists() or proc.poll() is not None, 120, phase)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGTERM)
+    time.sleep(0.1)
+    flag.unlink(missing_ok=True)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 143 and err.count("\n") == 1, err
+    written = sorted(p.name for p in out.iterdir()) if out.exists() else []
+    assert len(written) == complete, (written, err)
+    for name in written:
+        assert f"{str(out / name)!r}" in err
+        assert (out / name / MANIFEST).is_file()
+    assert ("no output folder was changed" in err) == (complete == 0)
+    assert lagcons_leftovers(out) == [] and lagcons_leftovers(tmp_path) == []
+
+
+def test_killed_at_random_moments_then_one_clean_run(tmp_path, template_run):
+    """Runs killed outright (SIGKILL) at random moments, again and again into one folder
+    (seeded), leave what they must; one clean run afterwards leaves the parent holding only
+    the output (the user's entries in it intact): no staging folder, nested or not, no
+    record, no lock file."""
+    rng = np.random.default_rng(7)
+    scenario = write_scenario(tmp_path)
+    out = tmp_path / "R"
+    shutil.copytree(template_run, out, symlinks=True)
+    user = user_entries(state(out))
+    for _ in range(5):
+        proc = cli_run(scenario, out)
+        time.sleep(float(rng.uniform(0.3, 4.0)))
+        proc.kill()
+        proc.communicate(timeout=60)
+    # a nested leftover of an older lagcons (a staging folder of a staging folder)
+    dead = {"pid": 2**22 + 1, "host": socket.gethostname(), "boot": _io._boot_id()}
+    outer = tmp_path / f".R.olderabc{_io._STAGING_SUFFIX}"
+    nested = tmp_path / f".{outer.name}.nestedab{_io._STAGING_SUFFIX}"
+    for folder, target in ((outer, "R"), (nested, outer.name)):
+        folder.mkdir()
+        (folder / "graphs.png").write_bytes(b"png")
+        _io._write_record(folder, {**dead, "target": target, "phase": "writing"})
+    assert main(["run", str(scenario), "--out", str(out), "--quiet", "--t-final", "0.2"]) == 0
+    assert sorted(os.listdir(tmp_path)) == ["R", "my.toml"]
+    assert user_entries(state(out)) == user and t_final_of(out) == 0.2
+
+
+@pytest.mark.parametrize("round_", range(3))
+def test_two_runs_into_one_folder_at_the_same_instant(earlier_run, round_):
+    """Two `lagcons run` into the same --out released at the same instant (each paused at its
+    set-up, then both let go): one wins, the other is refused with one line naming the winner;
+    the folder is the winner's complete output, never a mix; nothing is left."""
+    scenario, out = earlier_run
+    flags = [out.parent / f"go{k}" for k in range(2)]
+    procs = [
+        cli_run(scenario, out, env={**ENV, "LAGCONS_TEST_HOOK": f"pause:run.setup:{flag}"})
+        for flag in flags
+    ]
+    wait_for(lambda: all(f.exists() for f in flags), what="both at their start")
+    for flag in flags:
+        flag.unlink()
+    errs = [p.communicate(timeout=180)[1] for p in procs]
+    codes = sorted(p.returncode for p in procs)
+    assert codes == [0, 1], errs
+    loser = [e for p, e in zip(procs, errs) if p.returncode == 1][0]
+    winner = [p for p in procs if p.returncode == 0][0]
+    assert loser.count("\n") == 1 and f"another lagcons process {winner.pid}" in loser
+    manifest = json.loads((out / MANIFEST).read_text())
+    assert set(manifest["files"]) == set(OUTPUTS[:-1]) and t_final_of(out) == 0.3
+    for name, info in manifest["files"].items():
+        assert _io._digest(out / name) == info["sha256"], name
+    assert lagcons_leftovers(out.parent) == []
+
+
+def mesh_robot(tmp_path: Path, mesh: str) -> Path:
+    """The short scenario, its three arms a paper arm whose pedestal is the mesh ``mesh``
+    (a URDF path), the URDF three folders deep in tmp_path/deep."""
+    folder = tmp_path / "deep" / "a" / "b" / "robot"
+    folder.mkdir(parents=True, exist_ok=True)
+    urdf = Path(lagcons.paper_arm_paths("horizontal")[0]).read_text()
+    (folder / "arm.urdf").write_text(
+        urdf.replace('<box size="0.12 0.12 0.3" />', f'<mesh filename="{mesh}" />', 1)
+    )
+    scenario = folder / "mesh.toml"
+    text = SHORT.replace("t_final = 0.5", "t_final = 0.1")
+    for k in range(3):
+        text = text.replace(f"paper_arm = {k}", 'urdf = "arm.urdf"')
+    scenario.write_text(textwrap.dedent(text))
+    return scenario
+
+
+def a_mesh(where: Path) -> Path:
+    """A real mesh file (one of example-robot-data's) copied into ``where``."""
+    import sysconfig
+
+    share = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data"
+    source = share / "robots/cassie_description/meshes/pelvis.stl"
+    where.mkdir(parents=True, exist_ok=True)
+    shutil.copy(source, where / "scan.stl")
+    return where / "scan.stl"
+
+
+@pytest.mark.parametrize("form", ["absolute", "file-uri"])
+def test_meshes_from_outside_the_robot_need_permission(tmp_path, capsys, form):
+    """A URDF naming a mesh outside its folder and package directories (an absolute path, a
+    file:// URI): `run --html` is refused before the run, one line naming the file and the
+    option; with --allow-outside-meshes it is embedded, and the page's manifest and the
+    summary list it (outside); `play` refuses it likewise."""
+    secret = a_mesh(tmp_path / "elsewhere")
+    scenario = mesh_robot(tmp_path, str(secret) if form == "absolute" else secret.as_uri())
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--html", "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(secret) in err and "--allow-outside-meshes" in err
+    assert not out.exists() and lagcons_leftovers(tmp_path) == []
+    argv = ["run", str(scenario), "--out", str(out), "--html", "--quiet", "--allow-outside-meshes"]
+    assert main(argv) == 0
+    listed = json.loads((out / "summary.json").read_text())["meshes"]
+    assert listed == [{"path": str(secret), "robots": ["arm"], "outside": True}]
+    page = (out / "playback.html").read_text()
+    manifest = json.loads(
+        re.search(r'id="lagcons-manifest">(.*?)</script>', page, re.S)
+        .group(1)
+        .replace("<\\/", "</")
+    )
+    assert manifest["meshes"] == [{"path": str(secret), "outside": True}]
+    assert main(["play", str(out), "--no-browser", "--seconds", "0"]) == 1
+    assert "--allow-outside-meshes" in capsys.readouterr().err
+
+
+def test_meshes_inside_the_robot_are_listed(tmp_path):
+    """A mesh beside the URDF is embedded without asking and listed as inside."""
+    folder = tmp_path / "deep" / "a" / "b" / "robot"
+    mesh = a_mesh(folder / "meshes")
+    scenario = mesh_robot(tmp_path, "meshes/scan.stl")
+    out = tmp_path / "out"
+    assert main(["run", str(scenario), "--out", str(out), "--html", "--quiet"]) == 0
+    listed = json.loads((out / "summary.json").read_text())["meshes"]
+    assert listed == [{"path": str(mesh), "robots": ["arm"], "outside": False}]

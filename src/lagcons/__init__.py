@@ -18,6 +18,7 @@ Conventions used everywhere:
 
 from __future__ import annotations
 
+from . import _early  # noqa: F401 - first: the `lagcons` command's signals during the imports
 from .errors import *  # noqa: F403
 from .errors import __all__ as _errors_all
 

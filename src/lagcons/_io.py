@@ -81,6 +81,7 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "check_file_target",
+    "signals_deferred",
     "signals_held",
 ]
 
@@ -98,17 +99,54 @@ _MANIFEST_VERSION = 1
 _HELD = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
+_deferring = [0]  # how many signals_deferred blocks are open
+_deferred: list[int] = []
+
+
+def deferring() -> bool:
+    """Whether stop signals are to wait (a :func:`signals_deferred` block is open): a
+    signal handler that finds this true calls :func:`defer` instead of acting."""
+    return _deferring[0] > 0
+
+
+def defer(signum: int) -> None:
+    """Keep ``signum`` for the end of the open :func:`signals_deferred` block."""
+    _deferred.append(signum)
+
+
 @contextlib.contextmanager
-def signals_held() -> Iterator[None]:
-    """Block SIGINT, SIGTERM and SIGHUP for the block (main thread); delivered after it."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+def signals_deferred() -> Iterator[None]:
+    """Stop signals wait until the end of the block, then the first is raised again.
+
+    It works through the handlers (the ``lagcons`` command's consult :func:`deferring`),
+    whichever thread the kernel delivers a signal to, and leaves the signal mask alone:
+    processes started in the block (a Dask cluster's workers) inherit nothing.
+    """
+    _deferring[0] += 1
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _deferring[0] -= 1
+        if not _deferring[0] and _deferred:
+            signum = _deferred[0]
+            _deferred.clear()
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP wait until the end of the block: deferred
+    (:func:`signals_deferred`) and, for code without lagcons's handlers, blocked in the
+    calling thread; delivered after it."""
+    with signals_deferred():
+        if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+            yield
+            return
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _umask() -> int:

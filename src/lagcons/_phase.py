@@ -7,11 +7,12 @@ moved into place (the CLI's stop message says which are complete and which are
 untouched).
 
 Tests make the phases observable through the environment variable
-``LAGCONS_TEST_HOOK``: a comma-separated list of ``pause:PHASE:FLAGFILE``
-(on reaching PHASE, create FLAGFILE, then wait until it is removed, at most
-60 s) and ``fail:PHASE[:N]`` (raise ``OSError(EIO)`` the N-th time PHASE is
-reached, default the first; counted from the start of the command, or from when the
-variable last changed). Without the variable :func:`enter` only records.
+``LAGCONS_TEST_HOOK``: a comma-separated list of ``pause:PHASE[@N]:FLAGFILE``
+(the N-th time PHASE is reached, default the first: create FLAGFILE, then wait
+until it is removed, at most 60 s) and ``fail:PHASE[@N]`` or ``fail:PHASE:N``
+(raise ``OSError(EIO)`` the N-th time). Arrivals are counted from the start of the
+command, or from when the variable last changed. Without the variable
+:func:`enter` only records.
 """
 
 from __future__ import annotations
@@ -53,9 +54,12 @@ def enter(phase: str) -> None:
     for hook in hooks.split(","):
         action, _, rest = hook.partition(":")
         name, _, arg = rest.partition(":")
-        if name != phase:
+        name, _, nth = name.partition("@")
+        if action == "fail" and arg:
+            nth = arg
+        if name != phase or count != (int(nth) if nth else 1):
             continue
-        if action == "fail" and count == (int(arg) if arg else 1):
+        if action == "fail":
             raise OSError(errno.EIO, f"test hook: failure at {phase}")
         if action == "pause" and arg:
             flag = Path(arg)

@@ -242,6 +242,12 @@ _PAGE_VIEWS = ("iso", "front", "side", "top")
 def _page_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--loop", action="store_true", help="the playback page replays in a loop")
     p.add_argument(
+        "--allow-outside-meshes",
+        action="store_true",
+        help="embed mesh files a URDF names outside its folder and package directories "
+        "(refused otherwise: the page is shared)",
+    )
+    p.add_argument(
         "--no-autoplay",
         dest="autoplay",
         action="store_false",
@@ -322,12 +328,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _run_options(args: argparse.Namespace) -> dict:
     """The options of run and demo that go to run_scenario."""
     names = ("html", "quiet", "force", "loop", "autoplay", "view", "orthographic", "backend")
-    return {name: getattr(args, name) for name in (*names, "threads")}
+    return {name: getattr(args, name) for name in (*names, "threads", "allow_outside_meshes")}
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
     from ._io import OutputFolder
     from .scenario import load_scenario, run_scenario, shipped_scenario
+    from .scenario.run import run_outputs
 
     scenarios = []
     for name in DEMO_SCENARIOS:
@@ -335,7 +342,14 @@ def _cmd_demo(args: argparse.Namespace) -> int:
         if args.t_final is not None:
             scenario = scenario.with_t_final(args.t_final)
         # refuse a bad output folder before the first simulation, not after it
-        OutputFolder(args.out / name, force=args.force, hint="another --out", force_hint="--force")
+        OutputFolder(
+            args.out / name,
+            force=args.force,
+            names=run_outputs(html=args.html),
+            known=run_outputs(html=True),
+            hint="another --out",
+            force_hint="--force",
+        )
         scenarios.append((name, scenario))
     for name, scenario in scenarios:
         run_scenario(scenario, args.out / name, **_run_options(args))
@@ -396,6 +410,9 @@ def _cmd_play(args: argparse.Namespace) -> int:
     except (OSError, UnicodeDecodeError) as exc:  # load_scenario lets these through
         raise ScenarioError(f"cannot read it: {exc}", file=str(scenario_path)) from exc
     built = scenario.build()
+    from .viz.playback.meshes import mesh_files
+
+    mesh_files(built.robots, allow_outside=args.allow_outside_meshes)  # before the server
     # the server first, its address printed at once; then the scene (seconds for big fleets)
     with LiveViewer() as viewer:
         try:
@@ -413,6 +430,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
                 orthographic=args.orthographic,
                 open_browser=args.browser,
                 viewer=viewer,
+                allow_outside_meshes=args.allow_outside_meshes,
             )
             deadline = None if args.seconds is None else time.monotonic() + args.seconds
             while deadline is None or time.monotonic() < deadline:
@@ -539,7 +557,12 @@ class _Signals:
         self.raising = False
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
+        from . import _io
+
         self.seen.append(signum)
+        if _io.deferring():  # moving outputs into place, starting a cluster: after that
+            _io.defer(signum)
+            return
         if self.raising:
             return  # the clean-up of the first one is under way
         self.raising = True
@@ -557,10 +580,12 @@ class _Signals:
         return unraisable
 
     @contextmanager
-    def installed(self, keep_blocked: bool) -> Iterator[None]:
+    def installed(self, for_exit: bool) -> Iterator[None]:
         """Our handlers for the block; then the signals are blocked, those pending are
-        collected, and the old handlers come back (with ``keep_blocked``, the signals stay
-        blocked: the process is about to exit, and no late signal may kill it silently)."""
+        collected, and the old handlers come back. With ``for_exit`` (the process exits
+        next) they are ignored instead, in every thread, through the interpreter's
+        finalization (which resets handlers to the default but keeps SIG_IGN): a signal
+        once the command is done can no longer kill the process without its line."""
         old: dict[signal.Signals, Any] = {}
         for stop in _STOP_SIGNALS:
             try:
@@ -569,17 +594,21 @@ class _Signals:
                 pass
         hook = sys.unraisablehook
         sys.unraisablehook = self.unraisable(hook)
+        from . import _early
+
+        self.seen.extend(_early.received)  # while Python was importing lagcons
+        _early.received.clear()
         try:
             yield
         finally:
+            self.raising = True  # from here on a signal is only recorded
             mask = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
             while (info := signal.sigtimedwait(_STOP_SIGNALS, 0)) is not None:
                 self.seen.append(info.si_signo)
             for stop, handler in old.items():
-                signal.signal(stop, handler)
+                signal.signal(stop, signal.SIG_IGN if for_exit else handler)
             sys.unraisablehook = hook
-            if not keep_blocked:
-                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)
 
     def received(self) -> int | None:
         """The first stop signal of the command, or None."""
@@ -608,15 +637,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``lagcons`` console script; returns the exit code (:data:`EXIT_CODES`).
 
     Called without ``argv`` (the console script, ``python -m lagcons.cli``), the stop
-    signals stay blocked after the command: the process exits with the command's code,
-    and a signal that arrives once the command is done is reported in its line, never
-    a silent kill.
+    signals are ignored once the command is done and its line decided: the process
+    exits with that code, never killed silently on its way out.
     """
     with _terminal_text():
-        return _main(argv, keep_blocked=argv is None)
+        return _main(argv, for_exit=argv is None)
 
 
-def _main(argv: Sequence[str] | None, *, keep_blocked: bool) -> int:
+def _main(argv: Sequence[str] | None, *, for_exit: bool) -> int:
     from . import _phase
 
     args = _parser().parse_args(argv)
@@ -632,9 +660,9 @@ def _main(argv: Sequence[str] | None, *, keep_blocked: bool) -> int:
         return 1
 
     try:
-        with signals.installed(keep_blocked):
+        with signals.installed(for_exit):
             try:
-                code = _COMMANDS[args.command](args)
+                code = None if signals.seen else _COMMANDS[args.command](args)
             except (_Stopped, _Interrupted):
                 code = None
             except BaseException as exc:  # caused by a stop signal inside an import, ...
