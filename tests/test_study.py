@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import signal
 import socket
+import stat
 import subprocess
 import sys
 import textwrap
 import time
+import urllib.request
 from pathlib import Path
 
 import numpy as np
@@ -608,3 +611,267 @@ def test_a_deeply_nested_study_file_is_one_line(tmp_path, capsys):
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "nested" in err and "internal error" not in err
+
+
+@pytest.mark.parametrize(
+    "address, words",
+    [
+        ("", "is not HOST:PORT"),
+        ("http://127.0.0.1:8786", "uses http://"),
+        ("tcp://127.0.0.1:notaport", "is not HOST:PORT"),
+        ("tcp://127.0.0.1:99999", "port 99999, not 1..65535"),
+        ("tçp://127.0.0.1:8786", "is not HOST:PORT"),
+        ("ucx://127.0.0.1:8786", "uses ucx://"),
+        ("tcp://:8786", "is not HOST:PORT"),
+    ],
+)
+def test_scheduler_addresses_are_checked_before_connecting(tmp_path, capsys, address, words):
+    """A --scheduler that is not tcp://HOST:PORT (empty, http://, a bad port, non-ASCII) is
+    one line naming it and the form, before the study is read or anything connects."""
+    path = write(tmp_path, SMALL)
+    argv = ["sweep", str(path), "--out", str(tmp_path / "out"), "--scheduler", address]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and repr(address) in err and words in err, err
+    assert "tcp://HOST:PORT" in err and not (tmp_path / "out").exists()
+
+
+def test_scheduler_address_forms():
+    """HOST:PORT means tcp://; tcp and tls keep their scheme; IPv6 hosts are bracketed."""
+    from lagcons.study.run import check_scheduler_address
+
+    assert check_scheduler_address("127.0.0.1:8786") == "tcp://127.0.0.1:8786"
+    assert check_scheduler_address("TLS://node-1.lab:09") == "tls://node-1.lab:9"
+    assert check_scheduler_address("tcp://[::1]:8786") == "tcp://[::1]:8786"
+
+
+#: a study long enough to watch its cluster: 6 runs of 60 s of the small scenario
+LONG = """
+scenario = "paper_switching_delays"
+t_final = 60.0
+[grid]
+"controller.alpha" = [1.0, 2.0, 3.0]
+[repeat]
+"topology.seed" = { range = 2 }
+"""
+
+
+def _tree(pid: int) -> set[int]:
+    """``pid`` and every process below it."""
+    out, todo = {pid}, [pid]
+    while todo:
+        parent = todo.pop()
+        for entry in Path("/proc").iterdir():
+            if entry.name.isdigit():
+                try:
+                    fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+                except OSError:
+                    continue
+                if int(fields[1]) == parent and int(entry.name) not in out:
+                    out.add(int(entry.name))
+                    todo.append(int(entry.name))
+    return out
+
+
+def _listeners(pids: set[int]) -> list[str]:
+    """The TCP addresses the processes ``pids`` listen on (`ss -ltnp`)."""
+    lines = subprocess.run(["ss", "-ltnpH"], capture_output=True, text=True).stdout.splitlines()
+    return [line.split()[3] for line in lines if any(f"pid={p}," in line for p in pids)]
+
+
+def _sweep(tmp_path: Path, *extra: str) -> tuple[subprocess.Popen, Path]:
+    """`lagcons sweep` of LONG in a subprocess whose temporary folder is tmp_path/tmp."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir(exist_ok=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lagcons.cli", "sweep", str(write(tmp_path, LONG)), "--out"]
+        + [str(tmp_path / "out"), "--workers", "2", "--quiet", *extra],
+        env={**ENV, "TMPDIR": str(tmp)},
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    return proc, tmp
+
+
+def _wait_for_workers(proc: subprocess.Popen) -> list[str]:
+    """Wait until the sweep's two workers listen; their and its listeners."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        listening = _listeners(_tree(proc.pid))
+        if len(_tree(proc.pid)) >= 3 and len(listening) >= 5:  # scheduler, 2 nannies, 2 workers
+            return listening
+        assert proc.poll() is None, proc.communicate()
+        time.sleep(0.2)
+    raise AssertionError("the cluster did not start")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_local_cluster_keeps_to_itself(tmp_path, sig):
+    """A sweep's local cluster listens on 127.0.0.1 only, serves no dashboard, and keeps its
+    scratch space in a private folder of the temporary folder: gone when the sweep is
+    stopped (SIGTERM: 143, one line); after a SIGKILL the next sweep removes it."""
+    proc, tmp = _sweep(tmp_path)
+    listening = _wait_for_workers(proc)
+    assert all(a.startswith("127.0.0.1:") for a in listening), listening
+    for address in listening:  # no dashboard: nothing answers /status
+        try:
+            with urllib.request.urlopen(f"http://{address}/status", timeout=5) as resp:
+                assert resp.status != 200, address
+        except Exception:
+            pass
+    (scratch,) = tmp.iterdir()
+    assert (
+        scratch.name.startswith("lagcons-dask-") and stat.S_IMODE(scratch.stat().st_mode) == 0o700
+    )
+    os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=60)
+    assert _gone(proc.pid)
+    if sig == signal.SIGTERM:
+        assert proc.returncode == 143 and err.count("\n") == 1 and "rows are kept" in err, err
+        assert list(tmp.iterdir()) == []
+        return
+    assert [p.name for p in tmp.iterdir()] == [scratch.name]  # nobody could clean up
+    (tmp / "dask-scratch-space").mkdir()  # not lagcons's: kept
+    path = write(tmp_path, SMALL, "small.toml")
+    done = subprocess.run(
+        [sys.executable, "-m", "lagcons.cli", "sweep", str(path), "--out", str(tmp_path / "o2")]
+        + ["--workers", "1", "--quiet"],
+        env={**ENV, "TMPDIR": str(tmp)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert [p.name for p in tmp.iterdir()] == ["dask-scratch-space"]
+
+
+def test_the_dashboard_only_when_asked_and_on_loopback(tmp_path):
+    """--dashboard prints the dashboard's address, on 127.0.0.1, and it answers there."""
+    proc, _ = _sweep(tmp_path, "--dashboard")
+    try:
+        assert proc.stdout is not None
+        line = proc.stdout.readline()
+        assert line.startswith("dask dashboard: http://127.0.0.1:"), line
+        _wait_for_workers(proc)
+        with urllib.request.urlopen(line.split()[-1], timeout=10) as resp:
+            assert resp.status == 200
+        assert all(a.startswith("127.0.0.1:") for a in _listeners(_tree(proc.pid)))
+    finally:
+        os.killpg(proc.pid, signal.SIGINT)  # the whole group, as Ctrl-C on a terminal
+        _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and err.count("\n") == 1 and "Traceback" not in err, err
+    assert _gone(proc.pid)
+
+
+def _external_cluster(port: int) -> list[subprocess.Popen]:
+    """A 'dask scheduler' on 127.0.0.1:port and one single-threaded 'dask worker'."""
+    dask = str(Path(sys.executable).with_name("dask"))
+    common = {
+        "env": ENV,
+        "start_new_session": True,
+        "stdout": subprocess.DEVNULL,
+        "stderr": subprocess.DEVNULL,
+    }
+    address = f"tcp://127.0.0.1:{port}"
+    procs = [
+        subprocess.Popen(
+            [dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            **common,
+        )
+    ]
+    procs.append(
+        subprocess.Popen(
+            [dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard"]
+            + ["--host", "127.0.0.1"],
+            **common,
+        )
+    )
+    from dask.distributed import Client
+
+    with Client(address, timeout=30) as client:
+        client.wait_for_workers(1, timeout=60)
+    return procs
+
+
+def test_a_scheduler_that_dies_mid_study_is_one_line_and_the_study_resumes(tmp_path):
+    """The external scheduler and its worker killed mid-study: the sweep ends within seconds
+    with one line saying what to do, every finished row kept; the rerun (here on a local
+    cluster) computes only the others."""
+    port = _free_port()
+    procs = _external_cluster(port)
+    text = LONG.replace("t_final = 60.0", "t_final = 10.0")
+    path = write(tmp_path, text)
+    out = tmp_path / "out"
+    try:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "lagcons.cli", "sweep", str(path), "--out", str(out)]
+            + ["--scheduler", f"tcp://127.0.0.1:{port}", "--quiet"],
+            env=ENV,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        deadline = time.monotonic() + 120
+        while not list((out / "runs").glob("*.json")) and time.monotonic() < deadline:
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.05)
+    finally:
+        for p in procs:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=30)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 1 and err.count("\n") == 1, err
+    assert "stopped answering" in err and "rows are kept" in err and "rerun" in err
+    finished = {p.name: p.read_bytes() for p in (out / "runs").glob("*.json")}
+    assert 1 <= len(finished) < 6
+    study = read_study(path)
+    res = run_study(study, out, workers=1, progress=False)
+    assert res.skipped == len(finished) and res.ok == 6
+    assert all((out / "runs" / n).read_bytes() == data for n, data in finished.items())
+
+
+@pytest.mark.slow
+def test_a_scheduler_without_workers_stops_the_study(tmp_path, monkeypatch):
+    """A scheduler whose only worker died: after WORKER_WAIT s without a worker the study
+    stops (ClusterError naming the address, rows kept)."""
+    import lagcons.study.run as study_run
+
+    monkeypatch.setattr(study_run, "WORKER_WAIT", 3.0)
+    port = _free_port()
+    procs = _external_cluster(port)
+    try:
+        os.killpg(procs[1].pid, signal.SIGKILL)
+        procs[1].wait(timeout=30)
+        study = read_study(write(tmp_path, SMALL))
+        with pytest.raises(lagcons.ClusterError, match="no Dask worker has been connected"):
+            run_study(study, tmp_path / "out", scheduler=f"tcp://127.0.0.1:{port}", progress=False)
+    finally:
+        for p in procs:
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(p.pid, signal.SIGKILL)
+            p.wait(timeout=30)
+
+
+def test_two_sweeps_into_one_folder(tmp_path):
+    """Two `lagcons sweep` into the same --out at once: the second is refused with one line
+    naming the other process; the first completes."""
+    path = write(
+        tmp_path, SMALL.replace("t_final = 1.0", "t_final = 6.0").replace("range = 2", "range = 1")
+    )
+    argv = [sys.executable, "-m", "lagcons.cli", "sweep", str(path), "--out", str(tmp_path / "out")]
+    first = subprocess.Popen(
+        [*argv, "--workers", "1", "--quiet"], env=ENV, stderr=subprocess.PIPE, text=True
+    )
+    lock = tmp_path / ".out.lagcons-lock"
+    deadline = time.monotonic() + 120
+    while not lock.exists() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    second = subprocess.run(
+        [*argv, "--quiet"], env=ENV, capture_output=True, text=True, timeout=120
+    )
+    _, err = first.communicate(timeout=300)
+    assert first.returncode == 0, err
+    assert second.returncode == 1 and second.stderr.count("\n") == 1
+    assert f"being written by another lagcons process {first.pid}" in second.stderr
+    assert len(load_study(tmp_path / "out")) == 4 and not lock.exists()

@@ -81,6 +81,8 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "check_file_target",
+    "private_folder",
+    "remove_private_folder",
     "signals_deferred",
     "signals_held",
 ]
@@ -497,6 +499,32 @@ def _clear(folder: Path, record: dict[str, Any], target: Path) -> list[str]:
     if not folder.exists():
         _record_path(folder).unlink(missing_ok=True)
     return left
+
+
+_PRIVATE_RECORD = ".lagcons-owner"
+
+
+def private_folder(prefix: str) -> Path:
+    """A new folder of this process's own (mode 0700) in the system's temporary folder,
+    ``PREFIX-XXXXXXXX``, holding an owner record; the folders of the same prefix whose
+    owner is provably gone (a process killed outright) are removed first."""
+    parent = Path(tempfile.gettempdir())
+    for q in parent.glob(f"{prefix}-*"):
+        try:
+            owner = json.loads((q / _PRIVATE_RECORD).read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError):
+            continue  # not provably lagcons's
+        if isinstance(owner, dict) and not q.is_symlink() and _owner_gone(owner):
+            shutil.rmtree(q, ignore_errors=True)
+    folder = Path(tempfile.mkdtemp(prefix=f"{prefix}-", dir=parent))
+    (folder / _PRIVATE_RECORD).write_text(json.dumps(_owner()) + "\n", encoding="utf-8")
+    return folder
+
+
+def remove_private_folder(folder: Path) -> None:
+    """Remove a folder made by :func:`private_folder` and everything in it."""
+    with signals_held():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class FolderLock:

@@ -189,8 +189,10 @@ def _parser() -> argparse.ArgumentParser:
         description=(
             "Validate every run of a study file, then run those not finished yet in the "
             "study folder on Dask: a local cluster of single-threaded worker processes "
-            "(one per core, or --workers) started and stopped here, or the cluster of "
-            "--scheduler. Each finished run's row is written at once to DIR/runs/; a rerun "
+            "(one per core, or --workers) started and stopped here, listening on 127.0.0.1 "
+            "only, with its scratch space in a private temporary folder and no dashboard "
+            "unless --dashboard, or the cluster of --scheduler (tcp://HOST:PORT). Each "
+            "finished run's row is written at once to DIR/runs/; a rerun "
             "skips finished runs; Ctrl-C or SIGTERM loses only the runs in flight. Then "
             "writes DIR/study.parquet and the figures. A folder of another (or a changed) "
             "study file is refused unless --force."
@@ -203,6 +205,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument(
         "--workers", type=int, default=None, metavar="N", help="local workers (default: cores)"
+    )
+    sweep.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="serve the local cluster's Dask dashboard (on 127.0.0.1; its address is printed)",
     )
     sweep.add_argument("--quiet", action="store_true", help="no progress line, no summary")
     _force_option(sweep)
@@ -442,7 +449,11 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .study import read_study, run_study
+    from .study.run import check_scheduler_address, silence_distributed
 
+    if args.scheduler is not None:
+        check_scheduler_address(args.scheduler)  # before anything is read
+    silence_distributed()  # for the rest of the process: errors are said in one line
     study = read_study(args.study)
     if not args.quiet:
         print(f"study {study.name}: {len(study.runs)} runs over {', '.join(study.axes) or '-'}")
@@ -453,6 +464,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         workers=args.workers,
         force=args.force,
         progress=False if args.quiet else None,
+        dashboard=args.dashboard,
+        on_dashboard=lambda url: print(f"dask dashboard: {url}", flush=True),
     )
     if not args.quiet:
         print(

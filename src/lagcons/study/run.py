@@ -10,14 +10,17 @@ in flight.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import json
+import logging
 import math
 import os
+import re
 import socket
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,7 +29,14 @@ from .._validation import is_integer
 from ..errors import ClusterError, OutputError
 from .spec import Run, Study
 
-__all__ = ["StudyResult", "run_study", "execute_run", "run_metrics", "check_study_folder"]
+__all__ = [
+    "StudyResult",
+    "run_study",
+    "execute_run",
+    "run_metrics",
+    "check_study_folder",
+    "check_scheduler_address",
+]
 
 STUDY_MARKER = "study.json"
 """The file that marks a folder as a study folder (its digest and run ids)."""
@@ -276,41 +286,182 @@ class _Progress:
             sys.stderr.flush()
 
 
-def _client(scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
-    """(client, cluster or None): a new LocalCluster, or a Client of ``scheduler``."""
-    try:
-        from dask.distributed import Client, LocalCluster
-    except ImportError as exc:  # pragma: no cover - a dependency
-        raise ClusterError(
-            f"dask.distributed is not installed ({exc})",
-            value=None,
-            valid="pip install 'dask[distributed]'",
-        ) from exc
-    if scheduler is not None:
-        try:
-            return Client(scheduler, timeout=10, set_as_default=False), None
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise ClusterError(
-                f"no Dask scheduler answers at {scheduler!r} ({' '.join(str(exc).split())}); "
-                "start one with 'dask scheduler' and 'dask worker ADDRESS'",
-                value=scheduler,
-                valid="the address of a running scheduler, tcp://HOST:PORT",
-            ) from exc
-    n = workers if workers is not None else (os.cpu_count() or 1)
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",  # a free port: no clash with other clusters (8787)
-        scheduler_port=0,
-        host="127.0.0.1",
-        silence_logs=50,  # logging.CRITICAL: the progress line stays readable
+#: How long a study waits for a worker to connect to its scheduler [s] before it stops
+#: (a scheduler whose workers died or were never started).
+WORKER_WAIT = 60.0
+
+_ADDRESS = re.compile(
+    r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"
+    r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):(?P<port>[0-9]+)$"
+)
+
+
+def check_scheduler_address(address: str) -> str:
+    """``address`` as Dask wants it (``tcp://HOST:PORT``; a bare ``HOST:PORT`` is tcp), or
+    a :class:`~lagcons.errors.ClusterError` naming it: checked before connecting."""
+    valid = "tcp://HOST:PORT (or tls://HOST:PORT), e.g. tcp://127.0.0.1:8786"
+    m = _ADDRESS.match(address) if isinstance(address, str) and address.isascii() else None
+    scheme = (m.group("scheme") or "tcp").lower() if m else None
+    problem = (
+        "is not HOST:PORT with an ASCII host name or address"
+        if m is None
+        else f"uses {scheme}://, not a Dask scheduler's tcp:// or tls://"
+        if scheme not in ("tcp", "tls")
+        else f"has port {m.group('port')}, not 1..65535"
+        if not 1 <= int(m.group("port")) <= 65535
+        else None
     )
+    if problem is not None:
+        raise ClusterError(
+            f"--scheduler {address!r} {problem}; give {valid}", value=address, valid=valid
+        )
+    assert m is not None
+    return f"{scheme}://{m.group('host')}:{int(m.group('port'))}"
+
+
+def silence_distributed() -> dict[str, int]:
+    """Silence the loggers of distributed (each has its own level: distributed.client,
+    ...), tornado and asyncio; return their levels before, for :func:`_quiet_distributed`.
+    ``lagcons sweep`` silences them for good: a client that lost its scheduler logs its
+    reconnect errors for seconds after; the command says what went wrong, in one line."""
+    import distributed  # noqa: F401 - its loggers exist once it is imported
+
+    names = ["distributed", "tornado", "asyncio"]
+    names += [n for n in logging.root.manager.loggerDict if n.split(".")[0] in names]
+    levels = {n: logging.getLogger(n).level for n in names}
+    for name in names:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    return levels
+
+
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """distributed's loggers silent for the block (:func:`silence_distributed`)."""
+    levels = silence_distributed()
     try:
-        return Client(cluster, set_as_default=False), cluster
-    except BaseException:
-        cluster.close()
-        raise
+        yield
+    finally:
+        for name, level in levels.items():
+            logging.getLogger(name).setLevel(level)
+
+
+class _Cluster:
+    """The Dask client of a study, and the local cluster lagcons started (if any).
+
+    A local cluster binds every listener (scheduler, workers) to 127.0.0.1, has no
+    dashboard unless asked (then on 127.0.0.1 too), and keeps its scratch space in a
+    private folder of lagcons's own (:func:`lagcons._io.private_folder`), removed when
+    the study ends however it ends (a killed study's, by the next one). Starting and
+    stopping run with stop signals deferred: a Ctrl-C then cannot leave half a cluster.
+    """
+
+    def __init__(self, scheduler: str | None, workers: int | None, dashboard: bool) -> None:
+        from .._io import signals_deferred
+
+        self.address = scheduler
+        self._dashboard = dashboard
+        self._no_workers_since: float | None = None
+        self.cluster: Any = None
+        self.client: Any = None
+        self.scratch: Path | None = None
+        try:
+            with signals_deferred():  # a signal now is raised once the cluster is whole
+                self._start(scheduler, workers, dashboard)
+        except BaseException:  # that signal too: close what was started
+            self.close()
+            raise
+
+    def _start(self, scheduler: str | None, workers: int | None, dashboard: bool) -> None:
+        from .. import _phase
+        from .._io import private_folder
+
+        try:
+            import dask
+            from dask.distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - a dependency
+            raise ClusterError(
+                f"dask.distributed is not installed ({exc})",
+                value=None,
+                valid="pip install 'dask[distributed]'",
+            ) from exc
+        if scheduler is not None:
+            try:
+                self.client = Client(scheduler, timeout=10, set_as_default=False)
+            except (OSError, TimeoutError, ValueError) as exc:
+                raise ClusterError(
+                    f"no Dask scheduler answers at {scheduler!r} "
+                    f"({' '.join(str(exc).split())}); start one with 'dask scheduler' and "
+                    "'dask worker ADDRESS', or leave --scheduler out for a local cluster",
+                    value=scheduler,
+                    valid="the address of a running scheduler, tcp://HOST:PORT",
+                ) from exc
+            return
+        self.scratch = private_folder("lagcons-dask")
+        _phase.enter("sweep.start")
+        # without the dashboard the scheduler still serves /health over HTTP: on a free
+        # loopback port, not 8787 (no clash with another cluster)
+        no_dashboard = None if dashboard else {"dashboard_address": "127.0.0.1:0"}
+        with dask.config.set({"temporary-directory": str(self.scratch)}):
+            self.cluster = LocalCluster(
+                n_workers=workers if workers is not None else (os.cpu_count() or 1),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                scheduler_port=0,
+                dashboard_address="127.0.0.1:0" if dashboard else None,
+                scheduler_kwargs=no_dashboard,
+                local_directory=str(self.scratch),
+                preload=["lagcons.study._worker"],  # workers ignore SIGINT
+                silence_logs=logging.CRITICAL,  # the progress line stays readable
+            )
+            self.client = Client(self.cluster, set_as_default=False)
+
+    def dashboard(self) -> str | None:
+        """The dashboard's address, when there is one (asked for, and served)."""
+        if not self._dashboard:
+            return None
+        try:
+            served = "dashboard" in self.client.scheduler_info().get("services", {})
+        except Exception:
+            return None
+        return str(self.client.dashboard_link) if served else None
+
+    def lost(self) -> str | None:
+        """Why the study cannot go on (the scheduler gone, no worker for WORKER_WAIT), or None."""
+        if self.client.status not in ("running", "connecting"):
+            return f"the Dask scheduler at {self.client.scheduler.address} stopped answering"
+        if self.client.status == "connecting":
+            return None  # the client tries to reconnect; its status says when it gives up
+        try:
+            n = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        except Exception:  # the scheduler is going away
+            return None
+        now = time.monotonic()
+        since = self._no_workers_since
+        if n:
+            self._no_workers_since = None
+        elif since is None:
+            self._no_workers_since = now
+        elif now - since > WORKER_WAIT:
+            return (
+                f"no Dask worker has been connected to {self.client.scheduler.address} for "
+                f"{WORKER_WAIT:g} s"
+            )
+        return None
+
+    def close(self) -> None:
+        """Close the client and the local cluster, remove the scratch folder (deferred)."""
+        from .._io import remove_private_folder, signals_deferred
+
+        with signals_deferred():
+            if self.client is not None:
+                with contextlib.suppress(Exception):
+                    self.client.close(timeout=5)
+            if self.cluster is not None:
+                with contextlib.suppress(Exception):
+                    self.cluster.close(timeout=10)
+            if self.scratch is not None:
+                remove_private_folder(self.scratch)
 
 
 def run_study(
@@ -323,93 +474,156 @@ def run_study(
     progress: bool | None = None,
     figures: bool = True,
     on_row: Callable[[dict[str, Any]], None] | None = None,
+    dashboard: bool = False,
+    on_dashboard: Callable[[str], None] | None = None,
 ) -> StudyResult:
     """Run every run of ``study`` not yet finished in ``out_dir``, then write the table.
 
-    ``scheduler`` (``tcp://HOST:PORT``) submits to an existing Dask cluster
-    (its workers must import the same lagcons and reach the scenario's URDF
-    files); otherwise a ``LocalCluster`` of ``workers`` (default: the cores)
-    single-threaded worker processes is started and stopped here. Each finished
-    run's row is written atomically to ``out_dir/runs/<run id>.json`` at once; a
-    failing run is recorded with its error. ``progress`` (default: stderr is a
-    terminal) shows runs done / failed and the ETA. Raises
-    :class:`~lagcons.errors.OutputError` for a refused folder
-    (:func:`check_study_folder`) and :class:`~lagcons.errors.ClusterError`
-    for an unreachable scheduler or runs lost with their workers (rows of the
-    others are kept; rerun to compute the lost ones).
+    ``scheduler`` (``tcp://HOST:PORT``, checked before connecting) submits to an
+    existing Dask cluster (its workers must import the same lagcons and reach the
+    scenario's URDF files); otherwise a ``LocalCluster`` of ``workers`` (default: the
+    cores) single-threaded worker processes is started and stopped here, every listener
+    on 127.0.0.1, its scratch space in a private temporary folder removed at the end,
+    no dashboard unless ``dashboard`` (then on 127.0.0.1; its address goes to
+    ``on_dashboard``). The study folder is claimed (:class:`lagcons._io.FolderLock`)
+    for the whole study: a second writer is refused at once. Each finished run's row is
+    written atomically to ``out_dir/runs/<run id>.json`` at once; a failing run is
+    recorded with its error. ``progress`` (default: stderr is a terminal) shows runs done
+    / failed and the ETA. Raises :class:`~lagcons.errors.OutputError` for a refused
+    folder (:func:`check_study_folder`) and :class:`~lagcons.errors.ClusterError` for a
+    bad or unreachable scheduler, one that stops answering, no worker for
+    :data:`WORKER_WAIT` s, or runs lost with their workers (the finished rows are kept;
+    rerun to compute the others).
     """
-    from .._io import atomic_write, atomic_write_text
+    from .. import _phase
+    from .._io import FolderLock, atomic_write_text, signals_deferred
     from .table import write_outputs
 
     if workers is not None and (not is_integer(workers, 1)):
         raise ClusterError(
             f"workers = {workers!r} is not an integer >= 1", value=workers, valid=">= 1"
         )
+    if scheduler is not None:
+        scheduler = check_scheduler_address(scheduler)
     folder = check_study_folder(out_dir, study, force=force)
-    wall0 = time.perf_counter()
-    (folder / ROWS).mkdir(parents=True, exist_ok=True)
-    atomic_write_text(
-        folder / STUDY_MARKER, json.dumps(_marker(study), indent=1, default=str) + "\n"
-    )
-    atomic_write_text(folder / "study.toml", study.text)
-    todo: list[Run] = [r for r in study.runs if read_row(folder, r.run_id) is None]
-    skipped = len(study.runs) - len(todo)
-    bar = _Progress(len(study.runs), skipped, sys.stderr.isatty() if progress is None else progress)
-    lost: list[str] = []
-    if todo:
-        client, cluster = _client(scheduler, workers)
-        bar.t0 = time.monotonic()  # the ETA counts run time, not the cluster's start
-        try:
-            from dask.distributed import as_completed
-
-            futures: dict[Any, Run] = {}
-            for run in todo:
-                fut = client.submit(
-                    execute_run,
-                    dict(run.document),
-                    str(study.scenario_path),
-                    run.run_id,
-                    study.predict_decay,
-                    study.trajectories,
-                    key=f"lagcons-run-{run.run_id}",
-                    pure=False,
-                )
-                futures[fut] = run
-            for fut in as_completed(list(futures), loop=client.loop):
-                run = futures.pop(fut)
-                if fut.status != "finished":  # the worker died or the scheduler lost it
-                    lost.append(run.run_id)
-                    continue
-                row = {**fut.result(), "index": run.index, **_varied_columns(run)}
-                data = row.pop("_trajectory", None)
-                if data is not None:  # before the row: a row on disk means the run is complete
-                    path = _row_path(folder, run.run_id).with_suffix(".npz")
-                    atomic_write(path, functools.partial(_write_bytes, bytes(data)))
-                atomic_write_text(
-                    _row_path(folder, run.run_id), json.dumps(row, default=str) + "\n"
-                )
-                bar.update(row["status"] != "ok")
-                if on_row is not None:
-                    on_row(row)
-        finally:
-            bar.close()
-            client.close()
-            if cluster is not None:
-                cluster.close()
-    files = write_outputs(folder, figures=figures)
-    rows = [read_row(folder, r.run_id) for r in study.runs]
-    failed = sum(1 for r in rows if r is not None and r["status"] != "ok")
-    ok = sum(1 for r in rows if r is not None and r["status"] == "ok")
+    lock = FolderLock(folder, hint="another --out").acquire()
+    try:
+        _phase.enter("sweep.setup")
+        wall0 = time.perf_counter()
+        (folder / ROWS).mkdir(parents=True, exist_ok=True)
+        atomic_write_text(
+            folder / STUDY_MARKER, json.dumps(_marker(study), indent=1, default=str) + "\n"
+        )
+        atomic_write_text(folder / "study.toml", study.text)
+        todo: list[Run] = [r for r in study.runs if read_row(folder, r.run_id) is None]
+        skipped = len(study.runs) - len(todo)
+        shown = sys.stderr.isatty() if progress is None else progress
+        bar = _Progress(len(study.runs), skipped, shown)
+        lost: list[str] = []
+        why: str | None = None
+        if todo:
+            _phase.enter("sweep.cluster")
+            with _quiet_distributed():  # distributed's errors are said by lagcons, once
+                cluster = _Cluster(scheduler, workers, dashboard)
+                try:
+                    link = cluster.dashboard()
+                    if link is not None and on_dashboard is not None:
+                        on_dashboard(link)
+                    bar.t0 = time.monotonic()  # the ETA counts run time, not the start
+                    _phase.enter("sweep.runs")
+                    lost, why = _run_all(cluster, study, todo, folder, bar, on_row)
+                finally:
+                    with signals_deferred():  # a signal now waits for the cluster's close
+                        bar.close()
+                        _phase.enter("sweep.close")
+                        cluster.close()
+        _phase.enter("sweep.table")
+        files = write_outputs(folder, figures=figures)
+        rows = [read_row(folder, r.run_id) for r in study.runs]
+        failed = sum(1 for r in rows if r is not None and r["status"] != "ok")
+        ok = sum(1 for r in rows if r is not None and r["status"] == "ok")
+    finally:
+        with signals_deferred():
+            lock.release()
     if lost:
+        again = " (start the scheduler and its workers again first)" if scheduler else ""
         raise ClusterError(
-            f"{len(lost)} of {len(todo)} runs were lost with their workers (first: {lost[0]}); "
-            f"the {ok + failed} finished rows are kept in {str(folder)!r}: rerun for the rest",
+            f"{len(lost)} of {len(todo)} runs did not finish: {why}; the {ok + failed} "
+            f"finished rows are kept in {str(folder)!r}: rerun the command to run the "
+            f"others{again}",
             value=lost,
-            valid="workers that stay up",
+            valid="a scheduler and workers that stay up",
         )
     return StudyResult(
         folder, len(study.runs), skipped, ok, failed, time.perf_counter() - wall0, files
     )
+
+
+def _run_all(
+    cluster: _Cluster,
+    study: Study,
+    todo: list[Run],
+    folder: Path,
+    bar: _Progress,
+    on_row: Callable[[dict[str, Any]], None] | None,
+) -> tuple[list[str], str | None]:
+    """Submit the runs, write each finished row at once; return (the runs lost, why)."""
+    from dask.distributed import as_completed
+
+    from .. import _phase
+    from .._io import atomic_write, atomic_write_text
+
+    client = cluster.client
+    futures: dict[Any, Run] = {}
+    for run in todo:
+        fut = client.submit(
+            execute_run,
+            dict(run.document),
+            str(study.scenario_path),
+            run.run_id,
+            study.predict_decay,
+            study.trajectories,
+            key=f"lagcons-run-{run.run_id}",
+            pure=False,
+        )
+        futures[fut] = run
+    lost: list[str] = []
+    why: str | None = None
+    finished = as_completed(list(futures), loop=client.loop)
+    checked = time.monotonic()
+    while futures:
+        done = finished.next_batch(block=False)
+        if not done:
+            time.sleep(0.05)
+        for fut in done:
+            run = futures.pop(fut)
+            if fut.status != "finished":  # the worker died or the scheduler lost it
+                lost.append(run.run_id)
+                continue
+            _phase.enter("sweep.row")
+            row = {**fut.result(), "index": run.index, **_varied_columns(run)}
+            data = row.pop("_trajectory", None)
+            if data is not None:  # before the row: a row on disk means the run is complete
+                path = _row_path(folder, run.run_id).with_suffix(".npz")
+                atomic_write(path, functools.partial(_write_bytes, bytes(data)))
+            atomic_write_text(_row_path(folder, run.run_id), json.dumps(row, default=str) + "\n")
+            bar.update(row["status"] != "ok")
+            if on_row is not None:
+                on_row(row)
+        if futures and time.monotonic() - checked > 1.0:  # is anyone still there?
+            checked = time.monotonic()
+            why = cluster.lost()
+        if why is not None:
+            lost.extend(run.run_id for run in futures.values())
+            break
+    if lost and why is None:  # cancelled: the scheduler went away, or their workers died
+        gone = client.status != "running"
+        why = (
+            f"the Dask scheduler at {client.scheduler.address} stopped answering"
+            if gone
+            else "their workers died"
+        )
+    return lost, why
 
 
 def _varied_columns(run: Run) -> dict[str, Any]:
