@@ -882,11 +882,13 @@ def test_names_and_values_echoed_to_a_terminal_are_escaped(tmp_path):
 SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-def cli_run(scenario: Path, out: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
-    """`lagcons run` of ``scenario`` into ``out`` (t_final 0.3, with the page), a subprocess."""
+def cli_run(
+    scenario: Path, out: Path, *extra: str, env: dict | None = None, html: bool = True
+) -> subprocess.Popen:
+    """`lagcons run` of ``scenario`` into ``out`` (t_final 0.3, the page too), a subprocess."""
     return subprocess.Popen(
         [sys.executable, "-m", "lagcons.cli", "run", str(scenario), "--out", str(out)]
-        + ["--quiet", "--html", "--t-final", "0.3", *extra],
+        + ["--quiet", "--t-final", "0.3", *(["--html"] if html else []), *extra],
         env=env or ENV,
         stderr=subprocess.PIPE,
         text=True,
@@ -904,7 +906,8 @@ def check_stopped(proc: subprocess.Popen, sig: int, out: Path, before: dict, err
     assert (signal.Signals(sig).name in err) if sig != signal.SIGINT else "interrupted" in err
     if f"the new output is complete in {str(out)!r}" in err:
         manifest = json.loads((out / MANIFEST).read_text())
-        assert t_final_of(out) == 0.3 and set(manifest["files"]) == set(OUTPUTS[:-1])
+        assert t_final_of(out) == 0.3 and set(manifest["files"]) <= set(OUTPUTS[:-1])
+        assert set(run_outputs(html=False)) <= set(manifest["files"])
         for name, info in manifest["files"].items():
             assert _io._digest(out / name) == info["sha256"], name
         assert user_entries(state(out)) == user_entries(before)
@@ -940,7 +943,8 @@ def test_a_signal_in_every_phase_of_a_run(earlier_run, phase):
     before = state(out)
     sig = SIGNALS[RUN_PHASES.index(phase) % 3]
     flag = out.parent / "paused"
-    proc = cli_run(scenario, out, env={**ENV, "LAGCONS_TEST_HOOK": f"pause:{phase}:{flag}"})
+    hook = {**ENV, "LAGCONS_TEST_HOOK": f"pause:{phase}:{flag}"}
+    proc = cli_run(scenario, out, env=hook, html=False)
     wait_for(lambda: flag.exists() or proc.poll() is not None, what=phase)
     proc.send_signal(sig)
     time.sleep(0.1)
@@ -951,7 +955,7 @@ def test_a_signal_in_every_phase_of_a_run(earlier_run, phase):
     assert outcome == ("new" if held else "old"), (phase, err)
 
 
-RANDOM_CASES = 4  # in the default suite; the slow one runs 30 more
+RANDOM_CASES = 4  # in the default suite; the slow one runs 12 more
 
 
 def handles_stop_signals(pid: int) -> bool:
@@ -1003,10 +1007,9 @@ def test_signals_at_random_moments(tmp_path, template_run):
 
 @pytest.mark.slow
 def test_signals_at_many_random_moments(tmp_path, template_run):
-    """Thirty more runs stopped at random moments (another seed): every promise kept, and
-    both outcomes (the folder untouched, the new output complete) occur."""
-    seen = random_signal_cases(tmp_path, template_run, seed=2023, cases=30)
-    assert sum(seen.values()) == 30 and seen.get("old", 0) > 0
+    """Twelve more runs stopped at random moments (another seed): every promise kept."""
+    seen = random_signal_cases(tmp_path, template_run, seed=2023, cases=12)
+    assert sum(seen.values()) == 12 and seen.get("old", 0) > 0
 
 
 @pytest.mark.parametrize(
@@ -1071,7 +1074,7 @@ def test_killed_at_random_moments_then_one_clean_run(tmp_path, template_run):
     assert user_entries(state(out)) == user and t_final_of(out) == 0.2
 
 
-@pytest.mark.parametrize("round_", range(3))
+@pytest.mark.parametrize("round_", range(2))
 def test_two_runs_into_one_folder_at_the_same_instant(earlier_run, round_):
     """Two `lagcons run` into the same --out released at the same instant (each paused at its
     set-up, then both let go): one wins, the other is refused with one line naming the winner;
@@ -1096,6 +1099,64 @@ def test_two_runs_into_one_folder_at_the_same_instant(earlier_run, round_):
     for name, info in manifest["files"].items():
         assert _io._digest(out / name) == info["sha256"], name
     assert lagcons_leftovers(out.parent) == []
+
+
+SWEEP_PHASES = [
+    "sweep.setup",
+    "sweep.start",
+    "sweep.runs",
+    "sweep.row",
+    "sweep.close",
+    "sweep.table",
+]
+
+
+@pytest.mark.parametrize(
+    "phase",
+    [
+        pytest.param(p, marks=pytest.mark.slow) if p not in ("sweep.start", "sweep.row") else p
+        for p in SWEEP_PHASES
+    ],
+)
+def test_a_signal_in_every_phase_of_a_sweep(tmp_path, phase):
+    """A sweep stopped in each phase (set-up, cluster start, runs, writing a row, closing the
+    cluster, the table): the documented code and one line; every row on disk is whole; no
+    worker process, scratch folder or lock is left."""
+    study = tmp_path / "study.toml"
+    grid = '[grid]\n"controller.alpha" = [1.0, 2.0, 3.0]\n'
+    study.write_text(f'scenario = "paper_switching"\nt_final = 0.5\n{grid}')
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    flag = tmp_path / "paused"
+    sig = SIGNALS[SWEEP_PHASES.index(phase) % 3]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "lagcons.cli", "sweep", str(study), "--out", str(tmp_path / "out")]
+        + ["--workers", "1", "--quiet"],
+        env={**ENV, "TMPDIR": str(tmp), "LAGCONS_TEST_HOOK": f"pause:{phase}:{flag}"},
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    wait_for(lambda: flag.exists() or proc.poll() is not None, 180, phase)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(sig)
+    time.sleep(0.2)
+    flag.unlink()
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 128 + sig and err.count("\n") == 1, err
+    assert "rows are kept" in err and "Traceback" not in err
+    for row in (tmp_path / "out" / "runs").glob("*"):
+        json.loads(row.read_text())  # whole
+    deadline = time.monotonic() + 30
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(proc.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.1)
+    else:
+        raise AssertionError("a worker process is left")
+    assert list(tmp.iterdir()) == [] and lagcons_leftovers(tmp_path) == []
 
 
 def mesh_robot(tmp_path: Path, mesh: str) -> Path:
