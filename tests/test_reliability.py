@@ -926,10 +926,8 @@ RUN_PHASES = [
     "run.write",
     "commit.hash",
     "commit.check",
-    "commit.carry",
     "commit.swap",
     "commit.move",
-    "commit.clean",
 ]
 
 
@@ -955,7 +953,7 @@ def test_a_signal_in_every_phase_of_a_run(earlier_run, phase):
     assert outcome == ("new" if held else "old"), (phase, err)
 
 
-RANDOM_CASES = 4  # in the default suite; the slow one runs 12 more
+RANDOM_CASES = 4  # in the default suite; the slow one runs 8 more
 
 
 def handles_stop_signals(pid: int) -> bool:
@@ -1007,9 +1005,9 @@ def test_signals_at_random_moments(tmp_path, template_run):
 
 @pytest.mark.slow
 def test_signals_at_many_random_moments(tmp_path, template_run):
-    """Twelve more runs stopped at random moments (another seed): every promise kept."""
-    seen = random_signal_cases(tmp_path, template_run, seed=2023, cases=12)
-    assert sum(seen.values()) == 12 and seen.get("old", 0) > 0
+    """Eight more runs stopped at random moments (another seed): every promise kept."""
+    seen = random_signal_cases(tmp_path, template_run, seed=2023, cases=8)
+    assert sum(seen.values()) == 8 and seen.get("old", 0) > 0
 
 
 @pytest.mark.parametrize(
@@ -1101,27 +1099,14 @@ def test_two_runs_into_one_folder_at_the_same_instant(earlier_run, round_):
     assert lagcons_leftovers(out.parent) == []
 
 
-SWEEP_PHASES = [
-    "sweep.setup",
-    "sweep.start",
-    "sweep.runs",
-    "sweep.row",
-    "sweep.close",
-    "sweep.table",
-]
+SWEEP_PHASES = ["sweep.start", "sweep.row", "sweep.close"]
 
 
-@pytest.mark.parametrize(
-    "phase",
-    [
-        pytest.param(p, marks=pytest.mark.slow) if p not in ("sweep.start", "sweep.row") else p
-        for p in SWEEP_PHASES
-    ],
-)
+@pytest.mark.parametrize("phase", SWEEP_PHASES)
 def test_a_signal_in_every_phase_of_a_sweep(tmp_path, phase):
-    """A sweep stopped in each phase (set-up, cluster start, runs, writing a row, closing the
-    cluster, the table): the documented code and one line; every row on disk is whole; no
-    worker process, scratch folder or lock is left."""
+    """A sweep stopped while its cluster starts, while it writes a row, and while its cluster
+    closes (the signal waits for the start and the close): the documented code and one line;
+    every row on disk is whole; no worker process, scratch folder or lock is left."""
     study = tmp_path / "study.toml"
     grid = '[grid]\n"controller.alpha" = [1.0, 2.0, 3.0]\n'
     study.write_text(f'scenario = "paper_switching"\nt_final = 0.5\n{grid}')

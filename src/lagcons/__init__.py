@@ -50,7 +50,20 @@ __all__ += [
     "robots_dir",
 ]
 # --- graph layer (issue 3) ---
+from .network.communication import (  # noqa: E402
+    BernoulliLoss,
+    Communication,
+    GilbertElliott,
+    Transmission,
+)
 from .network.connectivity import ConnectivityReport, check_joint_connectivity  # noqa: E402
+from .network.delay_models import (  # noqa: E402
+    ConstantDelay,
+    DelayModel,
+    FunctionDelay,
+    RandomDelay,
+    SinusoidalDelay,
+)
 from .network.delays import max_delay, validate_delays  # noqa: E402
 from .network.graph import Digraph, paper_graphs, union  # noqa: E402
 from .network.topology import (  # noqa: E402
@@ -72,24 +85,36 @@ __all__ += [
     "topology_from_dict",
     "validate_delays",
     "max_delay",
+    "DelayModel",
+    "ConstantDelay",
+    "SinusoidalDelay",
+    "RandomDelay",
+    "FunctionDelay",
+    "Communication",
+    "Transmission",
+    "BernoulliLoss",
+    "GilbertElliott",
     "ConnectivityReport",
     "check_joint_connectivity",
 ]
 # --- controller and simulator (issue 4) ---
+from .control.batched import FleetController  # noqa: E402
 from .control.dynamic_feedback import DynamicFeedbackConsensus  # noqa: E402
 from .control.pd import PDConsensus  # noqa: E402
 from .control.protocol import Controller  # noqa: E402
 from .control.static_feedback import StaticFeedbackConsensus  # noqa: E402
-from .sim.simulator import NetworkDynamics, rk4_step, simulate, stability_step_limit  # noqa: E402
+from .fleet import Fleet  # noqa: E402
+from .sim.simulate import simulate  # noqa: E402
+from .sim.stability import stability_step_limit  # noqa: E402
 from .sim.trajectory import Trajectory  # noqa: E402
 
 __all__ += [
     "Controller",
+    "FleetController",
+    "Fleet",
     "DynamicFeedbackConsensus",
     "StaticFeedbackConsensus",
     "PDConsensus",
-    "NetworkDynamics",
-    "rk4_step",
     "simulate",
     "stability_step_limit",
     "Trajectory",
@@ -111,9 +136,13 @@ from .scenario import (  # noqa: E402
     scenarios_dir,
     shipped_scenario,
 )
+from .sim.step_check import StepCheck, StepErrorWarning, check_step  # noqa: E402
 from .sim.summary import format_summary, summarize  # noqa: E402
 
 __all__ += [
+    "check_step",
+    "StepCheck",
+    "StepErrorWarning",
     "Scenario",
     "BuiltScenario",
     "RunResult",
@@ -129,3 +158,24 @@ __all__ += [
 from .study import load_run_trajectory, load_study, read_study, run_study  # noqa: E402
 
 __all__ += ["load_run_trajectory", "load_study", "read_study", "run_study"]
+# --- leaders, formations, task space (issue 21) ---
+from . import motions  # noqa: E402
+from .control.formation import Offsets  # noqa: E402
+from .control.task_pd import TaskSpacePD  # noqa: E402
+from .control.task_space import TaskSpaceDynamicFeedback  # noqa: E402
+from .control.task_tracking import TaskSpaceTracking  # noqa: E402
+from .control.tracking import DistributedTracking  # noqa: E402
+from .errors import AssumptionWarning  # noqa: E402
+from .network.leader import Leader, with_leader  # noqa: E402
+
+__all__ += [
+    "AssumptionWarning",
+    "motions",
+    "Leader",
+    "with_leader",
+    "Offsets",
+    "DistributedTracking",
+    "TaskSpaceDynamicFeedback",
+    "TaskSpacePD",
+    "TaskSpaceTracking",
+]

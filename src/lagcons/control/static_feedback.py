@@ -22,7 +22,7 @@ under switching the reference velocity q_r', hence s_i, jumps at every switch.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -74,6 +74,13 @@ class StaticFeedbackConsensus(AdaptiveConsensus):
             [int(r.dof) for r in robots], [int(r.n_parameters) for r in robots], robots
         )
 
+    def backends(self) -> dict[str, Any]:
+        """Compiled (C++), numpy (the fleet form, :mod:`lagcons.loops.laws.static_feedback`) and
+        per-robot (these methods): the three paths the tests hold equal."""
+        from ..loops.laws.static_feedback import backends
+
+        return backends(self)
+
     # -- sizes -------------------------------------------------------------------------
     def signal_size(self, robot: Robot) -> int:
         """k = 2m: y_i = (q_i, v_i)."""
@@ -110,6 +117,18 @@ class StaticFeedbackConsensus(AdaptiveConsensus):
     ) -> np.ndarray:
         """dy_i/dt = (v_i, a_i), exact."""
         return np.concatenate([v, a])
+
+    def leader_signal(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """A leader sends (q_0, q_0')."""
+        return np.concatenate([q0, v0])
+
+    def leader_signal_rate(
+        self, robot: Robot, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
+    ) -> np.ndarray:
+        """(q_0', q_0'')."""
+        return np.concatenate([v0, a0])
 
     def control(
         self,

@@ -20,13 +20,16 @@ RUN_FILES = ("trajectory.npz", "summary.json", "summary.txt", "scenario.toml")
 PAGE = "playback.html"
 
 
-def run_outputs(*, html: bool, figures: bool = True) -> tuple[str, ...]:
-    """The names of the files :func:`run_scenario` writes into its folder."""
+def run_outputs(*, html: bool, figures: bool = True, link: bool = False) -> tuple[str, ...]:
+    """The names of the files :func:`run_scenario` writes into its folder (``link``: the
+    link figure of a run with delays or sampled links)."""
     names = list(RUN_FILES)
     if figures:
+        from ..viz.link_plot import LINK_FIGURE
         from ..viz.plots import RUN_FIGURES
 
         names += RUN_FIGURES
+        names += [LINK_FIGURE] if link else []
     return (*names, *((PAGE,) if html else ()))
 
 
@@ -55,10 +58,11 @@ def run_scenario(
     force: bool = False,
     loop: bool = False,
     autoplay: bool = True,
-    view: str = "iso",
+    view: str = "auto",
     orthographic: bool = False,
     backend: str = "auto",
     threads: int | None = None,
+    check_step: bool | float | None = None,
     allow_outside_meshes: bool = False,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
@@ -71,9 +75,13 @@ def run_scenario(
     manifest (:mod:`lagcons._io`); ``loop``, ``autoplay``, ``view`` and
     ``orthographic`` are the playback page's options (:func:`lagcons.export_html`;
     checked before the run); ``backend`` and ``threads`` go to
-    :func:`lagcons.simulate` (the summary says what ran). With ``html``, the
-    mesh files the page will embed are checked before the run (one from outside a
-    robot's folders is refused unless ``allow_outside_meshes``:
+    :func:`lagcons.simulate` (the summary says what ran). ``check_step``
+    (default: the scenario's ``check_step`` key) runs the scenario again at dt/2
+    (True: the whole run; a number: the window [0, check_step] s) and adds the
+    step-doubling estimate to the summary (:mod:`lagcons.sim.step_check`); when it
+    exceeds its tolerance a warning goes to stderr even with ``quiet``. With
+    ``html``, the mesh files the page will embed are checked before the run (one from
+    outside a robot's folders is refused unless ``allow_outside_meshes``:
     :mod:`lagcons.viz.playback.meshes`) and listed in the summary. When the
     joint-connectivity condition fails, a warning goes to stderr even with
     ``quiet`` (the run still proceeds: a failing network is a legitimate
@@ -92,7 +100,7 @@ def run_scenario(
     from .. import _phase
     from .._io import OutputFolder
     from ..network.connectivity import check_joint_connectivity
-    from ..sim.simulator import simulate
+    from ..sim.simulate import simulate
     from ..sim.summary import format_summary, summarize
 
     if html:
@@ -101,11 +109,12 @@ def run_scenario(
         _page_options(loop, autoplay, view, orthographic)  # bad options fail before the run
     _phase.enter("run.setup")
     record = scenario.record_text()
+    has_link = scenario.delays is not None or scenario.communication is not None
     folder = OutputFolder(
         out_dir,
         force=force,
-        names=run_outputs(html=html, figures=figures),
-        known=run_outputs(html=True),
+        names=run_outputs(html=html, figures=figures, link=has_link),
+        known=run_outputs(html=True, link=True),
         hint="another folder (--out NEW)",
         force_hint="--force",
     )
@@ -143,10 +152,14 @@ def run_scenario(
             **built.simulate_kwargs,
         )
         wall = time.perf_counter() - wall0
-        summary = summarize(traj, wall_time=wall)
+        step = _check_step(scenario, built, traj, check_step, quiet, backend, threads)
+        summary = summarize(traj, wall_time=wall, step_check=step)
         summary["scenario"] = scenario.name
         summary["scenario_dir"] = str(scenario.path.parent.resolve())
         summary["connectivity_ok"] = bool(report.ok)
+        summary["parameter_basis"] = [
+            "structural" if r.basis is None else r.basis.name for r in built.robots
+        ]
         if scenario.overrides:
             summary["overrides"] = dict(scenario.overrides)
         if meshes is not None:
@@ -165,7 +178,14 @@ def run_scenario(
                 from ..viz.plots import save_run_figures
 
                 _say(quiet, "writing figures ...")
-                save_run_figures(traj, staging, title=scenario.name, force=True)  # our staging
+                save_run_figures(  # force: our own staging folder
+                    traj,
+                    staging,
+                    title=scenario.name,
+                    force=True,
+                    base_placements=built.base_placements,
+                    link=has_link,
+                )
             if html:
                 from ..viz.playback import export_html
 
@@ -203,3 +223,37 @@ def run_scenario(
     _say(quiet, text)
     _say(quiet, f"wrote {folder.path}")
     return RunResult(folder.path, traj, summary, tuple(files))
+
+
+def _check_step(
+    scenario: Scenario,
+    built: Any,
+    traj: Any,
+    check: bool | float | None,
+    quiet: bool,
+    backend: str,
+    threads: int | None,
+) -> Any:
+    """The step-doubling check of a finished run (None when off); a warning on stderr."""
+    from ..sim.step_check import check_step
+
+    wanted = scenario.check_step if check is None else check
+    if wanted is False:
+        return None
+    _say(quiet, "step check: the same run at dt/2 ...")
+    kwargs = {**built.simulate_kwargs, "backend": backend, "threads": threads}
+    result = check_step(
+        built.robots,
+        built.controller,
+        built.topology,
+        window=None if wanted is True else float(wanted),
+        trajectory=traj,
+        warn=False,
+        progress=False if quiet else None,
+        **kwargs,
+    )
+    if result.ok:
+        _say(quiet, result.message())
+    else:
+        print(f"warning: {scenario.name}: {result.message()}", file=sys.stderr, flush=True)
+    return result

@@ -4,7 +4,8 @@ The format (TOML; see :mod:`lagcons.study`)::
 
     scenario = "paper_switching_delays"   # a shipped scenario name, or a path (from this file)
     name = "delay_alpha"                  # default: the file's stem
-    predict_decay = false                 # also record the predicted l2 of eq. (9) per run
+    fit_decay = false                     # also record eq. (9)'s l1, l2 fitted to Phi per run
+                                          #   (former name: predict_decay)
     trajectories = 0                      # N > 0: keep each run's trajectory, one sample in N,
                                           #   as runs/<run id>.npz (off by default)
     t_final = 40.0                        # any scenario key may be overridden, top level ...
@@ -58,7 +59,16 @@ __all__ = ["Run", "Study", "read_study", "apply_overrides"]
 MAX_RUNS = 10_000
 
 #: the keys of a study file that are not scenario overrides
-STUDY_KEYS = ("scenario", "name", "predict_decay", "trajectories", "grid", "repeat", "sample")
+STUDY_KEYS = (
+    "scenario",
+    "name",
+    "fit_decay",
+    "predict_decay",  # fit_decay's former name, still read
+    "trajectories",
+    "grid",
+    "repeat",
+    "sample",
+)
 _SAMPLE_KEYS = ("count", "seed")
 _DISTRIBUTIONS = ("uniform", "log_uniform")
 _SEGMENT = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[\d+\])*)$")
@@ -96,7 +106,8 @@ class Study:
     sample: Mapping[str, tuple[str, float, float]]
     sample_count: int
     sample_seed: int
-    predict_decay: bool
+    #: record eq. (9)'s l1, l2 fitted to Phi(t, t0) per run (``fit_decay``)
+    fit_decay: bool
     #: 0: no trajectories kept; N >= 1: each run's trajectory, one sample in N, in runs/.
     trajectories: int
     runs: tuple[Run, ...]
@@ -135,8 +146,10 @@ def _split_key(key: str) -> list[str | int]:
 def apply_overrides(document: Mapping[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
     """A deep copy of a scenario's TOML ``document`` with dotted-key ``overrides`` set.
 
-    Missing tables are created (the scenario parser then judges the key); a list
-    index past the end raises ValueError naming the key.
+    Missing tables are created (the scenario parser then judges the key), and a
+    key through a value that is not a table replaces that value by a table
+    (``"delays.kind" = "sinusoidal"`` on a scenario of ``delays = 1.0``: the constant
+    becomes a delay model); a list index past the end raises ValueError naming the key.
     """
     doc = copy.deepcopy(dict(document))
     for key, value in overrides.items():
@@ -151,7 +164,9 @@ def apply_overrides(document: Mapping[str, Any], overrides: Mapping[str, Any]) -
                 continue
             if not isinstance(node, dict):
                 raise ValueError(f"{key}: {part!r} is not inside a table")
-            if part not in node:
+            if part not in node or (
+                not isinstance(nxt, int) and not isinstance(node[part], (dict, list))
+            ):
                 node[part] = [] if isinstance(nxt, int) else {}
             node = node[part]
         last = parts[-1]
@@ -242,6 +257,20 @@ class _StudyReader:
         return number
 
 
+def _blamed(keys: Mapping[str, Any], exc: ScenarioError) -> str:
+    """The study key among ``keys`` (dotted) an error of the scenario parser is about: the
+    key it names; else the first key inside the table it names; else the deepest key
+    whose table holds what it names; else the first."""
+    cause = str(getattr(exc, "key", "") or "")
+    if cause in keys:
+        return cause
+    inside = [k for k in keys if k.startswith(cause + ".")] if cause else []
+    if inside:
+        return inside[0]
+    around = [k for k in keys if cause.startswith(k + ".") or cause.startswith(k + "[")]
+    return max(around, key=len) if around else next(iter(keys))
+
+
 def _relay(
     exc: ScenarioError, study_file: str, study_key: str, applied: str | None
 ) -> ScenarioError:
@@ -329,9 +358,17 @@ def read_study(path: str | os.PathLike[str]) -> Study:
             keep_every,
             "0 (off) or N >= 1: keep one sample in N of each run",
         )
-    predict = doc.get("predict_decay", False)
+    if "fit_decay" in doc and "predict_decay" in doc:
+        r.error(
+            "fit_decay and its former name predict_decay are both given",
+            "predict_decay",
+            doc["predict_decay"],
+            "fit_decay only",
+        )
+    fit_key = "predict_decay" if "predict_decay" in doc else "fit_decay"
+    predict = doc.get(fit_key, False)
     if not isinstance(predict, bool):
-        r.error(f"{predict!r} is not true or false", "predict_decay", predict, "true or false")
+        r.error(f"{predict!r} is not true or false", fit_key, predict, "true or false")
 
     overrides = _flatten({k: v for k, v in doc.items() if k not in STUDY_KEYS})
     tables: dict[str, dict[str, tuple[Any, ...]]] = {}
@@ -431,7 +468,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
                 r.error(f"set both in {seen[k]} and in {section}", k, k, "one place per key")
             seen[k] = section
 
-    # each key alone against the scenario: the error names the study key
+    # a run's overrides against the scenario: the error names the study key
     def check(doc_overrides: dict[str, Any], study_key: str, applied: str | None) -> dict[str, Any]:
         try:
             document = apply_overrides(base, doc_overrides)
@@ -448,12 +485,35 @@ def read_study(path: str | os.PathLike[str]) -> Study:
             raise _relay(exc, str(p), study_key, applied) from exc
         return document
 
-    for k, v in overrides.items():
-        check({k: v}, k, k)
+    # every value is checked within a whole run, the baseline (the top-level overrides and
+    # the first value of every grid and repeat key): keys of one table work together
+    # ("delays.kind" at the top, "delays.amplitude" in the grid make one delay model)
+    names = {k: k for k in overrides}
+    baseline = dict(overrides)
     for section, table in (("grid", grid), ("repeat", repeat)):
         for k, values in table.items():
-            for v in values:
-                check({**overrides, k: v}, f"{section}.{k}", k)
+            names[k] = f"{section}.{k}"
+            baseline[k] = values[0]
+    for k, v in baseline.items():  # a key that cannot be set at all, named
+        try:
+            apply_overrides(base, {k: v})
+        except ValueError as exc:
+            r.error(
+                f"cannot set it in the scenario: {exc}",
+                names[k],
+                None,
+                "a key of the scenario file (see lagcons.scenario)",
+            )
+    try:
+        check(baseline, "", None)
+    except ScenarioError as exc:
+        cause = exc.__cause__ if isinstance(exc.__cause__, ScenarioError) else exc
+        blamed = _blamed(names, cause)
+        raise _relay(cause, str(p), names[blamed], blamed) from cause
+    for section, table in (("grid", grid), ("repeat", repeat)):
+        for k, values in table.items():
+            for v in values[1:]:
+                check({**baseline, k: v}, f"{section}.{k}", k)
 
     rng = np.random.default_rng(seed)
     draws: list[dict[str, Any]] = [{}]
@@ -499,7 +559,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         "grid": grid,
         "repeat": repeat,
         "sample": {"count": count, "seed": seed, "keys": sample},
-        "predict_decay": predict,
+        "predict_decay": predict,  # fit_decay's former name: kept, so digests do not change
         "trajectories": keep_every,
     }
     digest = hashlib.sha256(_canonical(digest_doc).encode()).hexdigest()
@@ -513,7 +573,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
         sample=sample,
         sample_count=count,
         sample_seed=seed,
-        predict_decay=predict,
+        fit_decay=predict,
         trajectories=keep_every,
         runs=tuple(runs),
         digest=digest,

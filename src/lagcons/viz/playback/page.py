@@ -15,18 +15,32 @@ time, pauses it, and writes the page state as JSON into the hidden element
 ``<pre id="lagcons-state">`` (and sets ``data-lagcons-ready="1"`` on ``<body>``).
 Optional ``&w=<px>&h=<px>`` fixes the drawing size, ``&hide=robots,edges`` hides
 those groups (for comparing a screenshot with an empty scene), ``&view=top``
-picks a preset view, ``&ortho=1`` (``0``) an orthographic (perspective)
-camera. The state::
+picks a preset view (``auto``: top for a fleet moving in horizontal planes),
+``&ortho=1`` (``0``) an orthographic (perspective) camera, ``&controls=1``
+shows MeshCat's own axes and control panel (hidden otherwise).
+
+Until the scene is unpacked (offline) or has arrived (live) the page says
+"loading the scene" and its bar is inert; if it cannot be decoded the page says
+so in red (and the state is ``{"error": ...}``). The frames are the fps grid and
+every switch instant (:func:`~lagcons.viz.playback.scene.frame_times`), so the
+arrows and the overlay at a switch show the new graph; the overlay's time is the
+animation's. Labels that would overlap move up or down (then sideways) by their
+height. Arrows between bases are lifted above the fleet's box over the run and
+drawn with a dark outline. The state::
 
     {"time": 3.2, "frame": 160, "graph": 1, "graph_name": "G2",
      "robots": [{"id": "0_arm", "name": "arm", "meshes": 5, "visible_meshes": 5,
                  "screen_box": [x0, y0, x1, y1],           # pixels, origin top left
                  "label": {"text": "0 arm", "box": [x0, y0, x1, y1]}}, ...],
      "edges": [[i, j], ...],                               # edges drawn at that time
+     "marks": [{"text": "L leader", "screen": [x, y],      # the leader (issue 21): where
+                "label": [x0, y0, x1, y1]}],               #   drawn, and its label
      "overlay": "... t = 3.20 s graph G2 ...", "view": "iso",
      "camera": "PerspectiveCamera",                        # or "OrthographicCamera"
      "source": "embedded",                                 # "websocket": the live page
      "panel": [x0, y0, x1, y1], "panel_open": false,      # MeshCat's control panel
+     "panel_shown": false, "axes_shown": false,           # hidden unless asked
+     "edge_lift": 0.45, "status": "",                     # arrows lifted by [m]; message
      "fit": {"view": "iso", "camera": "PerspectiveCamera", "size": [w, h],
              "reserved": {"top": px, "bottom": px},
              "distance": m, "calls": 1}}                 # the last camera fit
@@ -62,7 +76,7 @@ if TYPE_CHECKING:
     from ...models.robot import Robot
     from ...sim.trajectory import Trajectory
 
-__all__ = ["export_html"]
+__all__ = ["export_html", "inline", "InlinePage"]
 
 _MESH_REF = "lagcons-mesh:"
 
@@ -117,7 +131,8 @@ def _encode_payload(scene: _Scene) -> tuple[bytes, int, int]:
     return gzip.compress(raw, compresslevel=6, mtime=0), len(table), refs
 
 
-_VIEWS = ("iso", "front", "side", "top")
+_VIEWS = ("auto", "iso", "front", "side", "top")
+"""Preset views; "auto" is "top" for a fleet moving in horizontal planes, else "iso"."""
 
 _CSS = """
 body { margin: 0; overflow: hidden; font: 12px sans-serif; }
@@ -138,21 +153,29 @@ body { margin: 0; overflow: hidden; font: 12px sans-serif; }
 #lagcons-bar input[type=checkbox] { margin: 0 2px 0 4px; }
 #lagcons-time { flex: 1 1 auto; min-width: 40px; margin: 0 2px; }
 #lagcons-clock { font-variant-numeric: tabular-nums; }
+#lagcons-status { position: absolute; left: 50%; top: 42%; transform: translate(-50%, -50%);
+  padding: 10px 16px; background: rgba(255,255,255,0.92); border: 1px solid #888;
+  border-radius: 6px; font: 15px sans-serif; color: #222; max-width: 70%; text-align: center; }
+#lagcons-status.lagcons-error { color: #a00; border: 2px solid #c00; font-weight: bold; }
+body.lagcons-loading #lagcons-bar { opacity: 0.4; pointer-events: none; }
+body.lagcons-loading #lagcons-legend { visibility: hidden; }
 .lagcons-label { position: absolute; transform: translate(-50%, -100%); padding: 0 4px;
   background: rgba(255,255,255,0.88); border: 2px solid #444; border-radius: 8px;
   font: 11px sans-serif; white-space: nowrap; pointer-events: none; }
 """
 
 
-def _controls_html(fps: float) -> str:
-    """The legend and the control bar (play, a full-width time slider, speeds, loop, views)."""
+def _controls_html(fps: float, legend: Sequence[str] = ()) -> str:
+    """The legend (with ``legend``'s lines: the leader, trails, targets) and the control bar
+    (play, a full-width time slider, speeds, loop, views)."""
+    extra = "".join(f"<br>{line}" for line in legend)
     speeds = "".join(
         f'<option value="{v}"{" selected" if v == 1 else ""}>{v:g}x</option>'
         for v in (0.25, 0.5, 1, 2, 4)
     )
-    views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS)
+    views = "".join(f'<button data-view="{v}">{v}</button>' for v in _VIEWS if v != "auto")
     return f"""<div id="lagcons-legend">arrow <b>j &rarr; i</b>: robot i receives from robot j,
-in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
+in j's colour<br>arrows shown: the edges of the active graph (bottom left){extra}</div>
 <div id="lagcons-bar"><button id="lagcons-play" title="play / pause">&#9654;</button>
 <input id="lagcons-time" type="range" min="0" value="0" step="{1 / fps:g}" title="time [s]">
 <span id="lagcons-clock"></span>
@@ -164,24 +187,26 @@ in j's colour<br>arrows shown: the edges of the active graph (bottom left)</div>
 
 
 def _delays_text(trajectory: Any) -> str | None:
-    """The overlay's delay text (HTML), or None without delays."""
-    import numpy as np
+    """The overlay's network text (HTML): the delay model and, beyond the paper's setting,
+    the sampled links and the held torque; None for an ideal network."""
+    from html import escape
+
+    from ...network.record import network_record
 
     settings = getattr(trajectory, "settings", None) or {}
-    delays = settings.get("delays")
-    if delays is None:
-        return None
-    d = np.asarray(delays, dtype=float)
-    positive = d[d > 0]
-    if positive.size == 0:
-        return None
-    if np.allclose(positive, positive[0]):
-        return f"<i>T<sub>ij</sub></i> = {positive[0]:g} s"
-    return f"<i>T<sub>ij</sub></i> from {positive.min():g} to {positive.max():g} s"
+    record = network_record(settings)
+    words = []
+    delay = record.delay_text("html")
+    if delay is not None:
+        words.append("delays " + (delay if not record.varying_delays else escape(delay)))
+    words += [escape(w) for w in record.departures() if w != "time-varying delays"]
+    return ", ".join(words) or None
 
 
-def _page_options(loop: object, autoplay: object, view: object, orthographic: object) -> dict:
-    """The page's opening options, checked: loop, autoplay, view, orthographic."""
+def _page_options(
+    loop: object, autoplay: object, view: object, orthographic: object, controls: object = False
+) -> dict:
+    """The page's opening options, checked: loop, autoplay, view, orthographic, controls."""
     if view not in _VIEWS:
         raise InvalidArgumentError(
             f"view = {view!r} is not a preset view", value=view, valid=_VIEWS
@@ -191,6 +216,7 @@ def _page_options(loop: object, autoplay: object, view: object, orthographic: ob
         "autoplay": _flag(autoplay, "autoplay"),
         "view": view,
         "orthographic": _flag(orthographic, "orthographic"),
+        "controls": _flag(controls, "controls"),
     }
 
 
@@ -235,10 +261,11 @@ def _page(
 <html>
 <head><meta charset="utf-8"><title>{esc_title}</title>
 <style>{_CSS}</style></head>
-<body>
+<body class="lagcons-loading">
 <div id="lagcons-stage"><div id="meshcat-pane"></div>
 <div id="lagcons-overlay"></div>
-{_controls_html(float(scene.manifest["fps"]))}</div>
+<div id="lagcons-status" role="status">loading the scene &hellip;</div>
+{_controls_html(float(scene.manifest["fps"]), scene.manifest.get("legend", ()))}</div>
 <pre id="lagcons-state" hidden></pre>
 <script type="application/json" id="lagcons-manifest">{manifest_json}</script>
 {data}
@@ -279,8 +306,9 @@ def export_html(
     edge_height: float | None = None,
     loop: bool = False,
     autoplay: bool = True,
-    view: str = "iso",
+    view: str = "auto",
     orthographic: bool = False,
+    controls: bool = False,
     allow_outside_meshes: bool = False,
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
@@ -290,7 +318,9 @@ def export_html(
     A bar along the bottom has play/pause, a time slider spanning the page,
     preset speeds, a loop switch and preset views (iso, front, side, top; the
     camera is fitted to the fleet's box over the run and to the window, clear
-    of the bars; MeshCat's own panel starts collapsed). Each robot carries a
+    of the bars; MeshCat's own axes and panel are hidden unless ``controls``).
+    Every switch instant is a frame of its own; the arrows fly above the arms,
+    outlined; labels of a large fleet move apart instead of overlapping. Each robot carries a
     label "i name"; a legend explains the arrows; the overlay shows the time,
     the active graph G_k (graph index k - 1) and the delays. The page honours
     ``page.html#t=<seconds>`` (see the module docstring).
@@ -316,8 +346,9 @@ def export_html(
         ``"base"`` (arrows between bases) or ``"end_effector"`` (between the
         origins of each model's last frame).
     colors:
-        None (one tab10 colour per robot), ``"materials"`` (the robots' own
-        materials) or n colours ('#rrggbb', 0xRRGGBB or RGB in [0, 1]).
+        None (one colour per robot, as in the figures: :mod:`lagcons.viz.palette`),
+        ``"materials"`` (the robots' own materials) or n colours ('#rrggbb', 0xRRGGBB or
+        RGB in [0, 1]).
     title:
         Page title and overlay text; default "lagcons: <n> robots".
     edge_height:
@@ -328,10 +359,15 @@ def export_html(
     autoplay:
         Start playing when the page opens (else paused at the start).
     view:
-        The first camera view: ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
+        The first camera view: ``"auto"`` (``"top"`` when every joint turns about
+        the vertical, i.e. the fleet moves in horizontal planes, else ``"iso"``),
+        ``"iso"``, ``"front"``, ``"side"`` or ``"top"``.
     orthographic:
         Open with an orthographic camera (no perspective: equal robots look the
         same size wherever they stand; a switch on the page too).
+    controls:
+        Show MeshCat's own axes and control panel (hidden by default; the URL
+        fragment ``#controls=1`` shows them too).
     allow_outside_meshes:
         Embed mesh files from outside each robot's URDF folder and package
         directories (refused otherwise, naming the file: the page is shared). The
@@ -344,7 +380,7 @@ def export_html(
     from ..._io import atomic_write_text, check_file_target
 
     check_file_target(path)  # before the scene is built: a bad path fails fast
-    options = _page_options(loop, autoplay, view, orthographic)
+    options = _page_options(loop, autoplay, view, orthographic, controls)
     scene = _build_scene(
         trajectory,
         robots,
@@ -357,3 +393,58 @@ def export_html(
     )
     html = _page(scene, _title(title, robots), options=options, delays=_delays_text(trajectory))
     return atomic_write_text(path, html)
+
+
+class InlinePage:
+    """A playback page shown in a notebook cell (Jupyter calls :meth:`_repr_html_`).
+
+    The page is embedded whole in an ``<iframe srcdoc=...>`` (no server, no file
+    access from the notebook's front end); ``height`` in pixels, the width fills
+    the cell. Make one with :func:`inline`.
+    """
+
+    def __init__(self, html: str, *, height: int = 480) -> None:
+        if not isinstance(height, int) or isinstance(height, bool) or not 120 <= height <= 4000:
+            raise InvalidArgumentError(
+                f"height = {height!r} is not a height in pixels",
+                value=height,
+                valid="an int from 120 to 4000 [px]",
+            )
+        self.html = html
+        self.height = height
+
+    def _repr_html_(self) -> str:
+        import html
+
+        doc = html.escape(self.html, quote=True)
+        return (
+            f'<iframe srcdoc="{doc}" style="width: 100%; height: {self.height}px; border: 0" '
+            'sandbox="allow-scripts" title="lagcons playback"></iframe>'
+        )
+
+
+def inline(page: str | os.PathLike[str], *, height: int = 480) -> InlinePage:
+    """Show a playback page written by :func:`export_html` in a notebook cell.
+
+    ``page``: the page's path. Returns an :class:`InlinePage`; as the last value
+    of a cell (or passed to ``IPython.display.display``) it shows the page, its bar
+    and its labels, in an iframe ``height`` pixels high. Raises
+    :class:`~lagcons.errors.InvalidArgumentError` for a file that is not a
+    lagcons page.
+    """
+    path = Path(page)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InvalidArgumentError(
+            f"cannot read the page {str(path)!r}: {exc}",
+            value=str(path),
+            valid="an HTML file written by lagcons.export_html",
+        ) from None
+    if 'id="lagcons-manifest"' not in text:
+        raise InvalidArgumentError(
+            f"{str(path)!r} is not a lagcons playback page",
+            value=str(path),
+            valid="an HTML file written by lagcons.export_html",
+        )
+    return InlinePage(text, height=height)
