@@ -13,7 +13,7 @@ import numpy as np
 from ...errors import InvalidArgumentError
 from ...models.placement import kinematic_reach
 from .commands import _rotation_y_to
-from .meshes import _indexed_geometry, _MeshCache, _rgb_int
+from .meshes import _indexed_geometry, _MeshCache, _rgb_int, geometry_model, mesh_roots
 
 if TYPE_CHECKING:
     import pinocchio as pin
@@ -43,9 +43,7 @@ class _Part:
 
 def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> list[_Part]:
     """The parts of one robot, from its visual model, else collision, else primitives."""
-    gmodel = getattr(robot, "visual_model", None)
-    if gmodel is None:
-        gmodel = getattr(robot, "collision_model", None)
+    gmodel = geometry_model(robot)
     if gmodel is None or len(gmodel.geometryObjects) == 0:
         return _primitive_parts(robot.model)
     parts: list[_Part] = []
@@ -88,7 +86,8 @@ def _geometry_parts(robot: Robot, cache: _MeshCache, own_materials: bool) -> lis
             geom, matrix = _indexed_geometry(caps)
             parts.append(_Part(g.parentJoint, placement, geom, matrix, own, opacity))
         elif mesh_path and os.path.isfile(mesh_path):
-            pieces = cache.load(mesh_path, per_colour=own_materials and not g.overrideMaterial)
+            per_colour = own_materials and not g.overrideMaterial
+            pieces = cache.load(mesh_path, per_colour, mesh_roots(robot), str(robot.name))
             scale = np.asarray(g.meshScale, dtype=float).copy()
             for piece in pieces:
                 c = own if piece.colour is None else piece.colour

@@ -250,6 +250,7 @@ def _build_scene(
     edge_anchor: str,
     colors: Colours,
     edge_height: float | None,
+    allow_outside_meshes: bool = False,
 ) -> _Scene:
     import pinocchio as pin
 
@@ -273,7 +274,7 @@ def _build_scene(
     centre[:2] = bases[:, :2, 3].mean(axis=0)
 
     commands: list[dict] = [_set_transform("/lagcons", _translation(-centre))]
-    cache = _MeshCache()
+    cache = _MeshCache(allow_outside=allow_outside_meshes)
     robot_ids, robot_names, anchors = [], [], np.zeros((n, n_frames, 3))
     for i, robot in enumerate(robots):
         rid = f"{i}_{_safe(robot.name)}"
@@ -385,6 +386,7 @@ def _build_scene(
         "marks": [],
         **goal.manifest,
         "legend": goal.legend,
+        "meshes": cache.embedded(),  # the files embedded, and whether from outside a robot
     }
     return _Scene(commands, manifest)
 
