@@ -81,6 +81,9 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "check_file_target",
+    "private_folder",
+    "remove_private_folder",
+    "signals_deferred",
     "signals_held",
 ]
 
@@ -98,17 +101,54 @@ _MANIFEST_VERSION = 1
 _HELD = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
+_deferring = [0]  # how many signals_deferred blocks are open
+_deferred: list[int] = []
+
+
+def deferring() -> bool:
+    """Whether stop signals are to wait (a :func:`signals_deferred` block is open): a
+    signal handler that finds this true calls :func:`defer` instead of acting."""
+    return _deferring[0] > 0
+
+
+def defer(signum: int) -> None:
+    """Keep ``signum`` for the end of the open :func:`signals_deferred` block."""
+    _deferred.append(signum)
+
+
 @contextlib.contextmanager
-def signals_held() -> Iterator[None]:
-    """Block SIGINT, SIGTERM and SIGHUP for the block (main thread); delivered after it."""
-    if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+def signals_deferred() -> Iterator[None]:
+    """Stop signals wait until the end of the block, then the first is raised again.
+
+    It works through the handlers (the ``lagcons`` command's consult :func:`deferring`),
+    whichever thread the kernel delivers a signal to, and leaves the signal mask alone:
+    processes started in the block (a Dask cluster's workers) inherit nothing.
+    """
+    _deferring[0] += 1
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _deferring[0] -= 1
+        if not _deferring[0] and _deferred:
+            signum = _deferred[0]
+            _deferred.clear()
+            signal.raise_signal(signum)
+
+
+@contextlib.contextmanager
+def signals_held() -> Iterator[None]:
+    """SIGINT, SIGTERM and SIGHUP wait until the end of the block: deferred
+    (:func:`signals_deferred`) and, for code without lagcons's handlers, blocked in the
+    calling thread; delivered after it."""
+    with signals_deferred():
+        if not hasattr(signal, "pthread_sigmask"):  # pragma: no cover - not POSIX
+            yield
+            return
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, _HELD)
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def _umask() -> int:
@@ -459,6 +499,32 @@ def _clear(folder: Path, record: dict[str, Any], target: Path) -> list[str]:
     if not folder.exists():
         _record_path(folder).unlink(missing_ok=True)
     return left
+
+
+_PRIVATE_RECORD = ".lagcons-owner"
+
+
+def private_folder(prefix: str) -> Path:
+    """A new folder of this process's own (mode 0700) in the system's temporary folder,
+    ``PREFIX-XXXXXXXX``, holding an owner record; the folders of the same prefix whose
+    owner is provably gone (a process killed outright) are removed first."""
+    parent = Path(tempfile.gettempdir())
+    for q in parent.glob(f"{prefix}-*"):
+        try:
+            owner = json.loads((q / _PRIVATE_RECORD).read_text(encoding="utf-8"))
+        except (OSError, ValueError, RecursionError):
+            continue  # not provably lagcons's
+        if isinstance(owner, dict) and not q.is_symlink() and _owner_gone(owner):
+            shutil.rmtree(q, ignore_errors=True)
+    folder = Path(tempfile.mkdtemp(prefix=f"{prefix}-", dir=parent))
+    (folder / _PRIVATE_RECORD).write_text(json.dumps(_owner()) + "\n", encoding="utf-8")
+    return folder
+
+
+def remove_private_folder(folder: Path) -> None:
+    """Remove a folder made by :func:`private_folder` and everything in it."""
+    with signals_held():
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 class FolderLock:

@@ -63,6 +63,7 @@ def run_scenario(
     backend: str = "auto",
     threads: int | None = None,
     check_step: bool | float | None = None,
+    allow_outside_meshes: bool = False,
 ) -> RunResult:
     """Run a scenario and write its outputs into the folder ``out_dir``.
 
@@ -78,7 +79,10 @@ def run_scenario(
     (default: the scenario's ``check_step`` key) runs the scenario again at dt/2
     (True: the whole run; a number: the window [0, check_step] s) and adds the
     step-doubling estimate to the summary (:mod:`lagcons.sim.step_check`); when it
-    exceeds its tolerance a warning goes to stderr even with ``quiet``. When the
+    exceeds its tolerance a warning goes to stderr even with ``quiet``. With
+    ``html``, the mesh files the page will embed are checked before the run (one from
+    outside a robot's folders is refused unless ``allow_outside_meshes``:
+    :mod:`lagcons.viz.playback.meshes`) and listed in the summary. When the
     joint-connectivity condition fails, a warning goes to stderr even with
     ``quiet`` (the run still proceeds: a failing network is a legitimate
     experiment).
@@ -117,6 +121,11 @@ def run_scenario(
     staging = folder.staging()  # claims the folder, proves the location writable
     try:
         built = scenario.build()
+        meshes = None
+        if html:  # before the run: a mesh the page may not carry is refused now
+            from ..viz.playback.meshes import mesh_files
+
+            meshes = mesh_files(built.robots, allow_outside=allow_outside_meshes)
         report = check_joint_connectivity(built.topology, scenario.t_final)
         robots_word = "robot" if scenario.n_robots == 1 else "robots"
         _say(
@@ -153,6 +162,8 @@ def run_scenario(
         ]
         if scenario.overrides:
             summary["overrides"] = dict(scenario.overrides)
+        if meshes is not None:
+            summary["meshes"] = meshes  # the files the page embeds
         text = format_summary(summary)
 
         _phase.enter("run.write")
@@ -189,6 +200,7 @@ def run_scenario(
                     autoplay=autoplay,
                     view=view,
                     orthographic=orthographic,
+                    allow_outside_meshes=allow_outside_meshes,
                 )
         except OutputError as exc:  # a writer's own error for a file of the staging folder
             if isinstance(exc.__cause__, OSError):

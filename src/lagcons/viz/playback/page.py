@@ -309,6 +309,7 @@ def export_html(
     view: str = "auto",
     orthographic: bool = False,
     controls: bool = False,
+    allow_outside_meshes: bool = False,
 ) -> Path:
     """Write a self-contained HTML page replaying ``trajectory`` in 3D.
 
@@ -367,6 +368,10 @@ def export_html(
     controls:
         Show MeshCat's own axes and control panel (hidden by default; the URL
         fragment ``#controls=1`` shows them too).
+    allow_outside_meshes:
+        Embed mesh files from outside each robot's URDF folder and package
+        directories (refused otherwise, naming the file: the page is shared). The
+        page's manifest lists the mesh files embedded (``"meshes"``).
 
     Returns
     -------
@@ -384,6 +389,7 @@ def export_html(
         edge_anchor=edge_anchor,
         colors=colors,
         edge_height=edge_height,
+        allow_outside_meshes=allow_outside_meshes,
     )
     html = _page(scene, _title(title, robots), options=options, delays=_delays_text(trajectory))
     return atomic_write_text(path, html)
