@@ -28,6 +28,7 @@ from typing import Any, TextIO
 
 from . import __version__
 from .errors import LagconsError
+from .loops.backends import BACKENDS
 
 __all__ = ["main", "printable", "DEMO_SCENARIOS", "EXIT_CODES"]
 
@@ -319,10 +320,11 @@ def _positive_float(text: str) -> float:
 def _kernel_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--backend",
-        choices=("auto", "compiled", "numpy"),
+        choices=("auto", *BACKENDS),
         default="auto",
-        help="the simulator's kernel (default auto: the compiled one when it is built and the "
-        "controller is the paper's)",
+        help="the closed loop's path (default auto: the first the controller offers, in the "
+        "order compiled (its C++ form, when the kernel is built), numpy (its fleet form), "
+        "per_robot (its per-robot methods))",
     )
     p.add_argument(
         "--threads",
