@@ -454,6 +454,35 @@ def section_comparison(trees: list[tuple[str, str]]) -> None:
             script = Path(src) / "examples" / "controller_comparison.py"
             wall = _timed_command([sys.executable, str(script), "--out", "out"], Path(tmp), src)
         print(f"  {label:>7}: {wall:.1f} s")
+    print("   the same 12 files, one run each at the files' dt (1 ms), one after another in one")
+    print("   process (the example's workload before it checked its steps): simulate wall [s]")
+    for label, src in trees:
+        walls = _comparison_runs(src)
+        per = ", ".join(f"{k} {v:.1f}" for k, v in sorted(walls.items()))
+        print(f"  {label:>7}: {sum(walls.values()):.1f} s ({per})")
+
+
+def _comparison_runs(src: str) -> dict[str, float]:
+    """Per controller, the summed simulate wall time of examples/comparison/*.toml in src."""
+    files = str(Path(src) / "examples" / "comparison")
+    code = (
+        "import sys, time, json\n"
+        f"sys.path.insert(0, {str(Path(src) / 'src')!r})\n"
+        "from pathlib import Path\n"
+        "import lagcons\n"
+        "from lagcons.scenario import load_scenario\n"
+        "walls = {}\n"
+        f"for path in sorted(Path({files!r}).glob('*.toml')):\n"
+        "    built = load_scenario(path).build()\n"
+        "    kw = {**built.simulate_kwargs, 'progress': False}\n"
+        "    t0 = time.perf_counter()\n"
+        "    lagcons.simulate(built.robots, built.controller, built.topology, **kw)\n"
+        "    law = path.stem.split('_')[-1]\n"
+        "    walls[law] = walls.get(law, 0.0) + time.perf_counter() - t0\n"
+        "print(json.dumps(walls))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
 def section_sweep(trees: list[tuple[str, str]], quick: bool) -> None:
