@@ -672,7 +672,7 @@ def test_a_swap_without_rename_exchange(earlier_run, monkeypatch):
     def no_exchange(a, b):
         raise OSError(errno.EINVAL, "not supported")
 
-    monkeypatch.setattr(_io, "_exchange", no_exchange)
+    monkeypatch.setattr(_io.fs, "_exchange", no_exchange)
     user = user_entries(state(out))
     rerun_quick(scenario, out)
     assert t_final_of(out) == 0.05 and user_entries(state(out)) == user
