@@ -179,10 +179,10 @@ def test_play_replays_a_finished_run(tmp_path, capsys):
 
 def test_page_view_choices_are_the_pages_views():
     """The CLI's --view choices are the playback page's preset views."""
-    from lagcons import cli
+    from lagcons import cli_parser
     from lagcons.viz.playback.page import _VIEWS
 
-    assert cli._PAGE_VIEWS == _VIEWS
+    assert cli_parser._PAGE_VIEWS == _VIEWS
 
 
 def test_console_entry_point_module():
