@@ -49,8 +49,8 @@ def test_run_writes_outputs_with_sane_summary(tmp_path, capsys):
 
 
 def test_run_backend_and_threads_options(tmp_path, capsys):
-    """--backend numpy / compiled / per_robot and --threads reach simulate; the summary says what ran;
-    a bad --threads exits 2 naming the value."""
+    """--backend numpy / compiled / per_robot and --threads reach simulate; the summary says
+    what ran; a bad --threads exits 2 naming the value."""
     for backend in ("numpy", "compiled", "per_robot"):
         if backend == "compiled" and not lagcons.kernel.available():
             continue
