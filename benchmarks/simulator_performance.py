@@ -112,7 +112,7 @@ def _network(case: str, lagcons) -> dict:  # noqa: ANN001
     return {
         "constant 1 s": {"delays": 1.0},
         "sinusoidal 1 +- 0.5 s": {"delays": lagcons.SinusoidalDelay(1.0, 0.5, 4.0)},
-        "random 1 +- 0.5 s": {"delays": lagcons.RandomDelay(1.0, 0.5, 1.0, seed=1)},
+        "random 1 +- 0.5 s": {"delays": lagcons.RandomDelay(1.0, 0.5, 4.0, seed=1)},
         "sampled 5 ms": {"delays": 1.0, "communication": lagcons.Communication(tx)},
         "sampled 5 ms, 20 % loss": {
             "delays": 1.0,

@@ -303,3 +303,60 @@ def test_static_feedback_s_jumps_at_switches(fleet):
         return ds[k - 1 : k + 1].max() / np.median(ds)
 
     assert jump(static) > 20 and jump(dynamic) < 5
+
+
+class Faulty(UserPD):
+    """UserPD with one state part and one method gone wrong on one robot after t_bad."""
+
+    def __init__(self, robots, method, robot, bad, t_bad=0.02):
+        super().__init__(50.0, 20.0, robots)
+        self.method, self.robot, self.bad, self.t_bad = method, robot, bad, t_bad
+
+    def state_size(self, robot):
+        return 1
+
+    def initial_state(self, i, robot, q0, v0):
+        return np.zeros(1)
+
+    def _wrong(self, name, i, t, good):
+        return self.bad if (name == self.method and i == self.robot and t >= self.t_bad) else good
+
+    def signal_at(self, i, robot, t, q, v, x):
+        return self._wrong("signal", i, t, q.copy())
+
+    def signal_rate_at(self, i, robot, t, q, v, x, a, x_dot):
+        return self._wrong("signal_rate", i, t, v.copy())
+
+    def control(self, i, robot, t, q, v, x, e):
+        tau, _ = super().control(i, robot, t, q, v, x, e)
+        return self._wrong("control (tau)", i, t, tau), self._wrong("control (x')", i, t, -x)
+
+
+@pytest.mark.parametrize("method", ["signal", "signal_rate", "control (tau)", "control (x')"])
+@pytest.mark.parametrize("bad", ["nan", "inf", "shape", "text"])
+def test_per_robot_form_names_the_method_and_robot_of_a_bad_value(fleet, method, bad):
+    """The per-robot path checks every value a user's law returns (finiteness once for the
+    fleet, then the robot found): a NaN, an inf, a wrong shape or text from robot 2, mid-run,
+    is one line naming the method and robot 2, on both robots' sizes."""
+    size = 1 if method == "control (x')" else 2
+    value = {
+        "nan": np.full(size, np.nan),
+        "inf": np.full(size, np.inf),
+        "shape": np.zeros(size + 1),
+        "text": "oops",
+    }[bad]
+    law = Faulty(fleet, method, 2, value)
+    with pytest.raises(lagcons.LagconsError) as info:
+        lagcons.simulate(
+            fleet,
+            law,
+            lagcons.FixedTopology(PATH),
+            Q0,
+            t_final=0.05,
+            dt=0.005,
+            delays=0.01,
+            backend="per_robot",
+            progress=False,
+        )
+    assert f"Faulty.{method}(robot 2) returned" in str(info.value), str(info.value)
+    assert f"shape ({size},)" in str(info.value)

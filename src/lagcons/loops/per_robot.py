@@ -12,7 +12,7 @@ offers no faster form and, for the shipped laws, to test the faster ones.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, NoReturn
 
 import numpy as np
 
@@ -92,6 +92,7 @@ class PerRobotForm(FleetController):
         self.offsets = {
             name: np.concatenate([[0], np.cumsum(s)]).astype(np.intp) for name, s in self.parts
         }
+        self._views: dict[tuple[int, bool], tuple[np.ndarray, list[np.ndarray]]] = {}
 
     # -- the fleet form of the protocol ----------------------------------------------
     def signal_size(self, fleet: Fleet) -> int:
@@ -122,19 +123,50 @@ class PerRobotForm(FleetController):
         return out
 
     def _checked(self, value: Any, shape: tuple[int, ...], method: str, i: int) -> np.ndarray:
-        arr = np.asarray(value, dtype=float) if not isinstance(value, np.ndarray) else value
-        if arr.shape != shape or not np.isfinite(arr).all():
-            raise InvalidArgumentError(
-                f"{type(self.controller).__name__}.{method}(robot {i}) returned "
-                f"{np.array2string(np.asarray(arr), threshold=8)}; expected a finite array of "
-                f"shape {shape}",
-                value=np.shape(arr),
-                valid=shape,
-            )
+        """``value`` as a float array of ``shape``, or one line naming the method and the
+        robot. Finiteness is checked once for the fleet (:meth:`_finite`), not per robot."""
+        if type(value) is np.ndarray and value.shape == shape and value.dtype == np.float64:
+            return value
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            self._refuse(value, shape, method, i)
+        if arr.shape != shape:
+            self._refuse(arr, shape, method, i)
         return arr
 
-    def _rows(self, q: np.ndarray) -> list[np.ndarray]:
-        return [_read_only(q[i, :d]) for i, d in enumerate(self.dofs)]
+    def _refuse(self, value: Any, shape: tuple[int, ...], method: str, i: int) -> NoReturn:
+        shown = np.array2string(np.asarray(value, dtype=object), threshold=8)
+        raise InvalidArgumentError(
+            f"{type(self.controller).__name__}.{method}(robot {i}) returned {shown}; expected a "
+            f"finite array of shape {shape}",
+            value=np.shape(value),
+            valid=shape,
+        )
+
+    def _finite(
+        self, rows: Sequence[np.ndarray], stacked: Sequence[np.ndarray], method: str
+    ) -> None:
+        """One check of every robot's value at once (``stacked``: the rows as the fleet's
+        arrays); the first robot with a NaN or inf named."""
+        if all(np.isfinite(a).all() for a in stacked):
+            return
+        for i, row in enumerate(rows):
+            if not np.isfinite(row).all():
+                self._refuse(row, row.shape, method, i)
+
+    def _rows(self, a: np.ndarray, full: bool = False) -> list[np.ndarray]:
+        """Robot i's read-only row of ``a`` (its dof, or the whole row with ``full``). The
+        loop hands the same arrays every stage, so their views are made once and kept (with
+        the array, so that its id stays its own)."""
+        key = (id(a), full)
+        cached = self._views.get(key)
+        if cached is not None and cached[0] is a:
+            return cached[1]
+        rows = [_read_only(a[i] if full else a[i, :d]) for i, d in enumerate(self.dofs)]
+        if len(self._views) < 16:
+            self._views[key] = (a, rows)
+        return rows
 
     def initial_state(self, fleet: Fleet, q0: np.ndarray, v0: np.ndarray) -> dict[str, np.ndarray]:
         rows = []
@@ -143,35 +175,34 @@ class PerRobotForm(FleetController):
             size = int(self.controller.state_size(r))
             x_i = self.controller.initial_state(i, r, q0[i, :d].copy(), v0[i, :d].copy())
             rows.append(self._checked(np.asarray(x_i), (size,), "initial_state", i))
+        self._finite(rows, rows, "initial_state")
         return self._scatter(rows, len(self.robots))
 
     def signal(self, fleet: Fleet, t: float, q: np.ndarray, v: np.ndarray, x: Any) -> np.ndarray:
         ctrl, k = self.controller, self.k
         qs, vs = self._rows(q), self._rows(v)
-        return np.stack(
-            [
-                self._checked(
-                    ctrl.signal_at(i, r, t, qs[i], vs[i], self._robot_state(x, i)),
-                    (k,),
-                    "signal",
-                    i,
-                )
-                for i, r in enumerate(self.robots)
-            ]
-        )
+        rows = [
+            self._checked(
+                ctrl.signal_at(i, r, t, qs[i], vs[i], self._robot_state(x, i)), (k,), "signal", i
+            )
+            for i, r in enumerate(self.robots)
+        ]
+        y = np.stack(rows)
+        self._finite(rows, [y], "signal")
+        return y
 
     def control(
         self, fleet: Fleet, t: float, q: np.ndarray, v: np.ndarray, x: Any, e: np.ndarray
     ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         ctrl = self.controller
         n = len(self.robots)
-        qs, vs = self._rows(q), self._rows(v)
+        qs, vs, es = self._rows(q), self._rows(v), self._rows(e, full=True)
         tau = np.zeros(q.shape)
-        rates = []
+        taus, rates = [], []
         for i, r in enumerate(self.robots):
             d = self.dofs[i]
             x_i = self._robot_state(x, i)
-            result = ctrl.control(i, r, t, qs[i], vs[i], x_i, _read_only(e[i]))
+            result = ctrl.control(i, r, t, qs[i], vs[i], x_i, es[i])
             if not (isinstance(result, tuple) and len(result) == 2):
                 raise InvalidArgumentError(
                     f"{type(ctrl).__name__}.control(robot {i}) returned {type(result).__name__}; "
@@ -179,9 +210,13 @@ class PerRobotForm(FleetController):
                     value=type(result).__name__,
                     valid="(tau (m,), x_dot (r_i,))",
                 )
-            tau[i, :d] = self._checked(result[0], (d,), "control (tau)", i)
+            taus.append(self._checked(result[0], (d,), "control (tau)", i))
+            tau[i, :d] = taus[-1]
             rates.append(self._checked(result[1], (x_i.size,), "control (x')", i))
-        return tau, self._scatter(rates, n)
+        self._finite(taus, [tau], "control (tau)")
+        scattered = self._scatter(rates, n)
+        self._finite(rates, list(scattered.values()), "control (x')")
+        return tau, scattered
 
     def signal_rate(
         self,
@@ -195,6 +230,7 @@ class PerRobotForm(FleetController):
     ) -> np.ndarray:
         ctrl, k = self.controller, self.k
         out = np.zeros((len(self.robots), k))
+        rows = []
         for i, r in enumerate(self.robots):
             d = self.dofs[i]
             rate = ctrl.signal_rate_at(
@@ -207,7 +243,9 @@ class PerRobotForm(FleetController):
                 a[i, :d],
                 self._robot_state(x_dot, i),
             )
-            out[i] = self._checked(rate, (k,), "signal_rate", i)
+            rows.append(self._checked(rate, (k,), "signal_rate", i))
+            out[i] = rows[-1]
+        self._finite(rows, [out], "signal_rate")
         return out
 
     def outputs(
@@ -242,14 +280,26 @@ class PerRobotForm(FleetController):
     def leader_signal(
         self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
     ) -> np.ndarray:
-        y = self.controller.leader_signal(self.robots[0], t, q0, v0, a0)
-        return self._checked(y, (self.k,), "leader_signal", 0)
+        y = self._checked(
+            self.controller.leader_signal(self.robots[0], t, q0, v0, a0),
+            (self.k,),
+            "leader_signal",
+            0,
+        )
+        self._finite([y], [y], "leader_signal")
+        return y
 
     def leader_signal_rate(
         self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
     ) -> np.ndarray:
-        rate = self.controller.leader_signal_rate(self.robots[0], t, q0, v0, a0)
-        return self._checked(rate, (self.k,), "leader_signal_rate", 0)
+        rate = self._checked(
+            self.controller.leader_signal_rate(self.robots[0], t, q0, v0, a0),
+            (self.k,),
+            "leader_signal_rate",
+            0,
+        )
+        self._finite([rate], [rate], "leader_signal_rate")
+        return rate
 
     def check_network(self, spec: Any) -> None:
         self.controller.check_network(spec)
