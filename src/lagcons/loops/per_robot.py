@@ -280,26 +280,19 @@ class PerRobotForm(FleetController):
     def leader_signal(
         self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
     ) -> np.ndarray:
-        y = self._checked(
-            self.controller.leader_signal(self.robots[0], t, q0, v0, a0),
-            (self.k,),
-            "leader_signal",
-            0,
-        )
-        self._finite([y], [y], "leader_signal")
-        return y
+        return self._leader("leader_signal", t, q0, v0, a0)
 
     def leader_signal_rate(
         self, fleet: Fleet, t: float, q0: np.ndarray, v0: np.ndarray, a0: np.ndarray
     ) -> np.ndarray:
-        rate = self._checked(
-            self.controller.leader_signal_rate(self.robots[0], t, q0, v0, a0),
-            (self.k,),
-            "leader_signal_rate",
-            0,
-        )
-        self._finite([rate], [rate], "leader_signal_rate")
-        return rate
+        return self._leader("leader_signal_rate", t, q0, v0, a0)
+
+    def _leader(self, method: str, t: float, *motion: np.ndarray) -> np.ndarray:
+        """The controller's ``method`` (what a leader sends, or its rate), checked."""
+        value = getattr(self.controller, method)(self.robots[0], t, *motion)
+        value = self._checked(value, (self.k,), method, 0)
+        self._finite([value], [value], method)
+        return value
 
     def check_network(self, spec: Any) -> None:
         self.controller.check_network(spec)
