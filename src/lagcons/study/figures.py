@@ -328,22 +328,24 @@ def _stability_map(df: Any, ykey: str, xkey: str, folder: Path, name: str, plt: 
     return path
 
 
+def has_figures(grid: list[str], sample: list[str]) -> bool:
+    """Whether a study design has figures: one or two grid keys and no random sample."""
+    return not sample and len(grid) in (1, 2)
+
+
 def save_study_figures(df: Any, folder: str | os.PathLike[str]) -> list[Path]:
     """Draw the figures of a study table (:func:`~lagcons.study.load_study`) into ``folder``.
 
     Returns the paths written (each atomically); none for designs without one
     or two grid keys.
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     grid = list(df.attrs.get("axes", {}).get("grid", []))
     sample = list(df.attrs.get("axes", {}).get("sample", []))
     name = df.attrs.get("name") or "study"
-    if sample or len(grid) not in (1, 2) or any(k not in df for k in grid):
-        return []
+    if not has_figures(grid, sample) or any(k not in df for k in grid):
+        return []  # before matplotlib's import (0.5 s): a study without figures skips it
+    from ..viz._plot_common import plt  # the one place the backend is chosen
+
     if len(grid) == 1:
         return _figures_1d(df, grid[0], Path(folder), name, plt)
     return [_stability_map(df, grid[0], grid[1], Path(folder), name, plt)]

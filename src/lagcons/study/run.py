@@ -19,6 +19,7 @@ import os
 import re
 import socket
 import sys
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -531,6 +532,22 @@ class _Cluster:
                 remove_private_folder(self.scratch)
 
 
+def _warm_imports(figures: bool) -> None:
+    """Import what the table phase needs (pandas, and matplotlib if a figure will be drawn:
+    about 0.8 s) in a thread while the runs go on, where the main process only waits for
+    rows; the table phase's own imports then find them loaded (an import that fails here
+    fails there again, and is said there)."""
+
+    def work() -> None:
+        with contextlib.suppress(Exception):
+            import pandas  # noqa: F401
+
+            if figures:
+                from ..viz import _plot_common  # noqa: F401
+
+    threading.Thread(target=work, name="lagcons-warm-imports", daemon=True).start()
+
+
 def run_study(
     study: Study,
     out_dir: str | os.PathLike[str],
@@ -564,6 +581,7 @@ def run_study(
     """
     from .. import _phase
     from .._io import FolderLock, atomic_write_text, signals_deferred
+    from .figures import has_figures
     from .table import write_outputs
 
     if workers is not None and (not is_integer(workers, 1)):
@@ -598,6 +616,7 @@ def run_study(
                         on_dashboard(link)
                     bar.t0 = time.monotonic()  # the ETA counts run time, not the start
                     _phase.enter("sweep.runs")
+                    _warm_imports(figures and has_figures(list(study.grid), list(study.sample)))
                     lost, why = _run_all(cluster, study, todo, folder, bar, on_row)
                 finally:
                     with signals_deferred():  # a signal now waits for the cluster's close
