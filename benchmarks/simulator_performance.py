@@ -419,7 +419,8 @@ def section_delay(quick: bool) -> None:
 def section_network(quick: bool) -> None:
     print("\n8. networks as they are (issue 20): loop wall time of each network against the")
     print("   constant 1 s delay on the same fleet and backend (targets, compiled: a varying")
-    print("   delay <= +25 %, sampled links with loss <= +40 %)")
+    print("   delay <= +25 %, sampled links with loss <= +40 %), and per RK4 step (events off")
+    print("   the step grid, e.g. jittered sends, cut steps: more steps, each costing the same)")
     t_final = 5.0 if quick else 20.0
     paper = {"src": str(ROOT), "kind": "paper", "n": 6, "dt": 0.001, "t_final": t_final}
     fleets = [({**paper, "backend": b, "repeats": 3}) for b in ("compiled", "numpy")]
@@ -429,12 +430,17 @@ def section_network(quick: bool) -> None:
         print(f"  {spec['n']} {spec['kind']}, {spec['backend']}, {spec['t_final']:g} s at 1 ms:")
         base = None
         for case in NETWORK_CASES:
-            r = in_subprocess({**spec, "network": case})
+            try:
+                r = in_subprocess({**spec, "network": case})
+            except RuntimeError as exc:  # a physical result too (e.g. a too slow controller)
+                print(f"    {case:34s} failed: {str(exc).split(' failed: ', 1)[-1]}")
+                continue
             assert r is not None
-            base = base if base is not None else r["wall"]
+            per = r["wall"] / r["rk4_steps"]
+            base = base if base is not None else (r["wall"], per)
             print(
-                f"    {case:34s} {r['wall']:7.3f} s  {100 * (r['wall'] / base - 1):+6.1f} %  "
-                f"({r['rk4_steps']} RK4 steps)"
+                f"    {case:34s} {r['wall']:7.3f} s  {100 * (r['wall'] / base[0] - 1):+6.1f} %  "
+                f"({r['rk4_steps']} RK4 steps; per step {100 * (per / base[1] - 1):+6.1f} %)"
             )
 
 
