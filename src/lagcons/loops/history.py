@@ -65,6 +65,7 @@ class SignalHistory:
         cap = max(int(capacity), 4)
         self._rows = np.zeros((3 * cap, n * k))
         self._times: list[float] = []
+        self._t = np.zeros(cap)  # the same times as an array, for at_edges' searchsorted
         self._y0: np.ndarray | None = None
         self._weights = np.zeros(4)
         #: Incremented whenever recorded values may change (start), so
@@ -85,6 +86,7 @@ class SignalHistory:
             self._make_room(t)
         k = len(self._times)
         self._times.append(float(t))
+        self._t[k] = t
         rows = self._rows
         shape = (self.n, self.k)
         return (
@@ -108,11 +110,13 @@ class SignalHistory:
         if keep_from > count // 4:
             kept = count - keep_from
             self._rows[: 3 * kept] = self._rows[3 * keep_from : 3 * count]
+            self._t[:kept] = self._t[keep_from:count]
             del self._times[:keep_from]
         else:
             new = np.zeros((2 * self._rows.shape[0], self._rows.shape[1]))
             new[: self._rows.shape[0]] = self._rows
             self._rows = new
+            self._t = np.concatenate([self._t, np.zeros(self._t.shape[0])])
 
     @property
     def nbytes(self) -> int:
@@ -157,7 +161,7 @@ class SignalHistory:
         ``tau`` (E,) are query times [s], no later than the newest sample.
         """
         count = len(self._times)
-        times = np.asarray(self._times)
+        times = self._t[:count]
         out = np.empty((tau.shape[0], self.k))
         before = tau < times[0] if count else np.ones(tau.shape, bool)
         if before.any():
