@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from .._validation import blame, plural, real_array
+from .._validation import blame, plural
 from ..errors import (
     InvalidArgumentError,
     JointNotFoundError,
@@ -26,6 +26,7 @@ from ..errors import (
     UnsupportedJointError,
     URDFParseError,
 )
+from .robot_checks import finite_vector
 from .urdf import UrdfJoint, UrdfSource, read_urdf
 
 __all__ = ["LoadedModel", "load_reduced_model", "load_geometry", "locked_positions"]
@@ -42,14 +43,6 @@ class LoadedModel:
     joints: list[UrdfJoint]
     package_dirs: list[str]
     source: UrdfSource
-
-
-def _finite_vector(
-    value: object, name: str, size: int, unit: str = "", hint: str = ""
-) -> np.ndarray:
-    return real_array(
-        value, name, shape=(size,), broadcast_scalar=True, unit=unit, hint=hint
-    ).copy()
 
 
 def load_reduced_model(
@@ -133,7 +126,7 @@ def load_reduced_model(
     joints = [source.joints[n] for n in model.names[1:]]
     if armature is not None:
         with blame("armature"):
-            rotor = _finite_vector(
+            rotor = finite_vector(
                 armature,
                 "armature",
                 model.nv,

@@ -15,12 +15,9 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from .robot_checks import read_only
+
 __all__ = ["LAYOUT_INDEX_FIELDS", "RegressorLayout", "TermIndices", "JointTermColumns"]
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
 
 
 #: The index arrays of a :class:`RegressorLayout` (what the compiled kernel copies too).
@@ -144,13 +141,13 @@ class JointTermColumns:
             parts["ap"].append(block + lay.armature_flat)
             parts["as"].append(joints + lay.armature_rows)
         cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in parts.items()}
-        idx = {k: _read_only(cat[k].astype(np.intp)) for k in ("dp", "ds", "cp", "cs", "ap", "as")}
+        idx = {k: read_only(cat[k].astype(np.intp)) for k in ("dp", "ds", "cp", "cs", "ap", "as")}
         return cls(
             damping_pos=idx["dp"],
             damping_src=idx["ds"],
             coulomb_pos=idx["cp"],
             coulomb_src=idx["cs"],
-            coulomb_inv_vf=_read_only(cat["cv"].astype(float)),
+            coulomb_inv_vf=read_only(cat["cv"].astype(float)),
             armature_pos=idx["ap"],
             armature_src=idx["as"],
         )

@@ -28,12 +28,17 @@ Parameterisations: ``"full"`` is 10 parameters per body in Pinocchio's order
 joint frame's origin, fixed links merged into their parent), followed by the
 joint terms; ``"base"`` keeps the identifiable combinations only (see
 :mod:`lagcons.models.base_parameters`), with ``theta_base = full_to_base @ theta_full``.
+
+The class is in parts: this module holds its construction (the URDF's model, coordinates,
+limits and joint terms; the constructors); :mod:`lagcons.models.robot_dynamics` the dynamics
+and the regressor, :mod:`lagcons.models.robot_parameters` the parameterisation,
+:mod:`lagcons.models.robot_variants` the changed copies (scaled inertias, another basis, one
+more frame) and :mod:`lagcons.models.robot_checks` the argument checks they share.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -42,12 +47,8 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 
-from .._validation import blame, is_integer, positive_number, real_array
-from ..errors import (
-    InvalidArgumentError,
-    RobotModelError,
-    UnsupportedJointError,
-)
+from .._validation import blame, positive_number
+from ..errors import RobotModelError, UnsupportedJointError
 from .base_parameters import BaseParameters
 from .basis import ParameterBasis
 from .example_robots import example_robot
@@ -57,40 +58,23 @@ from .regressor_layout import (
     JointTermColumns,
     RegressorLayout,
 )
+from .robot_checks import (
+    COULOMB_MODES,
+    JOINT_TERMS,
+    PARAMETERIZATIONS,
+    choice,
+    finite_vector,
+    read_only,
+)
+from .robot_dynamics import RobotDynamics
 from .robot_parameters import BODY_PARAMETER_NAMES, RobotParameters
+from .robot_variants import RobotVariants
 from .urdf import UrdfJoint
 
 __all__ = ["Robot", "RegressorLayout", "JointTermColumns", "BODY_PARAMETER_NAMES"]
 
-_PARAMETERIZATIONS = ("base", "full")
-_COULOMB_MODES = ("smooth", "ignore", "refuse")
-_JOINT_TERMS = ("present", "all")
 
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
-
-
-def _choice(value: object, name: str, valid: tuple[str, ...]) -> None:
-    if value not in valid:
-        raise InvalidArgumentError(
-            f"{name}={value!r} is not valid; choose one of {', '.join(map(repr, valid))}",
-            value=value,
-            valid=valid,
-        )
-
-
-def _finite_vector(
-    value: object, name: str, size: int, unit: str = "", hint: str = ""
-) -> np.ndarray:
-    """A finite real vector of shape (size,); a scalar is repeated."""
-    return real_array(
-        value, name, shape=(size,), broadcast_scalar=True, unit=unit, hint=hint
-    ).copy()
-
-
-class Robot(RobotParameters):
+class Robot(RobotDynamics, RobotVariants, RobotParameters):
     """A fixed-base, fully actuated robot as a Lagrangian system with a linear parameterisation.
 
     Build it with :meth:`from_urdf` or :meth:`from_example_robot_data`.
@@ -193,14 +177,14 @@ class Robot(RobotParameters):
 
     def _set_limits(self, joints: Sequence[UrdfJoint]) -> None:
         """Position, velocity and effort limits of the URDF (inf where absent)."""
-        self.lower_limits = _read_only(np.array([j.lower for j in joints], dtype=float))
-        self.upper_limits = _read_only(np.array([j.upper for j in joints], dtype=float))
-        self.velocity_limits = _read_only(np.array([j.velocity for j in joints], dtype=float))
-        self.effort_limits = _read_only(np.array([j.effort for j in joints], dtype=float))
+        self.lower_limits = read_only(np.array([j.lower for j in joints], dtype=float))
+        self.upper_limits = read_only(np.array([j.upper for j in joints], dtype=float))
+        self.velocity_limits = read_only(np.array([j.velocity for j in joints], dtype=float))
+        self.effort_limits = read_only(np.array([j.effort for j in joints], dtype=float))
 
     def _set_joint_terms(self, joints: Sequence[UrdfJoint], coulomb_friction: str) -> None:
         """Damping, Coulomb friction (kept, refused or ignored) and armature of each joint."""
-        self.damping = _read_only(np.array([j.damping for j in joints], dtype=float))
+        self.damping = read_only(np.array([j.damping for j in joints], dtype=float))
         coulomb = np.array([j.friction for j in joints], dtype=float)
         with_friction = [n for n, f in zip(self.joint_names, coulomb, strict=True) if f != 0.0]
         if with_friction and coulomb_friction == "refuse":
@@ -210,7 +194,7 @@ class Robot(RobotParameters):
                 "coulomb_friction='smooth' to model it as F_c tanh(v / friction_velocity) "
                 "or 'ignore' to drop it",
                 value=named,
-                valid=_COULOMB_MODES,
+                valid=COULOMB_MODES,
             )
         if with_friction and coulomb_friction == "ignore":
             warnings.warn(
@@ -220,17 +204,17 @@ class Robot(RobotParameters):
                 stacklevel=4,  # the caller of from_urdf
             )
             coulomb[:] = 0.0
-        self.coulomb_friction = _read_only(coulomb)
+        self.coulomb_friction = read_only(coulomb)
         self._joints = tuple(
             dataclasses.replace(j, friction=float(f)) for j, f in zip(joints, coulomb, strict=True)
         )
-        self.armature = _read_only(np.array(self.model.armature, dtype=float))
+        self.armature = read_only(np.array(self.model.armature, dtype=float))
         self._has_friction = bool(np.any(self.damping != 0.0) or np.any(coulomb != 0.0))
 
     def _set_layout(self) -> None:
         """The regressor's assembly (:class:`RegressorLayout`), for batched evaluation."""
         idx = {
-            key: _read_only(np.asarray(getattr(self, f"_{key}"), dtype=np.intp))
+            key: read_only(np.asarray(getattr(self, f"_{key}"), dtype=np.intp))
             for key in LAYOUT_INDEX_FIELDS
         }
         #: The regressor's assembly, for batched evaluation (:class:`RegressorLayout`).
@@ -243,6 +227,27 @@ class Robot(RobotParameters):
             p_full=len(self.full_parameter_names),
             friction_velocity=float(self.friction_velocity),
             **idx,
+        )
+
+    def _with_model(self, model: pin.Model) -> Robot:
+        """This robot on another (changed) Pinocchio model: the same joints, options, base
+        parameters, nominal parameters and basis (used by the variants, robot_variants.py)."""
+        return Robot(
+            model=model,
+            visual_model=self.visual_model,
+            collision_model=self.collision_model,
+            joints=self._joints,
+            urdf_path=self.urdf_path,
+            package_dirs=self.package_dirs,
+            parameterization=self.parameterization,
+            name=self.name,
+            coulomb_friction="smooth",
+            friction_velocity=self.friction_velocity,
+            joint_terms=self.joint_terms,
+            base=self._base,
+            nominal_full_parameters=self.nominal_full_parameters,
+            structural_zeros=self.structural_zeros,
+            basis=None if self.basis is None else self.basis.basis,
         )
 
     # ------------------------------------------------------------------ constructors
@@ -317,11 +322,11 @@ class Robot(RobotParameters):
             gives the gain the controllers take. Default None: Gamma is in the base
             parameters.
         """
-        _choice(parameterization, "parameterization", _PARAMETERIZATIONS)
-        _choice(coulomb_friction, "coulomb_friction", _COULOMB_MODES)
-        _choice(joint_terms, "joint_terms", _JOINT_TERMS)
+        choice(parameterization, "parameterization", PARAMETERIZATIONS)
+        choice(coulomb_friction, "coulomb_friction", COULOMB_MODES)
+        choice(joint_terms, "joint_terms", JOINT_TERMS)
         with blame("gravity"):
-            gravity_vector = _finite_vector(gravity, "gravity", 3, "m/s^2", ": (g_x, g_y, g_z)")
+            gravity_vector = finite_vector(gravity, "gravity", 3, "m/s^2", ": (g_x, g_y, g_z)")
         with blame("friction_velocity"):
             friction_velocity = positive_number(
                 friction_velocity, "friction_velocity", unit="rad/s or m/s"
@@ -392,147 +397,11 @@ class Robot(RobotParameters):
             basis=basis,
         )
 
-    def with_parameters_scaled(
-        self,
-        scale: float | Sequence[float] | None = None,
-        *,
-        seed: int | None = None,
-        spread: float = 0.1,
-    ) -> Robot:
-        """The same arm built slightly differently: each link's mass and inertia scaled.
-
-        Parameters
-        ----------
-        scale:
-            Factor per link (shape (n_links,), ordered as :attr:`link_names`)
-            or one for all, > 0. Default: ``1 + spread * U(-1, 1)`` per link,
-            drawn from ``numpy.random.default_rng(seed)``.
-        seed:
-            Seed of the random factors (reproducible); ignored when ``scale`` is given.
-        spread:
-            Half-width of the random factors, in [0, 1).
-
-        The centres of mass stay put (all 10 parameters of a body scale by its
-        factor); joint damping, friction and armature are unchanged. The new
-        robot's :attr:`nominal_parameters` are this robot's nominal ones, so a
-        controller can start from theta_hat(0) = nominal.
-        """
-        n_links = len(self.link_names)
-        if scale is None:
-            if not (
-                isinstance(spread, (int, float))
-                and not isinstance(spread, bool)
-                and 0.0 <= spread < 1.0
-            ):
-                raise InvalidArgumentError(
-                    f"spread={spread!r} must be in [0, 1)", value=spread, valid="[0, 1)"
-                )
-            if seed is not None and (not is_integer(seed, 0)):
-                raise InvalidArgumentError(
-                    f"seed={seed!r} is not a non-negative integer (nor None)",
-                    value=seed,
-                    valid="None or an integer >= 0",
-                )
-            rng = np.random.default_rng(seed)
-            factors = 1.0 + spread * rng.uniform(-1.0, 1.0, n_links)
-        else:
-            per_link = f": one factor per link ({', '.join(self.link_names)})"
-            factors = _finite_vector(scale, "scale", n_links, hint=per_link)
-            if np.any(factors <= 0):
-                raise InvalidArgumentError(
-                    f"scale={factors.tolist()} must be positive", value=factors, valid="> 0"
-                )
-        model = self.model.copy()
-        for j in range(1, model.njoints):
-            inertia = model.inertias[j]
-            s = float(factors[j - 1])
-            model.inertias[j] = pin.Inertia(s * inertia.mass, inertia.lever, s * inertia.inertia)
-        return Robot(
-            model=model,
-            visual_model=self.visual_model,
-            collision_model=self.collision_model,
-            joints=self._joints,
-            urdf_path=self.urdf_path,
-            package_dirs=self.package_dirs,
-            parameterization=self.parameterization,
-            name=self.name,
-            coulomb_friction="smooth",
-            friction_velocity=self.friction_velocity,
-            joint_terms=self.joint_terms,
-            base=self._base,
-            nominal_full_parameters=self.nominal_full_parameters,
-            structural_zeros=self.structural_zeros,
-            basis=None if self.basis is None else self.basis.basis,
-        )
-
-    def with_basis(self, basis: ParameterBasis | str | None) -> Robot:
-        """The same robot with another :attr:`basis` (checked, as in :meth:`from_urdf`)."""
-        import copy
-
-        out = copy.copy(self)
-        out._set_basis(basis)
-        return out
-
-    def with_frame(
-        self,
-        name: str,
-        parent: str,
-        translation: Sequence[float],
-        *,
-        rpy: Sequence[float] = (0.0, 0.0, 0.0),
-    ) -> Robot:
-        """The same robot with one more frame: ``name``, rigidly attached to frame ``parent``
-        at ``translation`` [m] (and roll-pitch-yaw ``rpy`` [rad]) in that frame: a tool point
-        for task-space laws on a model that has none (the paper's arms end at ``link2``'s
-        origin; their tip is ``with_frame("tip", "link2", [1, 0, 0])``). The dynamics are
-        unchanged."""
-        from ..errors import JointNotFoundError
-
-        if not isinstance(name, str) or not name or self.model.existFrame(name):
-            raise InvalidArgumentError(
-                f"frame name {name!r} is empty or already a frame of {self.name}",
-                value=name,
-                valid="a new, non-empty frame name",
-            )
-        if not isinstance(parent, str) or not self.model.existFrame(parent):
-            available = [f.name for f in self.model.frames][1:]
-            raise JointNotFoundError(
-                f"{self.name} has no frame {parent!r}; its frames: {', '.join(available)}",
-                value=parent,
-                valid=available,
-            )
-        xyz = _finite_vector(translation, "translation", 3, "m")
-        angles = _finite_vector(rpy, "rpy", 3, "rad")
-        model = self.model.copy()
-        parent_id = model.getFrameId(parent)
-        frame = model.frames[parent_id]
-        placement = frame.placement * pin.SE3(pin.rpy.rpyToMatrix(*angles), xyz)
-        model.addFrame(
-            pin.Frame(name, frame.parentJoint, parent_id, placement, pin.FrameType.OP_FRAME)
-        )
-        return Robot(
-            model=model,
-            visual_model=self.visual_model,
-            collision_model=self.collision_model,
-            joints=self._joints,
-            urdf_path=self.urdf_path,
-            package_dirs=self.package_dirs,
-            parameterization=self.parameterization,
-            name=self.name,
-            coulomb_friction="smooth",
-            friction_velocity=self.friction_velocity,
-            joint_terms=self.joint_terms,
-            base=self._base,
-            nominal_full_parameters=self.nominal_full_parameters,
-            structural_zeros=self.structural_zeros,
-            basis=None if self.basis is None else self.basis.basis,
-        )
-
     # ------------------------------------------------------------------ properties
     @property
     def gravity(self) -> np.ndarray:
         """Gravity vector in the base frame [m/s^2], shape (3,) (a copy)."""
-        return _read_only(np.array(self.model.gravity.linear))
+        return read_only(np.array(self.model.gravity.linear))
 
     @property
     def n_full_parameters(self) -> int:
@@ -544,153 +413,3 @@ class Robot(RobotParameters):
             f"Robot(name={self.name!r}, dof={self.dof}, parameterization={self.parameterization!r},"
             f" n_parameters={self.n_parameters})"
         )
-
-    # ------------------------------------------------------------------ coordinates
-    def to_pinocchio_q(self, q: np.ndarray) -> np.ndarray:
-        """Pinocchio configuration (nq,) from joint positions q (m,) (angle -> cos, sin)."""
-        return self._to_pin(self._vector(q, "q")).copy()
-
-    def from_pinocchio_q(self, q_pin: np.ndarray) -> np.ndarray:
-        """Joint positions q (m,) from a Pinocchio configuration (nq,) (cos, sin -> angle)."""
-        q_pin = real_array(q_pin, "q_pin", shape=(self.model.nq,), hint=" (Pinocchio's nq)")
-        q = np.empty(self.dof)
-        q[self._plain_v] = q_pin[self._plain_q]
-        q[self._cont_v] = np.arctan2(q_pin[self._sin_q], q_pin[self._cos_q])
-        return q
-
-    def _to_pin(self, q: np.ndarray) -> np.ndarray:
-        if not self._has_continuous:
-            return q
-        out = self._q_pin
-        out[self._plain_q] = q[self._plain_v]
-        angles = q[self._cont_v]
-        out[self._cos_q] = np.cos(angles)
-        out[self._sin_q] = np.sin(angles)
-        return out
-
-    def _vector(self, x: object, name: str) -> np.ndarray:
-        """x as a contiguous, finite float64 vector of shape (dof,), or a clear error."""
-        if (
-            type(x) is np.ndarray
-            and x.dtype == np.float64
-            and x.shape == (self.dof,)
-            and x.flags.c_contiguous
-            and all(map(math.isfinite, x.tolist()))  # 8x cheaper than np.isfinite for m ~ 6
-        ):
-            return x
-        array = real_array(
-            x,
-            name,
-            shape=(self.dof,),
-            hint=f": one entry per joint of {self.name} ({', '.join(self.joint_names)})",
-        )
-        return np.ascontiguousarray(array)
-
-    # ------------------------------------------------------------------ dynamics
-    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q) [kg m^2], shape (m, m), symmetric positive definite (armature included)."""
-        upper = pin.crba(self.model, self.data, self._to_pin(self._vector(q, "q")))
-        return np.triu(upper) + np.triu(upper, 1).T
-
-    def coriolis_matrix(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """C(q, v), shape (m, m), Pinocchio's (Christoffel) one: dM/dt - 2C is skew-symmetric."""
-        qp = self._to_pin(self._vector(q, "q"))
-        return pin.computeCoriolisMatrix(self.model, self.data, qp, self._vector(v, "v"))
-
-    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
-        """g(q) [N m], shape (m,)."""
-        qp = self._to_pin(self._vector(q, "q"))
-        return pin.computeGeneralizedGravity(self.model, self.data, qp)
-
-    def friction_torque(self, v: np.ndarray) -> np.ndarray:
-        """Joint friction D v + F_c tanh(v / v_f) [N m], shape (m,)."""
-        v = self._vector(v, "v")
-        return self.damping * v + self.coulomb_friction * np.tanh(v / self.friction_velocity)
-
-    def inverse_dynamics(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """tau = M a + C v + g + D v + F_c tanh(v / v_f) [N m], shape (m,)."""
-        qp = self._to_pin(self._vector(q, "q"))
-        v = self._vector(v, "v")
-        tau = pin.rnea(self.model, self.data, qp, v, self._vector(a, "a"))
-        if self._has_friction:
-            tau += self.friction_torque(v)
-        return tau
-
-    def forward_dynamics(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Joint accelerations a (m,) [rad/s^2] under torques tau (m,) [N m]."""
-        return self._forward_dynamics_unchecked(
-            self._vector(q, "q"), self._vector(v, "v"), self._vector(tau, "tau")
-        )
-
-    def _forward_dynamics_unchecked(
-        self, q: np.ndarray, v: np.ndarray, tau: np.ndarray
-    ) -> np.ndarray:
-        """:meth:`forward_dynamics` without checks: contiguous float64 arrays of shape (m,)."""
-        if self._has_friction:
-            effective = self._tau
-            np.divide(v, self.friction_velocity, out=effective)
-            np.tanh(effective, out=effective)
-            effective *= self.coulomb_friction
-            effective += self.damping * v
-            np.subtract(tau, effective, out=effective)
-            tau = effective
-        return pin.aba(self.model, self.data, self._to_pin(q), v, tau)
-
-    def regressor(
-        self, q: np.ndarray, v: np.ndarray, zeta: np.ndarray, zeta_dot: np.ndarray
-    ) -> np.ndarray:
-        """The Slotine-Li regressor Y (m, p).
-
-        ``Y @ parameters == M(q) zeta_dot + C(q, v) zeta + g(q) + D v + F_c tanh(v / v_f)``,
-        with C Pinocchio's Coriolis matrix. q [rad], v [rad/s], zeta [rad/s],
-        zeta_dot [rad/s^2], each shape (m,).
-        """
-        return self._regressor_unchecked(
-            self._vector(q, "q"),
-            self._vector(v, "v"),
-            self._vector(zeta, "zeta"),
-            self._vector(zeta_dot, "zeta_dot"),
-        )
-
-    def _regressor_unchecked(
-        self,
-        q: np.ndarray,
-        v: np.ndarray,
-        zeta: np.ndarray,
-        zeta_dot: np.ndarray,
-        out: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """:meth:`regressor` without checks: contiguous float64 arrays of shape (m,).
-
-        Writes into ``out`` (C-contiguous, shape (m, p)) when given, and returns it;
-        otherwise returns a new array.
-        """
-        full = self._full_regressor(q, v, zeta, zeta_dot)
-        if self._take_columns:  # a flat take is ~2x cheaper than take(axis=1)
-            if out is None:
-                return full.ravel().take(self._flat_columns).reshape(self._shape)
-            full.ravel().take(self._flat_columns, out=out.reshape(-1))
-            return out
-        if out is not None:
-            out[...] = full
-            return out
-        return full.copy() if full is self._full else full
-
-    def _full_regressor(
-        self, q: np.ndarray, v: np.ndarray, zeta: np.ndarray, zeta_dot: np.ndarray
-    ) -> np.ndarray:
-        """The full regressor (m, p_full): a new array, or the internal buffer with joint terms."""
-        qp = self._to_pin(q)
-        half_sum, half_diff = self._half_sum, self._half_diff
-        np.add(v, zeta, out=half_sum)
-        half_sum *= 0.5
-        np.subtract(v, zeta, out=half_diff)
-        half_diff *= 0.5
-        r_g = pin.computeJointTorqueRegressor(self.model, self.data, qp, half_sum, zeta_dot)
-        r_0 = pin.computeJointTorqueRegressor(self._model0, self._data0, qp, half_diff, self._zeros)
-        if not self._has_terms:
-            r_g -= r_0
-            return r_g
-        np.subtract(r_g, r_0, out=self._full_body)
-        self._joint_terms.fill(self._full_flat, v, zeta_dot)
-        return self._full

@@ -3,8 +3,9 @@ body, then the joint terms), the identifiable base set (structural zeros dropped
 its adaptive gains are written in, and the checks and samples that build them (the
 inertias' physical consistency, regressors at random states, lambda_min(M)).
 
-A mixin of :class:`~lagcons.models.robot.Robot`, kept apart so that the class file holds
-the dynamics; the methods use the robot's model, joints and joint terms.
+A mixin of :class:`~lagcons.models.robot.Robot`, kept apart from its construction (robot.py)
+and its dynamics (:mod:`lagcons.models.robot_dynamics`); the methods use the robot's model,
+joints and joint terms.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from ..errors import InertiaError, InvalidArgumentError
 from .base_parameters import BaseParameters, find_base_parameters
 from .basis import BoundBasis, ParameterBasis
 from .regressor_layout import JointTermColumns, TermIndices
+from .robot_checks import read_only
 
 if TYPE_CHECKING:  # pragma: no cover
     from .robot import Robot
@@ -27,11 +29,6 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["RobotParameters", "BODY_PARAMETER_NAMES"]
 
 BODY_PARAMETER_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
-
-
-def _read_only(array: np.ndarray) -> np.ndarray:
-    array.setflags(write=False)
-    return array
 
 
 class RobotParameters:
@@ -157,13 +154,13 @@ class RobotParameters:
         else:
             self._base = None
             self._columns = np.arange(p_full)
-            self.full_to_base = _read_only(np.eye(p_full))
+            self.full_to_base = read_only(np.eye(p_full))
             self.parameter_names = self.full_parameter_names
         self.n_parameters = len(self.parameter_names)
-        self.full_parameters = _read_only(full_parameters)
-        self.parameters = _read_only(self.full_to_base @ full_parameters)
-        self.nominal_full_parameters = _read_only(np.array(nominal_full_parameters))
-        self.nominal_parameters = _read_only(self.full_to_base @ nominal_full_parameters)
+        self.full_parameters = read_only(full_parameters)
+        self.parameters = read_only(self.full_to_base @ full_parameters)
+        self.nominal_full_parameters = read_only(np.array(nominal_full_parameters))
+        self.nominal_parameters = read_only(self.full_to_base @ nominal_full_parameters)
         self._take_columns = parameterization == "base"
         self._shape = (m, self.n_parameters)
         self._flat_columns = (np.arange(m)[:, None] * p_full + self._columns[None, :]).ravel()
@@ -192,7 +189,7 @@ class RobotParameters:
         when there is none."""
         if self.basis is None:
             return self.parameters
-        return _read_only(self.basis.from_base(self.parameters))
+        return read_only(self.basis.from_base(self.parameters))
 
     # ------------------------------------------------------------------ checks and samples
     def mass_matrix_min_eigenvalue(self, n_samples: int = 64, seed: int = 0) -> float:
