@@ -930,9 +930,9 @@ def test_a_scheduler_that_dies_mid_study_is_one_line_and_the_study_resumes(tmp_p
 def test_a_scheduler_without_workers_stops_the_study(tmp_path, monkeypatch):
     """A scheduler whose only worker died: after WORKER_WAIT s without a worker the study
     stops (ClusterError naming the address, rows kept)."""
-    import lagcons.study.run as study_run
+    import lagcons.study.cluster as study_cluster
 
-    monkeypatch.setattr(study_run, "WORKER_WAIT", 3.0)
+    monkeypatch.setattr(study_cluster, "WORKER_WAIT", 3.0)
     port = _free_port()
     procs = _external_cluster(port)
     try:

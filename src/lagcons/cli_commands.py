@@ -154,7 +154,7 @@ def _cmd_play(args: argparse.Namespace) -> int:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from .study import read_study, run_study
-    from .study.run import check_scheduler_address, silence_distributed
+    from .study.cluster import check_scheduler_address, silence_distributed
 
     if args.scheduler is not None:
         check_scheduler_address(args.scheduler)  # before anything is read

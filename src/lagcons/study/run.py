@@ -6,6 +6,11 @@ it marks the folder as a study), ``study.toml`` (a copy of the study file),
 soon as the run finishes), ``study.parquet`` (the table) and the figures. A
 rerun skips every run whose row is on disk; an interruption loses only the runs
 in flight.
+
+The pieces live beside it: :mod:`~lagcons.study.execute` (one run, on a worker),
+:mod:`~lagcons.study.metrics` (a run's metrics), :mod:`~lagcons.study.folder` (the
+study folder and its rows) and :mod:`~lagcons.study.cluster` (the Dask client and
+cluster); this module runs the study and re-exports the names it always offered.
 """
 
 from __future__ import annotations
@@ -13,21 +18,24 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
-import logging
 import math
 import os
-import re
-import socket
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from .._validation import is_integer
-from ..errors import ClusterError, OutputError
+from ..errors import ClusterError
+from .cluster import _Cluster, _quiet_distributed, check_scheduler_address
+from .cluster import silence_distributed as silence_distributed
+from .execute import execute_run
+from .folder import _FORMAT as _FORMAT
+from .folder import ROWS, STUDY_MARKER, _marker, _row_path, check_study_folder, read_row
+from .metrics import run_metrics
 from .spec import Run, Study
 
 __all__ = [
@@ -38,12 +46,6 @@ __all__ = [
     "check_study_folder",
     "check_scheduler_address",
 ]
-
-STUDY_MARKER = "study.json"
-"""The file that marks a folder as a study folder (its digest and run ids)."""
-_FORMAT = "lagcons-study"
-ROWS = "runs"
-"""The subfolder of the study folder holding one JSON row per finished run."""
 
 
 @dataclass(frozen=True)
@@ -59,264 +61,8 @@ class StudyResult:
     files: tuple[str, ...]
 
 
-def run_metrics(
-    trajectory: Any,
-    *,
-    fit_decay: bool = False,
-    topology: Any = None,
-    step_check: Any = None,
-) -> dict[str, Any]:
-    """The metrics of one run, JSON-compatible (NaN for what does not apply).
-
-    ``final_consensus_error`` [rad], ``time_to_consensus`` (1e-3 rad, and stay;
-    NaN when never: the run is *censored* at its ``horizon`` [s], the time is
-    longer than it, see :func:`lagcons.study.table.censored_times`),
-    ``converged``, ``horizon`` [s], ``final_velocity_norm`` [rad/s],
-    ``peak_torque`` (per robot, max over time and joints) [N m] and
-    ``peak_torque_max``, ``consensus_value`` (m,) [rad], the L2 / L_inf norms of
-    :func:`lagcons.analysis.signal_norms`, ``decay_rate`` (measured on the
-    consensus error, 1/s) and, with ``fit_decay``, ``l2_fitted`` / ``l1_fitted``
-    (eq. (9) fitted to Phi of ``topology`` over the run's horizon: a fit, not a
-    prediction) beside ``phi_decay_rate`` (-log |Phi(T, 0)| / T, measured over the
-    horizon T). With ``step_check`` (a :class:`~lagcons.sim.step_check.StepCheck`
-    of the run): ``step_max_dq`` (max |q(dt) - q(dt/2)| [rad]), ``step_ok``, and the
-    dt/2 run's ``time_to_consensus_half`` [s], ``peak_torque_max_half`` [N m] and
-    ``final_consensus_error_half`` [rad]. ``messages_sent``, ``messages_lost`` and
-    ``loss_fraction``: over all edges of a run with sampled links (NaN otherwise).
-    """
-    from ..analysis import (
-        fit_decay_bound,
-        long_run_decay_rate,
-        measured_decay_rate,
-        signal_norms,
-    )
-    from ..sim.summary import summarize
-
-    summary = summarize(trajectory)
-    ttc = summary["time_to_1e-3"]
-    row: dict[str, Any] = {
-        "final_consensus_error": summary["final_consensus_error"],
-        "time_to_consensus": math.nan if ttc is None else float(ttc),
-        "converged": ttc is not None,
-        "horizon": float(trajectory.t[-1]),
-        "final_velocity_norm": summary["final_velocity_norm"],
-        "peak_torque": summary["peak_torque"],
-        "peak_torque_max": max(summary["peak_torque"]),
-        "consensus_value": summary["consensus_value"],
-        # leaders, formations, task space (issue 21): the errors' unit and the leader's
-        "error_unit": summary["error_unit"],
-        "final_tracking_error": math.nan
-        if summary["final_tracking_error"] is None
-        else summary["final_tracking_error"],
-        **signal_norms(trajectory),
-        "decay_rate": measured_decay_rate(trajectory),
-        **_network_metrics(summary["network"]),
-    }
-    if fit_decay:
-        bound = fit_decay_bound(topology, float(trajectory.t[-1]))
-        row["l2_fitted"], row["l1_fitted"] = bound.l2, bound.l1
-        row["phi_decay_rate"] = long_run_decay_rate(topology, float(trajectory.t[-1]))
-    if step_check is not None:
-        head = step_check.headline
-        ttc_half = head["time_to_1e-3"][1]
-        row.update(
-            step_max_dq=step_check.max_q_difference,
-            step_ok=step_check.ok,
-            time_to_consensus_half=math.nan if ttc_half is None else float(ttc_half),
-            peak_torque_max_half=head["peak_torque_max"][1],
-            final_consensus_error_half=head["final_consensus_error"][1],
-        )
-    return row
-
-
-_METRIC_KEYS = (
-    "final_consensus_error",
-    "time_to_consensus",
-    "horizon",
-    "final_velocity_norm",
-    "peak_torque_max",
-    "s_L2",
-    "s_Linf",
-    "qE_L2",
-    "qE_Linf",
-    "xiE_L2",
-    "xiE_Linf",
-    "consensus_error_L2",
-    "decay_rate",
-    "messages_sent",
-    "messages_lost",
-    "loss_fraction",
-)
-
-
-def _network_metrics(network: dict[str, Any]) -> dict[str, Any]:
-    """A row's network columns: messages sent and lost over all edges, the share lost
-    (NaN with continuous links)."""
-    sent = network["messages_sent"]
-    return {
-        "messages_sent": math.nan if sent is None else int(sent),
-        "messages_lost": math.nan if sent is None else int(network["messages_lost"]),
-        "loss_fraction": (
-            math.nan if network["loss_fraction"] is None else float(network["loss_fraction"])
-        ),
-    }
-
-
-def execute_run(
-    document: dict[str, Any],
-    scenario_path: str,
-    run_id: str,
-    fit_decay: bool,
-    trajectories: int = 0,
-) -> dict[str, Any]:
-    """Run one study run (on a Dask worker) and return its row; never raises for the run.
-
-    With ``trajectories = N >= 1`` the row also carries, under ``"_trajectory"``, the
-    .npz bytes of the run's trajectory with one sample in N (the client writes them
-    to ``runs/<run id>.npz``: the workers need not see the study folder).
-
-    A run that raises (bad combination, step above the limit, divergence) gives
-    a row with ``status = "failed"``, the error's type and one-line message, and
-    ``diverged``/``diverged_at`` [s] for a :class:`~lagcons.SimulationDiverged`.
-    """
-    from .. import __version__
-    from ..errors import SimulationDiverged
-    from ..scenario.parse import parse_scenario_document
-    from ..sim.simulate import simulate
-
-    row: dict[str, Any] = {
-        "run_id": run_id,
-        "status": "ok",
-        "error_type": None,
-        "error": None,
-        "diverged": False,
-        "diverged_at": math.nan,
-        "worker": socket.gethostname(),
-        "pid": os.getpid(),
-        "versions": json.dumps({"lagcons": __version__}),
-    }
-    wall0 = time.perf_counter()
-    try:
-        scenario = parse_scenario_document(document, scenario_path)
-        built = scenario.build()
-        # one thread per run: the study already runs one worker process per core
-        kwargs = {"threads": 1, **built.simulate_kwargs}
-        traj = simulate(built.robots, built.controller, built.topology, progress=False, **kwargs)
-        step = None
-        if scenario.check_step is not False:
-            from ..sim.step_check import check_step
-
-            window = None if scenario.check_step is True else float(scenario.check_step)
-            step = check_step(
-                built.robots,
-                built.controller,
-                built.topology,
-                trajectory=traj,
-                window=window,
-                warn=False,
-                progress=False,
-                **kwargs,
-            )
-        row.update(run_metrics(traj, fit_decay=fit_decay, topology=built.topology, step_check=step))
-        if trajectories:
-            row["_trajectory"] = traj.decimate(trajectories).to_npz_bytes()
-        row["versions"] = json.dumps(traj.settings.get("versions", {}), sort_keys=True, default=str)
-    except Exception as exc:  # recorded in the row: a failing run does not stop the study
-        row["status"] = "failed"
-        row["error_type"] = type(exc).__name__
-        row["error"] = " ".join(str(exc).split())
-        if isinstance(exc, SimulationDiverged):
-            row["diverged"] = True
-            row["diverged_at"] = float(exc.time)
-        for key in _METRIC_KEYS:
-            row.setdefault(key, math.nan)
-        row.setdefault("converged", False)
-    row["wall_time"] = time.perf_counter() - wall0
-    return row
-
-
 def _write_bytes(data: bytes, f: Any) -> None:
     f.write(data)
-
-
-def _row_path(folder: Path, run_id: str) -> Path:
-    return folder / ROWS / f"{run_id}.json"
-
-
-def read_row(folder: Path, run_id: str) -> dict[str, Any] | None:
-    """The row of a finished run, or None when there is none (or it is unreadable)."""
-    path = _row_path(folder, run_id)
-    try:
-        row = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return row if isinstance(row, dict) and row.get("run_id") == run_id else None
-
-
-def check_study_folder(out_dir: str | os.PathLike[str], study: Study, *, force: bool) -> Path:
-    """Refuse an output folder a study may not write into; return it absolute.
-
-    Accepted: a new or empty folder, or a study folder of the same study (its
-    ``study.json`` digest equal). Refused (:class:`~lagcons.errors.OutputError`)
-    unless ``force``: a study folder of another study file (a changed study),
-    and a folder holding anything else (then ``force`` writes the study's files
-    beside what is there). A file, a link or a path under a file is always refused.
-    """
-    from .._io import check_file_target
-
-    p = Path(out_dir).absolute()
-    if p.is_symlink() or (p.exists() and not p.is_dir()):
-        raise OutputError(
-            f"{str(p)!r} is not a folder (a file or a link); choose another --out",
-            value=str(p),
-            valid="a new folder, an empty one, or a study folder",
-        )
-    check_file_target(p / STUDY_MARKER)  # parents must be folders
-    if not p.exists():
-        return p
-    present = sorted(q.name for q in p.iterdir())
-    if not present:
-        return p
-    marker = p / STUDY_MARKER
-    try:
-        doc = json.loads(marker.read_text(encoding="utf-8")) if marker.is_file() else None
-    except (OSError, ValueError):
-        doc = None
-    if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
-        if force:
-            return p
-        raise OutputError(
-            f"{str(p)!r} holds files that are not a lagcons study ({', '.join(present[:4])}); "
-            "choose another --out, or pass --force to write the study beside them",
-            value=str(p),
-            valid="a new folder, an empty one, or a study folder",
-        )
-    if doc.get("digest") != study.digest and not force:
-        raise OutputError(
-            f"{str(p)!r} holds the study {doc.get('name')!r} of another study file (or of a "
-            f"changed one, {doc.get('study_file')!r}); choose another --out, or pass --force "
-            "to run this study there (rows of runs with the same scenario are kept)",
-            value=str(p),
-            valid="the same study file, or --force",
-        )
-    return p
-
-
-def _marker(study: Study) -> dict[str, Any]:
-    return {
-        "format": _FORMAT,
-        "version": 1,
-        "name": study.name,
-        "study_file": str(study.path),
-        "scenario": str(study.scenario_path),
-        "digest": study.digest,
-        "axes": {
-            "grid": list(study.grid),
-            "sample": list(study.sample),
-            "repeat": list(study.repeat),
-        },
-        "runs": [{"run_id": r.run_id, "varied": dict(r.varied)} for r in study.runs],
-    }
 
 
 def _eta(seconds: float) -> str:
@@ -352,184 +98,6 @@ class _Progress:
         if self.enabled and self.done:
             sys.stderr.write("\n")
             sys.stderr.flush()
-
-
-#: How long a study waits for a worker to connect to its scheduler [s] before it stops
-#: (a scheduler whose workers died or were never started).
-WORKER_WAIT = 60.0
-
-_ADDRESS = re.compile(
-    r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?"
-    r"(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?):(?P<port>[0-9]+)$"
-)
-
-
-def check_scheduler_address(address: str) -> str:
-    """``address`` as Dask wants it (``tcp://HOST:PORT``; a bare ``HOST:PORT`` is tcp), or
-    a :class:`~lagcons.errors.ClusterError` naming it: checked before connecting."""
-    valid = "tcp://HOST:PORT (or tls://HOST:PORT), e.g. tcp://127.0.0.1:8786"
-    m = _ADDRESS.match(address) if isinstance(address, str) and address.isascii() else None
-    scheme = (m.group("scheme") or "tcp").lower() if m else None
-    problem = (
-        "is not HOST:PORT with an ASCII host name or address"
-        if m is None
-        else f"uses {scheme}://, not a Dask scheduler's tcp:// or tls://"
-        if scheme not in ("tcp", "tls")
-        else f"has port {m.group('port')}, not 1..65535"
-        if not 1 <= int(m.group("port")) <= 65535
-        else None
-    )
-    if problem is not None:
-        raise ClusterError(
-            f"--scheduler {address!r} {problem}; give {valid}", value=address, valid=valid
-        )
-    assert m is not None
-    return f"{scheme}://{m.group('host')}:{int(m.group('port'))}"
-
-
-def silence_distributed() -> dict[str, int]:
-    """Silence the loggers of distributed (each has its own level: distributed.client,
-    ...), tornado and asyncio; return their levels before, for :func:`_quiet_distributed`.
-    ``lagcons sweep`` silences them for good: a client that lost its scheduler logs its
-    reconnect errors for seconds after; the command says what went wrong, in one line."""
-    import distributed  # noqa: F401 - its loggers exist once it is imported
-
-    names = ["distributed", "tornado", "asyncio"]
-    names += [n for n in logging.root.manager.loggerDict if n.split(".")[0] in names]
-    levels = {n: logging.getLogger(n).level for n in names}
-    for name in names:
-        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-    return levels
-
-
-@contextlib.contextmanager
-def _quiet_distributed() -> Iterator[None]:
-    """distributed's loggers silent for the block (:func:`silence_distributed`)."""
-    levels = silence_distributed()
-    try:
-        yield
-    finally:
-        for name, level in levels.items():
-            logging.getLogger(name).setLevel(level)
-
-
-class _Cluster:
-    """The Dask client of a study, and the local cluster lagcons started (if any).
-
-    A local cluster binds every listener (scheduler, workers) to 127.0.0.1, has no
-    dashboard unless asked (then on 127.0.0.1 too), and keeps its scratch space in a
-    private folder of lagcons's own (:func:`lagcons._io.private_folder`), removed when
-    the study ends however it ends (a killed study's, by the next one). Starting and
-    stopping run with stop signals deferred: a Ctrl-C then cannot leave half a cluster.
-    """
-
-    def __init__(self, scheduler: str | None, workers: int | None, dashboard: bool) -> None:
-        from .._io import signals_deferred
-
-        self.address = scheduler
-        self._dashboard = dashboard
-        self._no_workers_since: float | None = None
-        self.cluster: Any = None
-        self.client: Any = None
-        self.scratch: Path | None = None
-        try:
-            with signals_deferred():  # a signal now is raised once the cluster is whole
-                self._start(scheduler, workers, dashboard)
-        except BaseException:  # that signal too: close what was started
-            self.close()
-            raise
-
-    def _start(self, scheduler: str | None, workers: int | None, dashboard: bool) -> None:
-        from .. import _phase
-        from .._io import private_folder
-
-        try:
-            import dask
-            from dask.distributed import Client, LocalCluster
-        except ImportError as exc:  # pragma: no cover - a dependency
-            raise ClusterError(
-                f"dask.distributed is not installed ({exc})",
-                value=None,
-                valid="pip install 'dask[distributed]'",
-            ) from exc
-        if scheduler is not None:
-            try:
-                self.client = Client(scheduler, timeout=10, set_as_default=False)
-            except (OSError, TimeoutError, ValueError) as exc:
-                raise ClusterError(
-                    f"no Dask scheduler answers at {scheduler!r} "
-                    f"({' '.join(str(exc).split())}); start one with 'dask scheduler' and "
-                    "'dask worker ADDRESS', or leave --scheduler out for a local cluster",
-                    value=scheduler,
-                    valid="the address of a running scheduler, tcp://HOST:PORT",
-                ) from exc
-            return
-        self.scratch = private_folder("lagcons-dask")
-        _phase.enter("sweep.start")
-        # without the dashboard the scheduler still serves /health over HTTP: on a free
-        # loopback port, not 8787 (no clash with another cluster)
-        no_dashboard = None if dashboard else {"dashboard_address": "127.0.0.1:0"}
-        with dask.config.set({"temporary-directory": str(self.scratch)}):
-            self.cluster = LocalCluster(
-                n_workers=workers if workers is not None else (os.cpu_count() or 1),
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                scheduler_port=0,
-                dashboard_address="127.0.0.1:0" if dashboard else None,
-                scheduler_kwargs=no_dashboard,
-                local_directory=str(self.scratch),
-                preload=["lagcons.study._worker"],  # workers ignore SIGINT
-                silence_logs=logging.CRITICAL,  # the progress line stays readable
-            )
-            self.client = Client(self.cluster, set_as_default=False)
-
-    def dashboard(self) -> str | None:
-        """The dashboard's address, when there is one (asked for, and served)."""
-        if not self._dashboard:
-            return None
-        try:
-            served = "dashboard" in self.client.scheduler_info().get("services", {})
-        except Exception:
-            return None
-        return str(self.client.dashboard_link) if served else None
-
-    def lost(self) -> str | None:
-        """Why the study cannot go on (the scheduler gone, no worker for WORKER_WAIT), or None."""
-        if self.client.status not in ("running", "connecting"):
-            return f"the Dask scheduler at {self.client.scheduler.address} stopped answering"
-        if self.client.status == "connecting":
-            return None  # the client tries to reconnect; its status says when it gives up
-        try:
-            n = len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
-        except Exception:  # the scheduler is going away
-            return None
-        now = time.monotonic()
-        since = self._no_workers_since
-        if n:
-            self._no_workers_since = None
-        elif since is None:
-            self._no_workers_since = now
-        elif now - since > WORKER_WAIT:
-            return (
-                f"no Dask worker has been connected to {self.client.scheduler.address} for "
-                f"{WORKER_WAIT:g} s"
-            )
-        return None
-
-    def close(self) -> None:
-        """Close the client and the local cluster, remove the scratch folder (deferred)."""
-        from .._io import remove_private_folder, signals_deferred
-
-        with signals_deferred():
-            if self.client is not None:
-                with contextlib.suppress(Exception):
-                    self.client.close(timeout=5)
-            if self.cluster is not None:
-                with contextlib.suppress(Exception):
-                    self.cluster.close(timeout=10)
-            if self.scratch is not None:
-                remove_private_folder(self.scratch)
 
 
 def _warm_imports(figures: bool) -> None:
@@ -576,8 +144,8 @@ def run_study(
     / failed and the ETA. Raises :class:`~lagcons.errors.OutputError` for a refused
     folder (:func:`check_study_folder`) and :class:`~lagcons.errors.ClusterError` for a
     bad or unreachable scheduler, one that stops answering, no worker for
-    :data:`WORKER_WAIT` s, or runs lost with their workers (the finished rows are kept;
-    rerun to compute the others).
+    :data:`~lagcons.study.cluster.WORKER_WAIT` s, or runs lost with their workers (the
+    finished rows are kept; rerun to compute the others).
     """
     from .. import _phase
     from .._io import FolderLock, atomic_write_text, signals_deferred

@@ -43,7 +43,7 @@ TABLE = "study.parquet"
 
 def study_info(folder: str | os.PathLike[str]) -> dict[str, Any]:
     """The ``study.json`` of a study folder (name, digest, axes, run ids); checked."""
-    from .run import _FORMAT, STUDY_MARKER
+    from .folder import _FORMAT, STUDY_MARKER
 
     p = Path(folder)
     marker = p / STUDY_MARKER
@@ -76,7 +76,7 @@ def load_study(folder: str | os.PathLike[str]) -> Any:
     Columns: ``run_id``, ``index`` (the run's place in the study), the varied
     keys (dotted, e.g. ``controller.alpha``), ``status`` (``"ok"``/``"failed"``),
     ``error_type``, ``error``, ``diverged``, ``diverged_at`` [s], the metrics of
-    :func:`lagcons.study.run.run_metrics`, ``wall_time`` [s], ``worker``,
+    :func:`lagcons.study.metrics.run_metrics`, ``wall_time`` [s], ``worker``,
     ``versions`` (JSON). Runs not finished yet have no row; rows are read from
     ``runs/`` (so a study still running, or interrupted, loads too), in study order.
     A row file that cannot be read (cut short, edited) leaves its run out too; those
@@ -85,7 +85,7 @@ def load_study(folder: str | os.PathLike[str]) -> Any:
     """
     import pandas as pd
 
-    from .run import _row_path, read_row
+    from .folder import _row_path, read_row
 
     info = study_info(folder)
     rows = [read_row(Path(folder), r["run_id"]) for r in info["runs"]]
