@@ -625,7 +625,12 @@ def test_kept_trajectories_are_the_runs_decimated(tmp_path):
         for name in ("t", "q", "v", "tau", "y", "x", "graph_index", "s"):
             np.testing.assert_array_equal(getattr(kept, name), getattr(expected, name))
     with pytest.raises(lagcons.TrajectoryFileError, match="no trajectory file"):
-        lagcons.load_run_trajectory(tmp_path / "out", "nope")
+        lagcons.load_run_trajectory(tmp_path / "out", "0123456789abcdef")  # no such run
+    kept.save(tmp_path / "elsewhere.npz")  # a trajectory outside runs/: never reached
+    for bad in ("nope", "../../elsewhere", f"../runs/{study.runs[0].run_id}", 7):
+        with pytest.raises(lagcons.InvalidArgumentError, match="is not a run id") as info:
+            lagcons.load_run_trajectory(tmp_path / "out", bad)
+        assert repr(bad) in str(info.value) and "16 hex digits" in str(info.value)
     with pytest.raises(ScenarioError, match="trajectories"):
         read_study(write(tmp_path, "trajectories = -1\n" + SMALL, "bad.toml"))
 

@@ -57,6 +57,8 @@ __all__ = ["Run", "Study", "read_study", "apply_overrides"]
 #: validated before any starts (a millisecond each) and is seconds of cluster time.
 #: Split a larger design into several study files.
 MAX_RUNS = 10_000
+#: A run's id: the first 16 hex digits of the SHA-256 of its scenario document.
+RUN_ID = re.compile(r"[0-9a-f]{16}")
 
 #: the keys of a study file that are not scenario overrides
 STUDY_KEYS = (
@@ -124,6 +126,11 @@ class Study:
         from ..scenario.parse import parse_scenario_document
 
         return parse_scenario_document(dict(run.document), self.scenario_path)
+
+
+def run_id_of(document: Mapping[str, Any]) -> str:
+    """The id of the run whose checked scenario document is ``document`` (:data:`RUN_ID`)."""
+    return hashlib.sha256(_canonical(document).encode()).hexdigest()[:16]
 
 
 def _canonical(value: Any) -> str:
@@ -543,7 +550,7 @@ def read_study(path: str | os.PathLike[str]) -> Study:
                 every = {**overrides, **varied}
                 label = ", ".join(f"{k} = {v!r}" for k, v in varied.items()) or "the scenario"
                 document = check(every, f"run ({label})", None)
-                run_id = hashlib.sha256(_canonical(document).encode()).hexdigest()[:16]
+                run_id = run_id_of(document)
                 if run_id in ids:
                     r.error(
                         f"two runs are the same scenario ({label})",

@@ -125,11 +125,22 @@ def load_run_trajectory(folder: str | os.PathLike[str], run_id: str) -> Trajecto
 
     Raises :class:`~lagcons.errors.TrajectoryFileError` naming the file when the
     study kept none for that run (``trajectories`` off, the run failed, or an
-    unknown id).
+    unknown id), and :class:`~lagcons.errors.InvalidArgumentError` for a ``run_id``
+    that is not one (16 hex digits: never a path).
     """
+    from ..errors import InvalidArgumentError
     from ..sim.trajectory import Trajectory
+    from .folder import _row_path
+    from .spec import RUN_ID
 
-    return Trajectory.load(Path(folder) / "runs" / f"{run_id}.npz")
+    if not (isinstance(run_id, str) and RUN_ID.fullmatch(run_id)):
+        raise InvalidArgumentError(  # never a path: "../x" must not reach outside runs/
+            f"run_id = {run_id!r} is not a run id (16 hex digits, as in the run_id column of "
+            "load_study(folder))",
+            value=run_id,
+            valid="16 hex digits, as in the run_id column of load_study(folder)",
+        )
+    return Trajectory.load(_row_path(Path(folder), run_id).with_suffix(".npz"))
 
 
 def write_outputs(folder: str | os.PathLike[str], *, figures: bool = True) -> tuple[str, ...]:
