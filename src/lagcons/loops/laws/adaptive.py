@@ -15,7 +15,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from ...control.adaptive import AdaptiveConsensus
     from ...fleet import Fleet
 
-__all__ = ["AdaptiveFleet"]
+__all__ = ["AdaptiveFleet", "adaptive_native"]
 
 
 class AdaptiveFleet(FleetController):
@@ -72,3 +72,17 @@ class AdaptiveFleet(FleetController):
 
     def to_dict(self) -> dict[str, Any]:
         return self.law.to_dict()
+
+
+def adaptive_native(name: str) -> Any:
+    """The C++ form of an adaptive law for its backend table: the kernel's law ``name``
+    (``"dynamic_feedback"`` or ``"static_feedback"``) with the fleet form's alpha, K, Gamma."""
+
+    def native_law(native: Any, form: AdaptiveFleet) -> Any:
+        from ... import kernel
+        from ..compiled import gain_spec
+
+        law = getattr(kernel.module(), name)
+        return law(fleet=native, alpha=form.alpha, K=gain_spec(form.K), Gamma=gain_spec(form.Gamma))
+
+    return native_law

@@ -13,6 +13,7 @@ import numpy as np
 
 from ...control.batched import FleetController
 from ...control.gains import FleetGain
+from .table import law_table
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...control.pd import PDConsensus
@@ -79,9 +80,7 @@ class PDFleet(FleetController):
 def backends(law: Any) -> dict[str, Any]:
     """The backend table of the law: compiled, numpy (:class:`PDFleet`), per-robot."""
     from ... import kernel
-    from ..compiled import compiled_backend, gain_spec
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
+    from ..compiled import gain_spec
 
     def native_law(native: Any, form: PDFleet) -> Any:
         return kernel.module().pd(
@@ -91,8 +90,4 @@ def backends(law: Any) -> dict[str, Any]:
             gravity=None if form.models is None else form.models.native_model(),
         )
 
-    return {
-        "compiled": compiled_backend(lambda spec: PDFleet(law, spec.fleet), native_law, ()),
-        "numpy": numpy_backend(lambda spec: PDFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(law, PDFleet, native_law)

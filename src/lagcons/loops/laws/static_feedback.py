@@ -12,7 +12,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ...control.batched import FleetPart
-from .adaptive import AdaptiveFleet
+from .adaptive import AdaptiveFleet, adaptive_native
+from .table import law_table
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...fleet import Fleet
@@ -58,20 +59,6 @@ class StaticFeedbackFleet(AdaptiveFleet):
 
 def backends(law: Any) -> dict[str, Any]:
     """The backend table of the law: compiled, numpy (:class:`StaticFeedbackFleet`), per-robot."""
-    from ... import kernel
-    from ..compiled import compiled_backend, gain_spec
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
-
-    def native_law(native: Any, form: StaticFeedbackFleet) -> Any:
-        return kernel.module().static_feedback(
-            fleet=native, alpha=form.alpha, K=gain_spec(form.K), Gamma=gain_spec(form.Gamma)
-        )
-
-    return {
-        "compiled": compiled_backend(
-            lambda spec: StaticFeedbackFleet(law, spec.fleet), native_law, ("s", "s_energy")
-        ),
-        "numpy": numpy_backend(lambda spec: StaticFeedbackFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(
+        law, StaticFeedbackFleet, adaptive_native("static_feedback"), ("s", "s_energy")
+    )

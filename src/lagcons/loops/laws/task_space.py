@@ -24,7 +24,7 @@ from ...control.task_space import damped_pinv
 from ...control.tracking import estimator_stiffness, saturate
 from .adaptive import AdaptiveFleet
 from .pd import gravity_fleet
-from .unavailable import numpy_only
+from .table import law_table
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...control.formation import Offsets
@@ -312,35 +312,14 @@ class TaskPDFleet(FleetController):
 def dynamic_feedback_backends(law: Any) -> dict[str, Any]:
     """Numpy (:class:`TaskDynamicFeedbackFleet`) and per-robot; "compiled" says in one
     line that the kernel does not run this law yet."""
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
-
-    return {
-        "compiled": numpy_only(law),
-        "numpy": numpy_backend(lambda spec: TaskDynamicFeedbackFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(law, TaskDynamicFeedbackFleet)
 
 
 def tracking_backends(law: Any) -> dict[str, Any]:
     """Numpy (:class:`TaskTrackingFleet`) and per-robot; "compiled" refused in one line."""
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
-
-    return {
-        "compiled": numpy_only(law),
-        "numpy": numpy_backend(lambda spec: TaskTrackingFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(law, TaskTrackingFleet)
 
 
 def pd_backends(law: Any) -> dict[str, Any]:
     """Numpy (:class:`TaskPDFleet`) and per-robot; "compiled" refused in one line."""
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
-
-    return {
-        "compiled": numpy_only(law),
-        "numpy": numpy_backend(lambda spec: TaskPDFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(law, TaskPDFleet)

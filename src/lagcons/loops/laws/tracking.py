@@ -16,7 +16,7 @@ import numpy as np
 from ...control.batched import FleetPart
 from ...control.tracking import estimator_stiffness, saturate
 from .adaptive import AdaptiveFleet
-from .unavailable import numpy_only
+from .table import law_table
 
 if TYPE_CHECKING:  # pragma: no cover
     from ...control.tracking import DistributedTracking
@@ -97,11 +97,4 @@ class TrackingFleet(AdaptiveFleet):
 def backends(law: Any) -> dict[str, Any]:
     """Numpy (:class:`TrackingFleet`) and per-robot; "compiled" says in one line that the
     kernel does not run this law yet."""
-    from ..numpy_loop import numpy_backend
-    from ..per_robot import per_robot_backend
-
-    return {
-        "compiled": numpy_only(law),
-        "numpy": numpy_backend(lambda spec: TrackingFleet(law, spec.fleet)),
-        "per_robot": per_robot_backend(law),
-    }
+    return law_table(law, TrackingFleet)
